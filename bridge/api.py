@@ -1,0 +1,205 @@
+"""The daemon's Zenoh face: publishers, command subscribers, queryables, liveliness token.
+
+Zenoh callbacks run on Zenoh's threads and must not block (ecosystem.md §3.3): they only parse and
+enqueue. The control loop drains the queue once per cycle and answers goal queries itself, then
+drops the query object so the reply is finalised at once (§0.8).
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+from pydantic import BaseModel, ValidationError
+
+from .config import ZenohSection
+from .messages import SCHEMA_VERSION, EstopCmd, GoalCmd, GoalReply, StopCmd, VelCmd
+from .zconf import session_config
+
+log = logging.getLogger(__name__)
+
+TELEMETRY = ("odom", "sonar", "status", "nav")
+
+
+@dataclass
+class GoalRequest:
+    cmd: GoalCmd
+    query: zenoh.Query | None  # None for fire-and-forget puts on cmd/goal
+
+
+@dataclass
+class VelRequest:
+    cmd: VelCmd
+
+
+@dataclass
+class StopRequest:
+    pass
+
+
+@dataclass
+class EstopRequest:
+    engage: bool
+
+
+Request = GoalRequest | VelRequest | StopRequest | EstopRequest
+
+
+def _parse(model: type[BaseModel], payload: bytes) -> Any:
+    text = payload.decode("utf-8", errors="replace").strip()
+    return model.model_validate_json(text or "{}")
+
+
+def _query_goal(query: zenoh.Query) -> GoalCmd:
+    """Goal from the query payload (JSON), or from selector parameters x=..;y=..;tolerance=.."""
+    if query.payload is not None and query.payload.to_bytes().strip():
+        return _parse(GoalCmd, query.payload.to_bytes())
+    params = dict(p.split("=", 1) for p in str(query.parameters).split(";") if "=" in p)
+    return GoalCmd.model_validate(params)
+
+
+def _short(err: ValidationError | ValueError) -> str:
+    if isinstance(err, ValidationError):
+        return "; ".join(
+            f"{'.'.join(str(x) for x in e['loc']) or 'payload'}: {e['msg']}" for e in err.errors()
+        )
+    return str(err)
+
+
+class ZenohApi:
+    """Owns the Zenoh session; ``requests`` is what the loop consumes."""
+
+    def __init__(self, cfg: ZenohSection, prefix: str, info: Callable[[], BaseModel]) -> None:
+        self.prefix = prefix
+        self.requests: queue.SimpleQueue[Request] = queue.SimpleQueue()
+        self.bad_commands = 0
+        self._info = info
+        conf = session_config(
+            mode=cfg.mode,
+            listen=cfg.listen,
+            connect=cfg.connect,
+            multicast_scouting=cfg.multicast_scouting,
+        )
+        self.session = zenoh.open(conf)
+        try:
+            self._declare()
+        except Exception:
+            self.session.close()
+            raise
+
+    def _declare(self) -> None:
+        s, p = self.session, self.prefix
+        self._pubs = {
+            name: s.declare_publisher(
+                f"{p}/{name}",
+                encoding=zenoh.Encoding.APPLICATION_JSON.with_schema(
+                    f"pioneer.{name}/{SCHEMA_VERSION}"
+                ),
+                congestion_control=zenoh.CongestionControl.DROP,
+            )
+            for name in TELEMETRY
+        }
+        self._subs = [
+            s.declare_subscriber(f"{p}/cmd/goal", self._on_goal_put),
+            s.declare_subscriber(f"{p}/cmd/vel", self._on_vel),
+            s.declare_subscriber(f"{p}/cmd/stop", self._on_stop),
+            s.declare_subscriber(f"{p}/cmd/estop", self._on_estop),
+        ]
+        self._queryables = [
+            s.declare_queryable(f"{p}/goal", self._on_goal_query),
+            s.declare_queryable(f"{p}/info", self._on_info),
+        ]
+        self._token = s.liveliness().declare_token(f"{p}/alive")
+
+    # --- callbacks (Zenoh threads: parse, enqueue, return) ---------------------------------
+
+    def _bad(self, key: str, err: ValidationError | ValueError) -> None:
+        self.bad_commands += 1
+        log.warning("rejected %s: %s", key, _short(err))
+
+    def _on_goal_put(self, sample: zenoh.Sample) -> None:
+        try:
+            self.requests.put(GoalRequest(_parse(GoalCmd, sample.payload.to_bytes()), None))
+        except (ValidationError, ValueError) as e:
+            self._bad("cmd/goal", e)
+
+    def _on_vel(self, sample: zenoh.Sample) -> None:
+        try:
+            self.requests.put(VelRequest(_parse(VelCmd, sample.payload.to_bytes())))
+        except (ValidationError, ValueError) as e:
+            self._bad("cmd/vel", e)
+
+    def _on_stop(self, sample: zenoh.Sample) -> None:
+        try:
+            _parse(StopCmd, sample.payload.to_bytes())
+        except (ValidationError, ValueError) as e:
+            self._bad("cmd/stop", e)  # still stop: a malformed stop is a stop
+        self.requests.put(StopRequest())
+
+    def _on_estop(self, sample: zenoh.Sample) -> None:
+        try:
+            cmd: EstopCmd = _parse(EstopCmd, sample.payload.to_bytes())
+        except (ValidationError, ValueError) as e:
+            self._bad("cmd/estop", e)
+            return
+        self.requests.put(EstopRequest(cmd.action == "engage"))
+
+    def _on_goal_query(self, query: zenoh.Query) -> None:
+        try:
+            cmd = _query_goal(query)
+        except (ValidationError, ValueError) as e:
+            self._bad("goal", e)
+            self.reply_goal(query, GoalReply(accepted=False, reason=f"invalid goal: {_short(e)}"))
+            return
+        self.requests.put(GoalRequest(cmd, query))
+
+    def _on_info(self, query: zenoh.Query) -> None:
+        try:
+            query.reply(query.key_expr, self._info().model_dump_json(),
+                        encoding=zenoh.Encoding.APPLICATION_JSON)  # fmt: skip
+        finally:
+            query.drop()
+
+    # --- loop side ---------------------------------------------------------------------------
+
+    def drain(self) -> list[Request]:
+        out: list[Request] = []
+        while True:
+            try:
+                out.append(self.requests.get_nowait())
+            except queue.Empty:
+                return out
+
+    def reply_goal(self, query: zenoh.Query, reply: GoalReply) -> None:
+        try:
+            query.reply(f"{self.prefix}/goal", reply.model_dump_json(),
+                        encoding=zenoh.Encoding.APPLICATION_JSON)  # fmt: skip
+        except zenoh.ZError as e:
+            log.warning("goal reply failed: %s", e)
+        finally:
+            query.drop()  # finalise now, not at the getter's timeout
+
+    def publish(self, name: str, msg: BaseModel) -> None:
+        self._pubs[name].put(msg.model_dump_json())
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (mandatory, or exit hangs: §0.8)."""
+        # Answer queries still waiting in the queue so getters don't wait for their timeout.
+        for req in self.drain():
+            if isinstance(req, GoalRequest) and req.query is not None:
+                self.reply_goal(req.query, GoalReply(accepted=False, reason="daemon stopping"))
+        try:
+            self._token.undeclare()
+            for q in self._queryables:
+                q.undeclare()
+            for sub in self._subs:
+                sub.undeclare()
+            for pub in self._pubs.values():
+                pub.undeclare()
+        except zenoh.ZError as e:
+            log.debug("undeclare: %s", e)
+        self.session.close()

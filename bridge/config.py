@@ -1,0 +1,285 @@
+"""Daemon configuration: one TOML file, env overrides, CLI flags over both (pydantic at the edge).
+
+Precedence: defaults < TOML file < environment (PIONEER_BRIDGE_<SECTION>_<FIELD>, or
+PIONEER_BRIDGE_<FIELD> when the field name is unique) < CLI flags. All durations are in
+*simulated* seconds: with ``loop.time_scale = K`` the daemon runs K times faster than wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+ENV_PREFIX = "PIONEER_BRIDGE_"
+BAUD_RATES = (9600, 19200, 38400, 57600, 115200)  # HOSTBAUD codes 0..4 (fact sheet §2.6)
+Baud = Literal[9600, 19200, 38400, 57600, 115200]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RobotSection(_Section):
+    name: str = Field(
+        default="pioneer1", pattern=r"^[A-Za-z0-9_-]+$", description="robot name (key)"
+    )
+    port: str = Field(
+        default="/dev/pioneer", min_length=1, description="device, pty or socket:// URL"
+    )
+    baud: Baud = Field(default=9600, description="connect baud rate")
+    switch_baud: Literal[0, 9600, 19200, 38400, 57600, 115200] = Field(
+        default=38400,
+        description="switch to this rate after connect if CONFIGpac AUTOBAUD==2 (0=never)",
+    )
+    enable_motors: bool = True
+    sonar: bool = True
+
+
+class LinkSection(_Section):
+    sip_timeout: float = Field(
+        default=1.0, ge=0.2, le=10.0, description="no SIP for this long = lost"
+    )
+    refresh: float = Field(
+        default=0.5, ge=0.05, le=1.5, description="re-send active motion this often"
+    )
+    reconnect_min: float = Field(
+        default=0.2, ge=0.01, le=10.0, description="first reconnect backoff"
+    )
+    reconnect_max: float = Field(default=5.0, ge=0.1, le=60.0, description="max reconnect backoff")
+    handshake_timeout: float = Field(
+        default=1.0, ge=0.1, le=10.0, description="per sync-step timeout"
+    )
+
+
+class LoopSection(_Section):
+    rate: float = Field(default=10.0, ge=1.0, le=50.0, description="control loop rate in Hz")
+    time_scale: float = Field(default=1.0, ge=0.1, le=50.0, description="simulated s per wall s")
+
+
+class LimitsSection(_Section):
+    max_v: float = Field(default=0.5, ge=0.0, le=2.2, description="max |v| m/s")
+    max_w: float = Field(default=1.5, ge=0.0, le=8.0, description="max |w| rad/s")
+    accel: float = Field(default=0.5, gt=0.0, le=5.0, description="max |dv/dt| m/s^2")
+    rot_accel: float = Field(default=3.0, gt=0.0, le=20.0, description="max |dw/dt| rad/s^2")
+
+
+class TeleopSection(_Section):
+    deadman: float = Field(
+        default=0.5, gt=0.0, le=5.0, description="stop teleop after this silence (s)"
+    )
+
+
+class NavSection(_Section):
+    tolerance: float = Field(default=0.25, gt=0.0, le=5.0, description="default goal tolerance (m)")
+    goal_timeout: float = Field(
+        default=180.0, gt=0.0, le=3600.0, description="unreachable after (s)"
+    )
+
+
+class ZenohSection(_Section):
+    key_prefix: str | None = Field(default=None, description="default pioneer/<robot.name>")
+    mode: Literal["peer", "client"] = "peer"
+    listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    connect: list[str] = Field(default_factory=list)
+    multicast_scouting: bool = False
+
+    @field_validator("key_prefix")
+    @classmethod
+    def _prefix(cls, v: str | None) -> str | None:
+        if v is not None and (not v or v.startswith("/") or v.endswith("/") or "*" in v):
+            raise ValueError("key prefix must be a non-empty key without wildcards or edge '/'")
+        return v
+
+    @field_validator("listen", "connect")
+    @classmethod
+    def _endpoints(cls, v: list[str]) -> list[str]:
+        for ep in v:
+            if "/" not in ep:
+                raise ValueError(
+                    f"endpoint {ep!r} must look like proto/address, e.g. tcp/host:7447"
+                )
+        return v
+
+
+class LogSection(_Section):
+    level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
+
+
+class BridgeConfig(_Section):
+    robot: RobotSection = RobotSection()
+    link: LinkSection = LinkSection()
+    loop: LoopSection = LoopSection()
+    limits: LimitsSection = LimitsSection()
+    teleop: TeleopSection = TeleopSection()
+    nav: NavSection = NavSection()
+    zenoh: ZenohSection = ZenohSection()
+    log: LogSection = LogSection()
+
+    @property
+    def key_prefix(self) -> str:
+        return self.zenoh.key_prefix or f"pioneer/{self.robot.name}"
+
+
+Overrides = Mapping[str, Mapping[str, Any]]
+Sections = Annotated[dict[str, dict[str, Any]], "section -> field -> raw value"]
+
+
+class ConfigError(ValueError):
+    """Invalid configuration; the message names every bad field and its allowed values."""
+
+
+def _section_fields() -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for sec_name, sec_field in BridgeConfig.model_fields.items():
+        model = sec_field.annotation
+        assert isinstance(model, type) and issubclass(model, BaseModel)
+        out[sec_name] = dict(model.model_fields)
+    return out
+
+
+def _allowed(loc: tuple[int | str, ...]) -> str:
+    """Human text for the constraints of the field at ``loc`` ("" if unknown)."""
+    if len(loc) < 2:
+        return ""
+    fields = _section_fields().get(str(loc[0]), {})
+    info = fields.get(str(loc[1]))
+    if info is None:
+        return ""
+    lo = hi = None
+    lo_op, hi_op = ">=", "<="
+    for m in info.metadata:
+        for attr, op in (("ge", ">="), ("gt", ">")):
+            if getattr(m, attr, None) is not None:
+                lo, lo_op = getattr(m, attr), op
+        for attr, op in (("le", "<="), ("lt", "<")):
+            if getattr(m, attr, None) is not None:
+                hi, hi_op = getattr(m, attr), op
+    if lo is not None or hi is not None:
+        parts = [
+            f"{lo_op} {lo}" if lo is not None else "",
+            f"{hi_op} {hi}" if hi is not None else "",
+        ]
+        return "allowed range: " + " and ".join(p for p in parts if p)
+    return ""
+
+
+def _format_errors(err: ValidationError, source: str) -> str:
+    lines = [f"invalid configuration ({source}):"]
+    for e in err.errors():
+        loc = tuple(e["loc"])
+        name = ".".join(str(p) for p in loc) or "<root>"
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown field"
+        allowed = _allowed(loc)
+        lines.append(f"  {name}: {msg}" + (f" ({allowed})" if allowed else ""))
+    return "\n".join(lines)
+
+
+def _parse_env_value(raw: str, annotation: Any) -> Any:
+    """Env strings: lists as JSON or comma-separated; everything else left to pydantic."""
+    if "list" in str(annotation):
+        raw = raw.strip()
+        if raw.startswith("["):
+            return json.loads(raw)
+        return [p.strip() for p in raw.split(",") if p.strip()]
+    return raw
+
+
+def env_overrides(environ: Mapping[str, str] | None = None) -> dict[str, dict[str, Any]]:
+    """PIONEER_BRIDGE_<SECTION>_<FIELD> (always) or PIONEER_BRIDGE_<FIELD> (if unique)."""
+    environ = os.environ if environ is None else environ
+    fields = _section_fields()
+    owners: dict[str, list[str]] = {}
+    for sec, fs in fields.items():
+        for f in fs:
+            owners.setdefault(f, []).append(sec)
+    out: dict[str, dict[str, Any]] = {}
+    for key, raw in environ.items():
+        if not key.startswith(ENV_PREFIX):
+            continue
+        rest = key[len(ENV_PREFIX) :].lower()
+        target: tuple[str, str] | None = None
+        for sec, fs in fields.items():
+            if rest.startswith(sec + "_") and rest[len(sec) + 1 :] in fs:
+                target = (sec, rest[len(sec) + 1 :])
+                break
+        if target is None and len(owners.get(rest, [])) == 1:
+            target = (owners[rest][0], rest)
+        if target is None:
+            raise ConfigError(f"invalid configuration (environment): {key}: unknown field")
+        sec, f = target
+        out.setdefault(sec, {})[f] = _parse_env_value(raw, fields[sec][f].annotation)
+    return out
+
+
+def _merge(base: dict[str, dict[str, Any]], over: Overrides) -> dict[str, dict[str, Any]]:
+    merged = {k: dict(v) for k, v in base.items()}
+    for sec, fs in over.items():
+        merged.setdefault(sec, {}).update(fs)
+    return merged
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except OSError as e:
+        raise ConfigError(f"cannot read config file {path}: {e.strerror}") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"invalid TOML in {path}: {e}") from e
+
+
+def validate(data: Mapping[str, Any], source: str = "config") -> BridgeConfig:
+    try:
+        return BridgeConfig.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(_format_errors(e, source)) from None
+
+
+def load_config(
+    path: str | Path | None = None,
+    *,
+    environ: Mapping[str, str] | None = None,
+    cli: Overrides | None = None,
+) -> BridgeConfig:
+    """Defaults < TOML file < environment < CLI overrides (each: section -> field -> value)."""
+    data: dict[str, Any] = read_toml(path) if path is not None else {}
+    source = str(path) if path is not None else "defaults"
+    validate(data, source)  # report file errors against the file first
+    for sec, v in data.items():
+        if not isinstance(v, dict):
+            raise ConfigError(f"invalid configuration ({source}):\n  {sec}: must be a [table]")
+    env = env_overrides(environ)
+    merged = _merge(data, env)
+    if env:
+        validate(merged, "environment")
+    if cli:
+        merged = _merge(merged, cli)
+    return validate(merged, "command line" if cli else source)
+
+
+def example_toml() -> str:
+    """A commented TOML file holding every default (printed by `pioneer-bridge check-config`)."""
+    lines = ["# pioneer-bridge configuration (all durations in seconds)"]
+    cfg = BridgeConfig()
+    for sec, fields in _section_fields().items():
+        lines.append(f"\n[{sec}]")
+        values = getattr(cfg, sec)
+        for name, info in fields.items():
+            value = getattr(values, name)
+            if value is None:
+                lines.append(f"# {name} = ...  # {info.description or ''}".rstrip())
+                continue
+            text = json.dumps(value)
+            doc = info.description or ""
+            allowed = _allowed((sec, name))
+            note = "; ".join(p for p in (doc, allowed) if p)
+            lines.append(f"{name} = {text}" + (f"  # {note}" if note else ""))
+    return "\n".join(lines) + "\n"

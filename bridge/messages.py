@@ -1,0 +1,217 @@
+"""JSON message models of the Zenoh API (SI units). Bump SCHEMA_VERSION on incompatible change.
+
+Key space under ``<p> = pioneer/<robot name>``: see KEYS below; `pioneer-bridge schema` prints the
+JSON Schema of every model.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+SCHEMA_VERSION = "1.0"
+
+LinkState = Literal["disconnected", "connecting", "connected"]
+Mode = Literal["idle", "navigating", "teleop", "stopped", "estop"]
+GoalOutcome = Literal["reached", "unreachable", "cancelled", "preempted", "estop", "link_lost"]
+
+
+class _Msg(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError("must be a finite number")
+    return v
+
+
+# --- telemetry ---------------------------------------------------------------------------
+
+
+class Odom(_Msg):
+    """Odometry pose (m, rad) and velocity (m/s, rad/s) from the newest SIP; t in daemon seconds."""
+
+    t: float
+    x: float
+    y: float
+    theta: float
+    v: float
+    w: float
+
+
+class SonarPoseMsg(_Msg):
+    x: float
+    y: float
+    heading: float
+
+
+class Sonar(_Msg):
+    """Full 16-sonar ring; ranges in m (max_range = no echo), stamps = when each was last read."""
+
+    t: float
+    ranges: list[float]
+    stamps: list[float]
+    max_range: float
+    poses: list[SonarPoseMsg]
+
+
+class LoopStats(_Msg):
+    target_hz: float
+    rate_hz: float
+    cycles: int
+    overruns: int
+    late_sips: int
+
+
+class ErrorCounters(_Msg):
+    bad_checksum: int = 0
+    bad_length: int = 0
+    junk_bytes: int = 0
+    link_losses: int = 0
+    handshake_failures: int = 0
+    bad_commands: int = 0
+
+
+class RobotIdentity(_Msg):
+    name: str
+    robot_class: str
+    subclass: str
+
+
+class Status(_Msg):
+    t: float
+    link: LinkState
+    link_detail: str = ""
+    robot: RobotIdentity | None = None
+    motors_enabled: bool = False
+    sonar_enabled: bool = False
+    battery_v: float | None = None
+    stall_left: bool = False
+    stall_right: bool = False
+    bumpers_front: int = 0
+    bumpers_rear: int = 0
+    robot_estop: bool = False  # the robot's own e-stop button (flags bit 5)
+    estop: bool = False  # the daemon's latched e-stop
+    mode: Mode
+    loop: LoopStats
+    errors: ErrorCounters
+    baud: int | None = None
+
+
+class ControllerMsg(_Msg):
+    name: str
+    u: float
+    w: float
+    covariance_u: float
+    covariance_w: float
+    active: bool
+    in_context: bool
+    energy: float
+
+
+class GoalMsg(_Msg):
+    id: str
+    x: float
+    y: float
+    tolerance: float
+
+
+class GoalResult(_Msg):
+    id: str
+    outcome: GoalOutcome
+    t: float
+    distance: float | None = None
+    detail: str = ""
+
+
+class Nav(_Msg):
+    t: float
+    state: Literal["idle", "navigating"]
+    goal: GoalMsg | None = None
+    distance: float | None = None
+    u: float = 0.0  # fused command before limits
+    w: float = 0.0
+    controllers: list[ControllerMsg] = Field(default_factory=list)
+    system_energy: float | None = None
+    phase_change: bool = False
+    elapsed: float | None = None
+    last_result: GoalResult | None = None
+
+
+# --- commands ------------------------------------------------------------------------------
+
+
+class GoalCmd(_Msg):
+    x: float
+    y: float
+    tolerance: float | None = Field(default=None, gt=0.0, le=5.0)
+
+    _fin = field_validator("x", "y")(_finite)
+
+
+class GoalReply(_Msg):
+    accepted: bool
+    id: str | None = None
+    reason: str | None = None
+
+
+class VelCmd(_Msg):
+    v: float
+    w: float
+
+    _fin = field_validator("v", "w")(_finite)
+
+
+class StopCmd(_Msg):
+    """Empty payload is fine; stops the robot and ends any goal."""
+
+
+class EstopCmd(_Msg):
+    action: Literal["engage", "clear"]
+
+
+class Versions(_Msg):
+    bridge: str
+    schema_version: str
+    zenoh: str
+    python: str
+
+
+class Info(_Msg):
+    name: str
+    key_prefix: str
+    robot: RobotIdentity | None
+    robot_params: str | None
+    versions: Versions
+    schema_version: str = SCHEMA_VERSION
+    config: dict[str, object]
+    keys: dict[str, str]
+
+
+# key suffix -> (model, role); role: pub (published every cycle), put (subscriber), query
+KEYS: dict[str, tuple[type[BaseModel], str]] = {
+    "odom": (Odom, "pub"),
+    "sonar": (Sonar, "pub"),
+    "status": (Status, "pub"),
+    "nav": (Nav, "pub"),
+    "cmd/goal": (GoalCmd, "put"),
+    "goal": (GoalCmd, "query -> GoalReply"),
+    "cmd/vel": (VelCmd, "put"),
+    "cmd/stop": (StopCmd, "put"),
+    "cmd/estop": (EstopCmd, "put"),
+    "info": (Info, "query"),
+}
+
+
+def all_schemas() -> dict[str, object]:
+    models: list[type[BaseModel]] = [
+        Odom, Sonar, Status, Nav, GoalCmd, GoalReply, VelCmd, StopCmd, EstopCmd, Info,
+    ]  # fmt: skip
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "keys": {k: {"model": m.__name__, "role": r} for k, (m, r) in KEYS.items()},
+        "models": {m.__name__: m.model_json_schema() for m in models},
+    }
