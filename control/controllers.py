@@ -1,0 +1,229 @@
+"""The four controllers of paper Sec. III, each with its Lyapunov energy (eqs. 5, 7, 8).
+
+All share ``compute(features, pose, goal, dt) -> ControlOutput``. Robot speed u is the paper's
+300 mm/s (Sec. V) for every controller; every omega is bounded (|w| <= w_max).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from .perception import Features, Perception
+
+Pose = tuple[float, float, float]
+Point = tuple[float, float]
+
+
+def wrap(a: float) -> float:
+    """Angle to (-pi, pi]."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def sat(v: float, lim: float) -> float:
+    return lim if v > lim else -lim if v < -lim else v
+
+
+def sinc(phi: float) -> float:
+    """sin(phi)/phi, 1 at 0 (control-notes §1.3)."""
+    return 1.0 - phi * phi / 6.0 if abs(phi) < 1e-4 else math.sin(phi) / phi
+
+
+@dataclass(slots=True)
+class ControlOutput:
+    u: float
+    w: float
+    energy: float
+
+
+class Controller(Protocol):
+    name: str
+
+    def reset(self) -> None: ...
+    def compute(self, f: Features, pose: Pose, goal: Point, dt: float) -> ControlOutput: ...
+
+
+@dataclass(frozen=True, slots=True)
+class CorridorGains:
+    """Eq. 3 gains; |w| <= k1 + k2*u (Sec. III-A). control-notes §1.3 PROPOSAL values."""
+
+    k1: float = 0.5  # rad/s
+    a1: float = 0.5  # rad
+    k2: float = 1.0  # rad/m
+    a2: float = 0.25  # m
+    u: float = 0.3  # m/s (Sec. V)
+
+
+def corridor_law(phi: float, xt: float, g: CorridorGains) -> tuple[float, float]:
+    """Eq. 3: w = -k1(phi) phi - k2(x~) x~ u sin(phi)/phi, with eq. 5 energy in closed form."""
+    w = -g.k1 / (g.a1 + abs(phi)) * phi - g.k2 / (g.a2 + abs(xt)) * xt * g.u * sinc(phi)
+    return w, corridor_energy(phi, xt, g)
+
+
+def corridor_energy(phi: float, xt: float, g: CorridorGains) -> float:
+    """Eq. 5 with k2(eta) = k2/(a2+|eta|): phi^2/2 + k2(|x~| - a2 ln(1 + |x~|/a2))."""
+    ax = abs(xt)
+    return 0.5 * phi * phi + g.k2 * (ax - g.a2 * math.log1p(ax / g.a2))
+
+
+class CorridorController:
+    """Sec. III-A: keep the centre line of a corridor (state x~, phi from both walls)."""
+
+    name = "CN"
+
+    def __init__(self, gains: CorridorGains = CorridorGains()) -> None:
+        self.g = gains
+
+    def reset(self) -> None:
+        pass
+
+    def compute(self, f: Features, pose: Pose, goal: Point, dt: float) -> ControlOutput:
+        w, v = corridor_law(f.phi, f.x_tilde, self.g)
+        return ControlOutput(self.g.u, w, v)
+
+
+class WallFollower:
+    """Sec. III-B: eq. 3 with x~ -> d~, the offset (+ = left) from a line d_wall off the wall."""
+
+    def __init__(self, side: str, gains: CorridorGains = CorridorGains(), d_wall: float = 0.7):
+        if side not in ("L", "R"):
+            raise ValueError("side must be 'L' or 'R'")
+        self.side = side
+        self.name = "WF_" + side
+        self.g = gains
+        self.d_wall = d_wall
+
+    def reset(self) -> None:
+        pass
+
+    def compute(self, f: Features, pose: Pose, goal: Point, dt: float) -> ControlOutput:
+        if self.side == "L":
+            phi, dt_ = f.phi_l, self.d_wall - f.dist_l
+        else:
+            phi, dt_ = f.phi_r, f.dist_r - self.d_wall
+        w, v = corridor_law(phi, dt_, self.g)
+        return ControlOutput(self.g.u, w, v)
+
+
+@dataclass(frozen=True, slots=True)
+class GoalGains:
+    """Sec. III-C in saturated form (control-notes §1.4): u = u_max tanh(k_rho rho) cos(alpha)."""
+
+    u_max: float = 0.3  # m/s
+    k_rho: float = 1.0  # 1/m ; k_u = u_max * k_rho near the goal
+    k_alpha: float = 1.0  # 1/s (the paper's alpha gain is exactly 1)
+    w_max: float = 1.0  # rad/s
+    forward_only: bool = True  # no reversing: the sonars look forward
+
+
+def goal_polar(pose: Pose, goal: Point) -> tuple[float, float]:
+    """(rho, alpha) of Fig. 2."""
+    dx, dy = goal[0] - pose[0], goal[1] - pose[1]
+    return math.hypot(dx, dy), wrap(math.atan2(dy, dx) - pose[2])
+
+
+class GoalSeeker:
+    """Sec. III-C: w = k_a alpha + u_max tanh(k rho)/rho sin(a) cos(a) => alpha' = -k_a alpha."""
+
+    name = "GS"
+
+    def __init__(self, gains: GoalGains = GoalGains()) -> None:
+        self.g = gains
+
+    def reset(self) -> None:
+        pass
+
+    def compute(self, f: Features | None, pose: Pose, goal: Point, dt: float) -> ControlOutput:
+        g = self.g
+        rho, a = goal_polar(pose, goal)
+        th = math.tanh(g.k_rho * rho)
+        ca, sa = math.cos(a), math.sin(a)
+        u = g.u_max * th * ca
+        gain = g.u_max * th / rho if rho > 1e-9 else g.u_max * g.k_rho
+        w = g.k_alpha * a + gain * sa * ca
+        if g.forward_only and u < 0.0:
+            u = 0.0
+        return ControlOutput(u, sat(w, g.w_max), 0.5 * (rho * rho + a * a))  # eq. 7
+
+
+@dataclass(frozen=True, slots=True)
+class ImpedanceGains:
+    """Sec. III-D / control-notes §1.2 PROPOSAL (force law, stiffness, local goal)."""
+
+    u_max: float = 0.3
+    l0: float = 1.0  # m, local goal ahead (Sec. III-D)
+    d_max: float = 1.0  # m, force starts
+    d_min: float = 0.2  # m, force saturates
+    f_max: float = 1.0
+    quadratic: bool = False
+    use_max: bool = False  # Balch: max magnitude instead of sum
+    k_t: float = 1.0  # stiffness along motion
+    k_r: float = 0.8  # stiffness normal to motion
+    tau: float = 0.3  # s, B/K of the dynamic impedance (0 = static)
+    x_min: float = 0.2  # m, local goal never behind the robot
+    k_alpha: float = 1.0
+    w_max: float = 1.0
+    tie_fr: float = 0.05
+
+
+class ImpedanceAvoider:
+    """Sec. III-D: fictitious forces shift the local goal; eq. 8 energy alpha^2/2."""
+
+    name = "OA"
+
+    def __init__(self, perception: Perception, gains: ImpedanceGains = ImpedanceGains()) -> None:
+        self.g = gains
+        self.ring = perception.ring
+        self.sx = 0.0  # goal shift (impedance state)
+        self.sy = 0.0
+
+    def reset(self) -> None:
+        self.sx = self.sy = 0.0
+
+    def forces(self, r: list[float]) -> tuple[float, float]:
+        """(F_t, F_r): repulsive force along / normal to the motion (robot frame)."""
+        g, ring = self.g, self.ring
+        ft = fr = 0.0
+        mx = 0.0
+        span = g.d_max - g.d_min
+        for k in range(len(ring.idx)):
+            d = r[k]
+            if d >= g.d_max:
+                continue
+            m = min((g.d_max - d) / span, 1.0)
+            if g.quadratic:
+                m *= m
+            m *= g.f_max
+            ft -= m * ring.c[k]
+            fr -= m * ring.s[k]
+            mx = max(mx, m)
+        if g.use_max:
+            n = math.hypot(ft, fr)
+            if n > 1e-9:
+                ft, fr = ft * mx / n, fr * mx / n
+        return ft, fr
+
+    def compute(self, f: Features, pose: Pose, goal: Point, dt: float) -> ControlOutput:
+        return self.compute_ranges(f.r, dt)
+
+    def compute_ranges(self, ranges: list[float], dt: float) -> ControlOutput:
+        g, ring = self.g, self.ring
+        ft, fr = self.forces(ranges)
+        if abs(fr) < g.tie_fr and ft < -0.2:  # head-on tie-break: the freer side
+            left = sum(ranges[k] for k in range(len(ring.idx)) if ring.s[k] > 0.1)
+            right = sum(ranges[k] for k in range(len(ring.idx)) if ring.s[k] < -0.1)
+            fr = g.tie_fr if left >= right else -g.tie_fr
+        tx, ty = ft / g.k_t, fr / g.k_r  # static impedance K s = F
+        if g.tau > 0.0:  # B s' + K s = F  (first order, time constant B/K)
+            a = min(dt / g.tau, 1.0)
+            self.sx += a * (tx - self.sx)
+            self.sy += a * (ty - self.sy)
+        else:
+            self.sx, self.sy = tx, ty
+        px = max(g.l0 + self.sx, g.x_min)
+        py = self.sy
+        alpha = math.atan2(py, px)
+        u = g.u_max * math.cos(alpha) * min(math.hypot(px, py) / g.l0, 1.0)
+        w = sat(g.k_alpha * alpha, g.w_max)
+        return ControlOutput(max(u, 0.0), w, 0.5 * alpha * alpha)  # eq. 8

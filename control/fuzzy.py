@@ -1,0 +1,202 @@
+"""Fuzzy covariance assignment (paper Sec. II-B, refs [7], [8]; control-notes §1.1 PROPOSAL).
+
+The rule base is DATA: membership functions per input variable and rules as tables
+(antecedent in conjunctive normal form, consequents as singleton log10-covariance terms),
+evaluated generically by a zero-order Sugeno engine.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+INF = math.inf
+
+# A trapezoid (a, b, c, d); a triangle is (a, b, b, c). Shoulders use a == b or c == d.
+MF = tuple[float, float, float, float]
+
+
+def trapezoid(x: float, mf: MF) -> float:
+    a, b, c, d = mf
+    if x < a or x > d:
+        return 0.0
+    if x < b:
+        return (x - a) / (b - a)
+    if x <= c:
+        return 1.0
+    return (d - x) / (d - c) if d > c else 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class Atom:
+    """`var IS term` (or `var IS NOT term` when negated)."""
+
+    var: str
+    term: str
+    negated: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Rule:
+    """IF AND_k (OR_j atom_kj) THEN controller -> output term (singleton)."""
+
+    name: str
+    when: tuple[tuple[Atom, ...], ...]
+    then: tuple[tuple[str, str], ...]
+
+
+@dataclass(frozen=True)
+class RuleBase:
+    inputs: Mapping[str, Mapping[str, MF]]  # variable -> term -> MF
+    outputs: Mapping[str, float]  # output term -> log10 covariance
+    rules: tuple[Rule, ...]
+    controllers: tuple[str, ...]
+    default: str = "MED"  # output when no rule on that controller fires
+    default_weight: float = 0.05  # background rule, keeps the output continuous
+
+
+def _d(near: MF, medium: MF, far: MF) -> dict[str, MF]:
+    return {"NEAR": near, "MEDIUM": medium, "FAR": far}
+
+
+_DIST = _d((0.0, 0.0, 0.35, 0.6), (0.35, 0.8, 0.8, 1.3), (0.9, 1.5, INF, INF))
+
+
+def A(var: str, term: str) -> Atom:
+    return Atom(var, term)
+
+
+def NOT(var: str, term: str) -> Atom:
+    return Atom(var, term, True)
+
+
+# control-notes §1.1 rule table (R1..R8). Inputs: d_f, d_fl, d_fr, d_l, d_r, width, rho.
+PAPER_RULES = RuleBase(
+    inputs={
+        "d_f": _DIST,
+        "d_fl": _DIST,
+        "d_fr": _DIST,
+        "d_l": _DIST,
+        "d_r": _DIST,
+        "width": {
+            "NARROW": (0.0, 0.0, 0.8, 1.1),
+            "CORRIDOR": (0.9, 1.2, 1.8, 2.3),
+            "WIDE": (1.9, 2.6, INF, INF),
+        },
+        "rho": {"CLOSE": (0.0, 0.0, 0.5, 1.0), "DISTANT": (0.5, 1.0, INF, INF)},
+    },
+    outputs={"LOW": -2.0, "MED": 0.0, "HIGH": 2.0},
+    controllers=("CN", "WF_L", "WF_R", "GS", "OA"),
+    rules=(
+        Rule(
+            "R1",
+            ((A("d_f", "NEAR"), A("d_fl", "NEAR"), A("d_fr", "NEAR")),),
+            (("OA", "LOW"), ("CN", "HIGH"), ("WF_L", "HIGH"), ("WF_R", "HIGH"), ("GS", "HIGH")),
+        ),
+        Rule(
+            "R2",
+            ((A("d_f", "MEDIUM"),), (NOT("d_fl", "NEAR"),), (NOT("d_fr", "NEAR"),)),
+            (("OA", "MED"), ("CN", "MED"), ("GS", "HIGH")),
+        ),
+        Rule(
+            "R3",
+            ((A("d_f", "FAR"),), (A("width", "CORRIDOR"),)),
+            (("CN", "LOW"), ("WF_L", "MED"), ("WF_R", "MED"), ("GS", "HIGH"), ("OA", "HIGH")),
+        ),
+        Rule(
+            "R4",
+            ((A("d_f", "FAR"),), (A("d_l", "NEAR"), A("d_l", "MEDIUM")), (A("d_r", "FAR"),)),
+            (("WF_L", "LOW"), ("GS", "MED"), ("OA", "HIGH")),
+        ),
+        Rule(
+            "R5",
+            ((A("d_f", "FAR"),), (A("d_r", "NEAR"), A("d_r", "MEDIUM")), (A("d_l", "FAR"),)),
+            (("WF_R", "LOW"), ("GS", "MED"), ("OA", "HIGH")),
+        ),
+        Rule(
+            "R6",
+            ((A("d_f", "FAR"),), (A("d_l", "FAR"),), (A("d_r", "FAR"),)),
+            (("GS", "LOW"), ("OA", "HIGH")),
+        ),
+        Rule(
+            "R7",
+            ((A("d_f", "FAR"),), (A("width", "WIDE"),)),
+            (("GS", "LOW"), ("CN", "HIGH")),
+        ),
+        Rule("R8", ((A("rho", "CLOSE"),), (NOT("d_f", "NEAR"),)), (("GS", "LOW"),)),
+    ),
+)
+
+
+@dataclass
+class FuzzyResult:
+    memberships: dict[str, dict[str, float]]
+    firing: dict[str, float]
+    log_cov: dict[str, float]
+    covariance: dict[str, float] = field(default_factory=dict)
+
+
+class FuzzyCovariance:
+    """Generic zero-order Sugeno evaluation of a :class:`RuleBase` (min AND, max OR, 1-mu NOT)."""
+
+    def __init__(self, rb: RuleBase = PAPER_RULES) -> None:
+        self.rb = rb
+        for r in rb.rules:  # validate the tables once
+            for clause in r.when:
+                for a in clause:
+                    if a.var not in rb.inputs or a.term not in rb.inputs[a.var]:
+                        raise ValueError(f"{r.name}: unknown {a.var} {a.term}")
+            for c, t in r.then:
+                if c not in rb.controllers or t not in rb.outputs:
+                    raise ValueError(f"{r.name}: unknown output {c} {t}")
+        self._cons = {
+            c: [(i, rb.outputs[t]) for i, r in enumerate(rb.rules) for cc, t in r.then if cc == c]
+            for c in rb.controllers
+        }
+
+    def memberships(self, x: Mapping[str, float]) -> dict[str, dict[str, float]]:
+        return {
+            v: {t: trapezoid(x[v], mf) for t, mf in terms.items()}
+            for v, terms in self.rb.inputs.items()
+        }
+
+    @staticmethod
+    def fire(rule: Rule, mu: Mapping[str, Mapping[str, float]]) -> float:
+        w = 1.0
+        for clause in rule.when:
+            o = 0.0
+            for a in clause:
+                m = mu[a.var][a.term]
+                o = max(o, 1.0 - m if a.negated else m)
+            w = min(w, o)
+        return w
+
+    def evaluate(self, x: Mapping[str, float]) -> FuzzyResult:
+        rb = self.rb
+        mu = self.memberships(x)
+        strengths = [self.fire(r, mu) for r in rb.rules]
+        d0 = rb.outputs[rb.default]
+        log_cov: dict[str, float] = {}
+        for c, cons in self._cons.items():
+            num = rb.default_weight * d0
+            den = rb.default_weight
+            for i, o in cons:
+                num += strengths[i] * o
+                den += strengths[i]
+            log_cov[c] = num / den if den > 0.0 else d0  # weighted average (log domain)
+        return FuzzyResult(
+            memberships=mu,
+            firing={r.name: s for r, s in zip(rb.rules, strengths, strict=True)},
+            log_cov=log_cov,
+            covariance={c: 10.0**v for c, v in log_cov.items()},
+        )
+
+
+def inputs_from(features: object, rho: float, names: Sequence[str] = ()) -> dict[str, float]:
+    """Read the rule-base input variables from a Features object (+ goal distance rho)."""
+    out = {"rho": rho}
+    for n in names:
+        if n != "rho":
+            out[n] = float(getattr(features, n))
+    return out

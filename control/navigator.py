@@ -1,0 +1,144 @@
+"""Fused-controller navigator (paper Fig. 7): perception -> 5 controllers -> fuzzy covariances
+-> supervisor -> two DIFs (u and w). Pure: no I/O, no clocks; ``dt`` is passed in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from .controllers import (
+    Controller,
+    ControlOutput,
+    CorridorController,
+    CorridorGains,
+    GoalGains,
+    GoalSeeker,
+    ImpedanceAvoider,
+    ImpedanceGains,
+    Point,
+    Pose,
+    WallFollower,
+    goal_polar,
+    sat,
+)
+from .dif import InformationFilter
+from .fuzzy import PAPER_RULES, FuzzyCovariance, RuleBase
+from .perception import Features, Perception, PerceptionConfig, SonarPoseLike
+from .supervisor import Supervisor, SupervisorConfig
+
+NAMES = ("CN", "WF_L", "WF_R", "GS", "OA")
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    corridor: CorridorGains = field(default_factory=CorridorGains)
+    d_wall: float = 0.7  # m, wall-following distance (control-notes §1.3)
+    goal: GoalGains = field(default_factory=GoalGains)
+    impedance: ImpedanceGains = field(default_factory=ImpedanceGains)
+    rules: RuleBase = PAPER_RULES
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    q_u: float = math.inf  # DIF prediction variance per step (inf = memoryless)
+    q_w: float = math.inf
+    u_max: float = 0.3
+    w_max: float = 1.0
+    goal_tolerance: float = 0.0  # m, stop (0, 0) inside this radius; 0 = never stop
+    controllers: tuple[str, ...] = NAMES
+
+
+@dataclass(slots=True)
+class ControllerDiag:
+    u: float
+    w: float
+    covariance_u: float
+    covariance_w: float
+    active: bool
+    in_context: bool
+    energy: float
+
+
+@dataclass(slots=True)
+class StepDiagnostics:
+    controllers: dict[str, ControllerDiag]
+    system_energy: float
+    phase_change: bool
+    features: Features
+    goal_distance: float
+    u: float = 0.0
+    w: float = 0.0
+    fused_var_u: float = math.inf
+    fused_var_w: float = math.inf
+    state: dict[str, bool] = field(default_factory=dict)
+
+
+class FusedNavigator:
+    def __init__(
+        self, config: NavigatorConfig | None = None, *, sonar_poses: Sequence[SonarPoseLike]
+    ) -> None:
+        self.cfg = cfg = config or NavigatorConfig()
+        self.perception = Perception(sonar_poses, cfg.perception)
+        all_ctrl: dict[str, Controller] = {
+            "CN": CorridorController(cfg.corridor),
+            "WF_L": WallFollower("L", cfg.corridor, cfg.d_wall),
+            "WF_R": WallFollower("R", cfg.corridor, cfg.d_wall),
+            "GS": GoalSeeker(cfg.goal),
+            "OA": ImpedanceAvoider(self.perception, cfg.impedance),
+        }
+        self.names = tuple(n for n in NAMES if n in cfg.controllers)
+        self.ctrl = {n: all_ctrl[n] for n in self.names}
+        self.fuzzy = FuzzyCovariance(cfg.rules)
+        self._fuzzy_inputs = tuple(cfg.rules.inputs)
+        self.supervisor = Supervisor(self.names, cfg.supervisor)
+        self.dif_u = InformationFilter(len(self.names), cfg.q_u)
+        self.dif_w = InformationFilter(len(self.names), cfg.q_w)
+
+    def reset(self) -> None:
+        for c in self.ctrl.values():
+            c.reset()
+        self.supervisor.reset()
+        self.dif_u.reset()
+        self.dif_w.reset()
+
+    def step(
+        self, ranges: Sequence[float], pose: Pose, goal: Point, dt: float
+    ) -> tuple[float, float, StepDiagnostics]:
+        cfg = self.cfg
+        f = self.perception.features(ranges)
+        rho, _ = goal_polar(pose, goal)
+        outs: dict[str, ControlOutput] = {
+            n: c.compute(f, pose, goal, dt) for n, c in self.ctrl.items()
+        }
+        x = {n: (rho if n == "rho" else getattr(f, n)) for n in self._fuzzy_inputs}
+        cov = self.fuzzy.evaluate(x).covariance  # Sec. II-B
+        energies = {n: o.energy for n, o in outs.items()}
+        ctx = {n: f.in_context[n] for n in self.names}
+        sup = self.supervisor.step(energies, ctx, dt)  # Sec. IV
+        names = self.names
+        act = [sup.active[n] for n in names]
+        covs = [cov[n] for n in names]
+        u = self.dif_u.step([outs[n].u for n in names], covs, act)  # Sec. II-A
+        w = self.dif_w.step([outs[n].w for n in names], covs, act)
+        u = min(max(u, 0.0), cfg.u_max)
+        w = sat(w, cfg.w_max)
+        if cfg.goal_tolerance > 0.0 and rho < cfg.goal_tolerance:
+            u = w = 0.0
+        diag = StepDiagnostics(
+            controllers={
+                n: ControllerDiag(
+                    outs[n].u, outs[n].w, cov[n], cov[n], sup.active[n], ctx[n], outs[n].energy
+                )
+                for n in names
+            },
+            system_energy=sup.system_energy,
+            phase_change=sup.phase_change,
+            features=f,
+            goal_distance=rho,
+            u=u,
+            w=w,
+            fused_var_u=self.dif_u.variance,
+            fused_var_w=self.dif_w.variance,
+            state=sup.state,
+        )
+        return u, w, diag

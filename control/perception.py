@@ -1,0 +1,185 @@
+"""Sonar-ring features for the fused navigator (paper Sec. III, control-notes §1.3, §1.5).
+
+Pure Python scalars: 16-element work is faster without numpy. Robot frame: x forward, y left.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+
+class SonarPoseLike(Protocol):
+    """Anything with x, y (m) and heading (rad), e.g. ``protocol.SonarPose``."""
+
+    @property
+    def x(self) -> float: ...
+    @property
+    def y(self) -> float: ...
+    @property
+    def heading(self) -> float: ...
+
+
+# control-notes §1.5: the 8 front discs plus the two lateral rear discs (10 sonars, paper Sec. V).
+PAPER_SONARS: tuple[int, ...] = (0, 1, 2, 3, 4, 5, 6, 7, 8, 15)
+
+
+@dataclass(frozen=True, slots=True)
+class PerceptionConfig:
+    sonars: tuple[int, ...] = PAPER_SONARS  # indices used (paper: 10 of 16)
+    r_max: float = 3.0  # m, readings clipped here
+    wall_max: float = 1.5  # m, a lateral reading beyond this sees no wall
+    phi_max: float = math.radians(45.0)  # wall-angle estimates beyond this are rejected
+    corridor_min: float = 0.9  # m, corridor width range for CN context
+    corridor_max: float = 2.3
+    obstacle_range: float = 1.0  # m, front clearance below this -> obstacle present
+    opening_range: float = 2.0  # m, lateral reading beyond this -> opening on that side
+
+
+@dataclass(slots=True)
+class Features:
+    """Environment features of one sonar sweep (metres / radians)."""
+
+    d_f: float  # front clearance (|heading| <= 15 deg)
+    d_fl: float  # front-left / front-right diagonal clearance
+    d_fr: float
+    d_l: float  # raw lateral minima
+    d_r: float
+    width: float  # corridor width estimate (perpendicular distances if walls seen, else raw)
+    wall_l: bool  # a straight wall is measurable on that side
+    wall_r: bool
+    phi_l: float  # robot heading relative to the wall direction (+ = towards left)
+    phi_r: float
+    dist_l: float  # perpendicular distance from the robot centre to the wall
+    dist_r: float
+    phi: float  # corridor: mean wall angle (eq. 2 state phi)
+    x_tilde: float  # corridor: offset from the centre line, + = left (eq. 2 state x~)
+    opening_l: bool
+    opening_r: bool
+    obstacle: bool
+    min_range: float  # min over used sonars (safety index input)
+    r: list[float]  # clipped ranges of the used sonars, ring order
+    in_context: dict[str, bool] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class _Ring:
+    idx: tuple[int, ...]
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+    c: tuple[float, ...]
+    s: tuple[float, ...]
+    front: tuple[int, ...]  # positions into idx
+    front_l: tuple[int, ...]
+    front_r: tuple[int, ...]
+    lat_l: tuple[int, ...]  # ordered front to rear
+    lat_r: tuple[int, ...]
+    lateral_span: float  # y_left - y_right of the lateral discs
+
+
+def _ring(poses: Sequence[SonarPoseLike], sonars: tuple[int, ...]) -> _Ring:
+    x = tuple(poses[i].x for i in sonars)
+    y = tuple(poses[i].y for i in sonars)
+    h = tuple(poses[i].heading for i in sonars)
+    deg = [math.degrees(a) for a in h]
+    pos = range(len(sonars))
+    lat_l = tuple(sorted((k for k in pos if abs(deg[k] - 90.0) < 5.0), key=lambda k: -x[k]))
+    lat_r = tuple(sorted((k for k in pos if abs(deg[k] + 90.0) < 5.0), key=lambda k: -x[k]))
+    if not lat_l or not lat_r:
+        raise ValueError("sonar set needs lateral discs at +-90 deg on both sides")
+    span = max(y[k] for k in lat_l) - min(y[k] for k in lat_r)
+    return _Ring(
+        idx=sonars,
+        x=x,
+        y=y,
+        c=tuple(math.cos(a) for a in h),
+        s=tuple(math.sin(a) for a in h),
+        front=tuple(k for k in pos if abs(deg[k]) <= 15.0),
+        front_l=tuple(k for k in pos if 15.0 < deg[k] < 75.0),
+        front_r=tuple(k for k in pos if -75.0 < deg[k] < -15.0),
+        lat_l=lat_l,
+        lat_r=lat_r,
+        lateral_span=span,
+    )
+
+
+class Perception:
+    """Extracts :class:`Features` from a (16,) range array (metres)."""
+
+    def __init__(self, sonar_poses: Sequence[SonarPoseLike], config: PerceptionConfig) -> None:
+        self.cfg = config
+        self.ring = _ring(sonar_poses, config.sonars)
+
+    def _wall(self, r: list[float], lat: tuple[int, ...], left: bool) -> tuple[bool, float, float]:
+        """Wall line through the echo points of the front- and rear-most lateral discs.
+
+        Returns (valid, phi, perpendicular distance); phi > 0 = heading towards the left.
+        """
+        ring, cfg = self.ring, self.cfg
+        if len(lat) < 2:
+            return False, 0.0, r[lat[0]] + abs(ring.y[lat[0]])
+        a, b = lat[0], lat[-1]
+        if r[a] > cfg.wall_max or r[b] > cfg.wall_max:
+            return False, 0.0, min(r[a], r[b]) + abs(ring.y[a])
+        ax, ay = ring.x[a] + r[a] * ring.c[a], ring.y[a] + r[a] * ring.s[a]
+        bx, by = ring.x[b] + r[b] * ring.c[b], ring.y[b] + r[b] * ring.s[b]
+        dx, dy = ax - bx, ay - by
+        psi = math.atan2(dy, dx)  # wall direction in the robot frame
+        phi = -psi
+        norm = math.hypot(dx, dy)
+        dist = abs(ax * dy - ay * dx) / norm  # distance from origin to the line
+        if abs(phi) > cfg.phi_max:
+            return False, 0.0, dist
+        return True, phi, dist
+
+    def features(self, ranges: Sequence[float]) -> Features:
+        cfg, ring = self.cfg, self.ring
+        rmax = cfg.r_max
+        r = [min(float(ranges[i]), rmax) for i in ring.idx]
+        d_f = min([r[k] for k in ring.front], default=rmax)
+        d_fl = min([r[k] for k in ring.front_l], default=rmax)
+        d_fr = min([r[k] for k in ring.front_r], default=rmax)
+        d_l = min(r[k] for k in ring.lat_l)
+        d_r = min(r[k] for k in ring.lat_r)
+        wall_l, phi_l, dist_l = self._wall(r, ring.lat_l, True)
+        wall_r, phi_r, dist_r = self._wall(r, ring.lat_r, False)
+        if wall_l and wall_r:
+            width = dist_l + dist_r
+            phi = 0.5 * (phi_l + phi_r)
+        else:
+            width = d_l + d_r + ring.lateral_span  # control-notes §1.1 W
+            phi = phi_l if wall_l else phi_r
+        x_tilde = 0.5 * (dist_r - dist_l)
+        corridor = wall_l and wall_r and cfg.corridor_min < width < cfg.corridor_max
+        obstacle = min(d_f, d_fl, d_fr) < cfg.obstacle_range
+        return Features(
+            d_f=d_f,
+            d_fl=d_fl,
+            d_fr=d_fr,
+            d_l=d_l,
+            d_r=d_r,
+            width=width,
+            wall_l=wall_l,
+            wall_r=wall_r,
+            phi_l=phi_l,
+            phi_r=phi_r,
+            dist_l=dist_l,
+            dist_r=dist_r,
+            phi=phi,
+            x_tilde=x_tilde,
+            opening_l=max(r[k] for k in ring.lat_l) > cfg.opening_range,
+            opening_r=max(r[k] for k in ring.lat_r) > cfg.opening_range,
+            obstacle=obstacle,
+            min_range=min(r),
+            r=r,
+            # Sec. IV: a controller is in context when its state variables are measurable.
+            in_context={
+                "CN": corridor,
+                "WF_L": wall_l,
+                "WF_R": wall_r,
+                "GS": True,  # odometry is always available
+                "OA": True,  # Sec. IV: always kept active
+            },
+        )

@@ -1,0 +1,125 @@
+"""Supervisor of paper Sec. IV (control-notes §1.7, PROPOSAL thresholds tuned in README).
+
+(a) out-of-context controllers get S_i = 0 (infinite covariance);
+(b) if V = sum S_i V_i (eq. 9) grows, every controller whose V_i grows is deactivated;
+(c) a navigation-phase change (context set changes, or an energy jump) reactivates all;
+(d) obstacle avoidance is never deactivated.
+Robustness to sonar noise: moving averages, a sustained-growth count, debounced context
+and a hold-off after each phase change.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorConfig:
+    window: int = 5  # samples of the V_i moving average, and growth lag
+    sustain: int = 5  # samples the growth must persist
+    eps_rel: float = 0.02  # growth threshold eps_i = eps_abs_i + eps_rel * V_i
+    eps_abs: Mapping[str, float] = field(
+        default_factory=lambda: {"GS": 0.02, "CN": 0.05, "WF_L": 0.05, "WF_R": 0.05, "OA": 0.05}
+    )
+    eps_sys: float = 0.02  # system growth threshold (per window)
+    jump: float = 0.2  # one-step V_i jump that signals new sensing (phase change)
+    jump_names: tuple[str, ...] = ("CN", "WF_L", "WF_R")  # energies that jump with the context
+    debounce: int = 3  # samples a context flag must hold before it counts as changed
+    holdoff: float = 1.0  # s without deactivation after a phase change
+    always_on: tuple[str, ...] = ("OA",)
+
+
+@dataclass(slots=True)
+class SupervisorOutput:
+    active: dict[str, bool]  # S_i used by the DIFs (context AND energy state)
+    state: dict[str, bool]  # energy state (before context gating)
+    system_energy: float
+    phase_change: bool
+
+
+class Supervisor:
+    def __init__(self, names: Sequence[str], config: SupervisorConfig = SupervisorConfig()):
+        self.names = tuple(names)
+        self.cfg = config
+        self.reset()
+
+    def reset(self) -> None:
+        n = self.cfg.window
+        self.t = 0.0
+        self.state = dict.fromkeys(self.names, True)
+        self.ctx = dict.fromkeys(self.names, False)
+        self.ctx_count = dict.fromkeys(self.names, 0)
+        self.raw: dict[str, deque[float]] = {k: deque(maxlen=n) for k in self.names}
+        self.avg: dict[str, deque[float]] = {k: deque(maxlen=n + 1) for k in self.names}
+        self.grow_count = dict.fromkeys(self.names, 0)
+        self.prev_v: dict[str, float | None] = dict.fromkeys(self.names, None)
+        self.holdoff_until = 0.0
+        self.started = False
+
+    def _phase_change(self) -> None:
+        for k in self.names:
+            self.state[k] = True
+            self.grow_count[k] = 0
+            self.avg[k].clear()
+            self.raw[k].clear()
+        self.holdoff_until = self.t + self.cfg.holdoff
+
+    def step(
+        self, energies: Mapping[str, float], in_context: Mapping[str, bool], dt: float
+    ) -> SupervisorOutput:
+        cfg = self.cfg
+        self.t += dt
+        phase = False
+        # (c) context changes, debounced against single spurious echoes
+        for k in self.names:
+            c = in_context[k]
+            if not self.started:
+                self.ctx[k] = c
+            elif c != self.ctx[k]:
+                self.ctx_count[k] += 1
+                if self.ctx_count[k] >= cfg.debounce:
+                    self.ctx[k] = c
+                    self.ctx_count[k] = 0
+                    phase = True
+            else:
+                self.ctx_count[k] = 0
+        # (c) energy jumps of in-context sonar controllers
+        for k in cfg.jump_names:
+            if k not in energies:
+                continue
+            v, pv = energies[k], self.prev_v[k]
+            if in_context[k] and pv is not None and v - pv > cfg.jump and self.state[k]:
+                phase = True
+            self.prev_v[k] = v if in_context[k] else None
+        self.started = True
+        if phase:
+            self._phase_change()
+        # (b) growth monitoring on moving averages
+        growing: dict[str, bool] = {}
+        sys_growth = 0.0
+        for k in self.names:
+            raw, avg = self.raw[k], self.avg[k]
+            if in_context[k]:
+                raw.append(energies[k])
+                avg.append(sum(raw) / len(raw))
+            else:
+                raw.clear()
+                avg.clear()
+            g = False
+            if len(avg) > cfg.window:
+                d = avg[-1] - avg[0]
+                if self.state[k]:
+                    sys_growth += d
+                eps = cfg.eps_abs.get(k, 0.05) + cfg.eps_rel * avg[-1]
+                g = d > eps
+            self.grow_count[k] = self.grow_count[k] + 1 if g else 0
+            growing[k] = self.grow_count[k] >= cfg.sustain
+        if self.t >= self.holdoff_until and sys_growth > cfg.eps_sys:
+            for k in self.names:
+                if growing[k] and k not in cfg.always_on:
+                    self.state[k] = False
+        active = {k: (self.state[k] and in_context[k]) or k in cfg.always_on for k in self.names}
+        v = sum(energies[k] for k in self.names if active[k])  # eq. 9
+        return SupervisorOutput(active, dict(self.state), v, phase)
