@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -19,7 +20,7 @@ from .messages import GoalOutcome, Mode
 class Navigator(Protocol):
     def step(
         self,
-        ranges: np.ndarray,
+        ranges: Sequence[float],
         pose: tuple[float, float, float],
         goal: tuple[float, float],
         dt: float,
@@ -159,7 +160,7 @@ class ModeMachine:
                 self._end_goal("unreachable", now, f"not reached within {self.goal_timeout:g} s")
                 self.mode = "idle"
             else:
-                u, w, diag = self.navigator.step(ranges, pose, (g.x, g.y), dt)
+                u, w, diag = self.navigator.step(ranges.tolist(), pose, (g.x, g.y), dt)
                 out.v, out.w, out.motion = float(u), float(w), True
                 out.nav_diag, out.nav_u, out.nav_w = diag, float(u), float(w)
         return out

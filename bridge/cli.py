@@ -1,0 +1,143 @@
+"""`pioneer-bridge run|demo|schema|check-config`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+from collections.abc import Sequence
+from types import FrameType
+from typing import Any
+
+from .config import ConfigError, example_toml, load_config
+from .logsetup import setup_logging
+
+log = logging.getLogger("bridge")
+
+
+def _cli_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    over: dict[str, dict[str, Any]] = {}
+
+    def put(sec: str, key: str, value: Any) -> None:
+        if value is not None:
+            over.setdefault(sec, {})[key] = value
+
+    put("robot", "port", args.port)
+    put("robot", "name", args.name)
+    put("robot", "baud", args.baud)
+    put("zenoh", "listen", args.listen)
+    put("zenoh", "connect", args.connect)
+    put("zenoh", "key_prefix", args.key_prefix)
+    put("loop", "rate", args.rate)
+    put("loop", "time_scale", args.time_scale)
+    put("log", "level", args.log_level)
+    return over
+
+
+def _add_run_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="TOML config file")
+    p.add_argument("--port", metavar="URL", help="serial device, pty path or socket://host:port")
+    p.add_argument("--name", metavar="NAME", help="robot name; key prefix pioneer/NAME")
+    p.add_argument("--baud", type=int, help="connect baud rate (default 9600)")
+    p.add_argument("--listen", metavar="ENDPOINT", action="append", help="Zenoh listen endpoint")
+    p.add_argument("--connect", metavar="ENDPOINT", action="append", help="Zenoh connect endpoint")
+    p.add_argument("--key-prefix", metavar="KEY", help="override the pioneer/NAME key prefix")
+    p.add_argument("--rate", type=float, metavar="HZ", help="control loop rate (1..50 Hz)")
+    p.add_argument("--time-scale", type=float, metavar="K", help="simulated seconds per second")
+    p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .loop import Daemon  # heavy imports (zenoh, control) only when running
+
+    cfg = load_config(args.config, cli=_cli_overrides(args))
+    setup_logging(cfg.log.level)
+    daemon = Daemon(cfg)
+
+    def on_signal(signum: int, _frame: FrameType | None) -> None:
+        log.info("%s received, stopping", signal.Signals(signum).name)
+        daemon.stop_event.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    log.info(
+        "pioneer-bridge on %s, key prefix %s, zenoh %s listen=%s connect=%s, %g Hz, time x%g",
+        cfg.robot.port,
+        cfg.key_prefix,
+        cfg.zenoh.mode,
+        cfg.zenoh.listen,
+        cfg.zenoh.connect,
+        cfg.loop.rate,
+        cfg.loop.time_scale,
+    )
+    daemon.run()
+    log.info("stopped")
+    return 0
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    from .messages import all_schemas
+
+    print(json.dumps(all_schemas(), indent=2))
+    return 0
+
+
+def cmd_check_config(args: argparse.Namespace) -> int:
+    if args.file is None:
+        print(example_toml(), end="")
+        return 0
+    cfg = load_config(args.file)
+    print(f"{args.file}: OK (key prefix {cfg.key_prefix})")
+    if args.show:
+        print(json.dumps(cfg.model_dump(mode="json"), indent=2))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    return run_demo(
+        time_scale=args.time_scale,
+        out_dir=args.out,
+        seed=args.seed,
+        rate=args.rate,
+        timeout=args.timeout,
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="pioneer-bridge", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run the daemon")
+    _add_run_flags(run)
+    run.set_defaults(func=cmd_run)
+    sch = sub.add_parser("schema", help="print the JSON Schemas of every message")
+    sch.set_defaults(func=cmd_schema)
+    chk = sub.add_parser("check-config", help="validate a TOML file (no FILE: print defaults)")
+    chk.add_argument("file", nargs="?", metavar="FILE")
+    chk.add_argument("--show", action="store_true", help="print the effective config")
+    chk.set_defaults(func=cmd_check_config)
+    demo = sub.add_parser("demo", help="emulator + daemon + the paper's goal, then Table I")
+    demo.add_argument("--time-scale", type=float, default=5.0, metavar="K")
+    demo.add_argument("--out", default="demo-output", metavar="DIR", help="plots folder")
+    demo.add_argument("--seed", type=int, default=1)
+    demo.add_argument("--rate", type=float, default=10.0, metavar="HZ")
+    demo.add_argument("--timeout", type=float, default=150.0, help="simulated seconds")
+    demo.set_defaults(func=cmd_demo)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        rc: int = args.func(args)
+    except ConfigError as e:
+        print(f"pioneer-bridge: {e}", file=sys.stderr)
+        return 2
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

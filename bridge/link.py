@@ -1,0 +1,345 @@
+"""Robot link: one pyserial ``serial_for_url`` transport (device, pty, ``socket://``), the
+``protocol.ClientConnection`` handshake, optional baud switch, loss detection and reconnect.
+
+Runs on the loop thread: ``service(until)`` reads until the given (simulated) time, feeding bytes to
+the client state machine and calling ``on_sip`` for every SIP. Loss = read/write error, EOF, a
+failed handshake, or no SIP for ``sip_timeout`` (§2.4); then the port is closed and re-opened with
+exponential backoff until the robot is back.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import serial
+
+from protocol import (
+    ClientConnection,
+    ClientState,
+    Command,
+    ConfigReceived,
+    Connected,
+    HandshakeFailed,
+    ProtocolError,
+    RobotParams,
+    RobotState,
+    SipInterpreter,
+    SipReceived,
+    SyncReply,
+    commands_si,
+    encode_command,
+    params_for,
+)
+
+from .clock import ScaledClock
+from .config import BAUD_RATES
+
+log = logging.getLogger(__name__)
+
+LinkState = Literal["disconnected", "connecting", "connected"]
+READ_SLICE = 0.02  # wall seconds per blocking read, so signals are noticed quickly
+BAUD_PROBE = 0.9  # §2.6: wait this long for any packet at the new rate, else go back
+
+
+@dataclass
+class LinkSettings:
+    url: str
+    baud: int = 9600
+    switch_baud: int = 0
+    enable_motors: bool = True
+    sonar: bool = True
+    handshake_timeout: float = 1.0
+    sip_timeout: float = 1.0
+    reconnect_min: float = 0.2
+    reconnect_max: float = 5.0
+
+    @property
+    def is_serial(self) -> bool:
+        return "://" not in self.url  # socket://, rfc2217:// ... have no baud to switch
+
+
+@dataclass
+class LinkCounters:
+    losses: int = 0
+    handshake_failures: int = 0
+    connects: int = 0
+    bad_checksum: int = 0
+    bad_length: int = 0
+    junk_bytes: int = 0
+
+
+class RobotLink:
+    def __init__(
+        self,
+        settings: LinkSettings,
+        clock: ScaledClock,
+        on_sip: Callable[[RobotState, float], None],
+        on_state: Callable[[LinkState, str], None] | None = None,
+    ) -> None:
+        self.s = settings
+        self.clock = clock
+        self.on_sip = on_sip
+        self.on_state = on_state
+        self.state: LinkState = "disconnected"
+        self.detail = "not connected yet"
+        self.identity: SyncReply | None = None
+        self.params: RobotParams | None = None
+        self.baud: int | None = None
+        self.counters = LinkCounters()
+        self.last_sip = -math.inf
+        self._port: serial.SerialBase | None = None
+        self._client: ClientConnection | None = None
+        self._interp: SipInterpreter | None = None
+        self._next_attempt = -math.inf
+        self._backoff = settings.reconnect_min
+        self._baud_probe: tuple[float, int] | None = None  # (deadline, old baud)
+        self._rx_since_switch = False
+        self._last_pulse = -math.inf
+        self._base: dict[str, int] = {}  # decoder counters of earlier connections
+
+    # --- public -----------------------------------------------------------------------------
+
+    @property
+    def connected(self) -> bool:
+        return self.state == "connected"
+
+    def service(self, until: float, stop: threading.Event | None = None) -> None:
+        """Do link work (reconnect, handshake, reads) until simulated time ``until``."""
+        while stop is None or not stop.is_set():
+            now = self.clock.now()
+            if self.state == "disconnected":
+                if now >= self._next_attempt:
+                    self._open(now)
+                    continue
+                if not self.clock.sleep_until(min(until, self._next_attempt), stop):
+                    return
+                if self.clock.now() >= until:
+                    return
+                continue
+            self._housekeeping(now)
+            if self.state == "disconnected":
+                continue
+            remaining = until - now
+            if remaining <= 0:
+                return
+            self._read(min(self.clock.to_wall(remaining), READ_SLICE))
+
+    def send(self, data: bytes) -> bool:
+        """Queue one command (only while connected) and write it out now."""
+        if self._client is None or not self.connected:
+            return False
+        self._client.send(data)
+        return self._flush()
+
+    def close(self, reason: str = "shutdown") -> None:
+        """Orderly: STOP + CLOSE through the client, written before the port closes."""
+        if self._client is not None and self._port is not None:
+            if self._client.state == ClientState.CONNECTED:
+                self._client.send(commands_si.vel(0.0))
+                self._client.send(commands_si.rvel(0.0))
+            self._client.close()
+            self._flush()
+            with contextlib.suppress(serial.SerialException, OSError):
+                self._port.flush()
+        self._drop(reason, count=False)
+
+    # --- internals --------------------------------------------------------------------------
+
+    def _set_state(self, state: LinkState, detail: str) -> None:
+        changed = state != self.state
+        self.state, self.detail = state, detail
+        if changed:
+            (log.info if state != "disconnected" else log.warning)("link %s: %s", state, detail)
+            if self.on_state is not None:
+                self.on_state(state, detail)
+
+    def _open(self, now: float) -> None:
+        try:
+            port = serial.serial_for_url(
+                self.s.url, baudrate=self.s.baud, timeout=0, write_timeout=0.5, exclusive=True
+            )
+        except (serial.SerialException, OSError, ValueError) as e:
+            self._schedule_retry(now, f"cannot open {self.s.url}: {e}")
+            return
+        self._port = port
+        self.baud = self.s.baud if self.s.is_serial else None
+        self._baud_probe = None
+        self._client = ClientConnection(
+            enable_motors=self.s.enable_motors,
+            sonar=self.s.sonar,
+            reply_timeout=self.s.handshake_timeout,
+        )
+        with contextlib.suppress(serial.SerialException, OSError):
+            port.reset_input_buffer()
+        self._client.start(now)
+        self._set_state("connecting", f"syncing with {self.s.url}")
+        self._flush()
+
+    def _schedule_retry(self, now: float, why: str) -> None:
+        if self.detail != why:
+            log.warning("%s; retrying in %.2g s", why, self._backoff)
+        self.detail = why
+        self._next_attempt = now + self._backoff
+        self._backoff = min(self._backoff * 2.0, self.s.reconnect_max)
+
+    def _drop(self, reason: str, *, count: bool = True) -> None:
+        """Close the port; the next ``service`` retries after the backoff."""
+        was = self.state
+        if self._port is not None:
+            with contextlib.suppress(serial.SerialException, OSError):
+                self._port.close()
+        self._port, self._client, self._interp = None, None, None
+        if count and was == "connected":
+            self.counters.losses += 1
+        self._set_state("disconnected", reason)
+        self._schedule_retry(self.clock.now(), reason)
+
+    def _flush(self) -> bool:
+        if self._client is None or self._port is None:
+            return False
+        data = self._client.data_to_send()
+        if not data:
+            return True
+        try:
+            self._port.write(data)
+        except (serial.SerialException, OSError) as e:
+            self._drop(f"write failed: {e}")
+            return False
+        return True
+
+    def _read(self, wall_timeout: float) -> None:
+        port = self._port
+        assert port is not None
+        try:
+            port.timeout = max(wall_timeout, 0.0)
+            data = port.read(max(1, port.in_waiting))
+            if data and port.in_waiting:
+                data += port.read(port.in_waiting)
+        except (serial.SerialException, OSError) as e:
+            self._drop(f"read failed: {e}")
+            return
+        if data:
+            self._receive(data)
+
+    def _receive(self, data: bytes) -> None:
+        client = self._client
+        assert client is not None
+        now = self.clock.now()
+        self._rx_since_switch = True
+        try:
+            events = client.receive_data(data, now)
+        except ProtocolError as e:  # should not happen: the decoder never raises on input
+            log.warning("protocol error: %s", e)
+            return
+        self._handle(events, now)
+        self._update_decoder_stats()
+        self._flush()
+
+    def _housekeeping(self, now: float) -> None:
+        client = self._client
+        if client is None:
+            return
+        self._handle(client.tick(now), now)
+        if self._client is None:
+            return
+        if self.state == "connected":
+            self._check_baud_probe(now)
+            if now - self.last_sip > self.s.sip_timeout:
+                self._drop(f"no SIP for {self.s.sip_timeout:g} s")
+                return
+        self._flush()
+
+    def _handle(self, events: list[object], now: float) -> None:
+        for ev in events:
+            if self._client is None:
+                return
+            if isinstance(ev, SipReceived):
+                if self._interp is None:
+                    continue
+                state = self._interp.update(ev.sip)
+                self.last_sip = now
+                self.on_sip(state, now)
+            elif isinstance(ev, Connected):
+                self._connected(ev.identity, now)
+            elif isinstance(ev, ConfigReceived):
+                self._maybe_switch_baud(ev.cfg, now)
+            elif isinstance(ev, HandshakeFailed):
+                self.counters.handshake_failures += 1
+                self._drop(f"handshake failed: {ev.reason}", count=False)
+
+    def _connected(self, identity: SyncReply, now: float) -> None:
+        try:
+            params = params_for(identity.subclass)
+        except ProtocolError as e:
+            log.warning("%s; using p3dx-sh geometry", e)
+            params = params_for("p3dx-sh")
+        self.identity, self.params = identity, params
+        self._interp = SipInterpreter(params)
+        self.last_sip = now  # the first SIP must come within sip_timeout
+        self._backoff = self.s.reconnect_min
+        self.counters.connects += 1
+        self._set_state(
+            "connected",
+            f"{identity.name} ({identity.robot_class} {identity.subclass}) on {self.s.url}",
+        )
+
+    # --- §2.6 baud switch: serial only, CONFIGpac AUTOBAUD == 2, higher rate configured --------
+
+    def _maybe_switch_baud(self, cfg: object, now: float) -> None:
+        autobaud = getattr(cfg, "reset_baud", getattr(cfg, "autobaud", None))
+        target = self.s.switch_baud
+        if not (self.s.is_serial and autobaud == 2 and target and self.baud and target > self.baud):
+            return
+        port = self._port
+        assert port is not None and self._client is not None
+        old = self.baud
+        self._client.send(encode_command(Command.HOSTBAUD, BAUD_RATES.index(target)))
+        if not self._flush():
+            return
+        try:
+            port.flush()
+            port.baudrate = target
+        except (serial.SerialException, OSError, ValueError) as e:
+            self._drop(f"baud switch failed: {e}")
+            return
+        self.baud = target
+        self._rx_since_switch = False
+        self._baud_probe = (now + BAUD_PROBE, old)
+        self.send(commands_si.pulse())
+        log.info("switched to %d baud, waiting for the robot", target)
+
+    def _check_baud_probe(self, now: float) -> None:
+        if self._baud_probe is None or self._port is None:
+            return
+        deadline, old = self._baud_probe
+        if self._rx_since_switch:
+            self._baud_probe = None
+            log.info("robot answers at %d baud", self.baud)
+        elif now >= deadline:
+            self._baud_probe = None
+            log.warning("no answer at %d baud, back to %d", self.baud, old)
+            try:
+                self._port.baudrate = old
+            except (serial.SerialException, OSError, ValueError) as e:
+                self._drop(f"baud restore failed: {e}")
+                return
+            self.baud = old
+            self.last_sip = now
+        elif now - self._last_pulse >= 0.1:
+            self._last_pulse = now
+            self.send(commands_si.pulse())
+
+    def _update_decoder_stats(self) -> None:
+        stats = getattr(self._client, "decoder_stats", None) or getattr(self._client, "stats", None)
+        if stats is None:
+            return
+        for name in ("bad_checksum", "bad_length", "junk_bytes"):
+            value = getattr(stats, name, None)
+            if isinstance(value, int):
+                setattr(self.counters, name, self._base.get(name, 0) + value)

@@ -1,0 +1,418 @@
+"""The daemon: one thread runs link I/O, the fixed-rate control cycle, and telemetry.
+
+Cycle (at ``loop.rate`` Hz on the drift-free, SIP-aligned schedule):
+  drain Zenoh requests -> mode machine -> limits (last) -> state reflection / keep-alive -> publish.
+All times are simulated seconds from ``ScaledClock``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import platform
+import threading
+from dataclasses import dataclass
+from importlib import metadata
+from typing import Any
+
+from control.navigator import FusedNavigator, NavigatorConfig
+from protocol import RobotState, commands_si
+
+from .api import EstopRequest, GoalRequest, Request, StopRequest, VelRequest, ZenohApi
+from .clock import ScaledClock
+from .config import BridgeConfig
+from .limits import VelocityLimiter
+from .link import LinkSettings, LinkState, RobotLink
+from .messages import (
+    SCHEMA_VERSION,
+    ControllerMsg,
+    ErrorCounters,
+    GoalMsg,
+    GoalReply,
+    GoalResult,
+    Info,
+    LoopStats,
+    Nav,
+    Odom,
+    RobotIdentity,
+    Sonar,
+    SonarPoseMsg,
+    Status,
+    Versions,
+)
+from .modes import ModeMachine, Output
+from .reflector import Reflector
+from .schedule import Schedule
+from .sdnotify import Notifier
+from .sonar_ring import SonarRing
+
+log = logging.getLogger(__name__)
+
+SIP_PERIOD = 0.1  # s, ARCOS/MobileSim default SIP cycle (§2.5)
+SIP_LEAD = 0.002  # s, tick this long after the SIP arrives
+
+
+def _version(dist: str) -> str:
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+class _NoNavigator:
+    """Placeholder until the robot geometry is known (goals are refused while the link is down)."""
+
+    def step(self, ranges: Any, pose: Any, goal: Any, dt: float) -> tuple[float, float, Any]:
+        return 0.0, 0.0, None
+
+    def reset(self) -> None:
+        pass
+
+
+@dataclass
+class LoopCounters:
+    cycles: int = 0
+    late_sips: int = 0
+    rate_hz: float = 0.0
+
+
+class Daemon:
+    def __init__(
+        self, cfg: BridgeConfig, notifier: Notifier | None = None, clock: ScaledClock | None = None
+    ) -> None:
+        self.cfg = cfg
+        self.clock = clock or ScaledClock(cfg.loop.time_scale)
+        self.notifier = notifier or Notifier()
+        self.prefix = cfg.key_prefix
+        self.stop_event = threading.Event()
+        lim = cfg.limits
+        self.limiter = VelocityLimiter(lim.max_v, lim.max_w, lim.accel, lim.rot_accel)
+        self.reflector = Reflector(cfg.link.refresh)
+        self.machine = ModeMachine(
+            navigator=_NoNavigator(),
+            default_tolerance=cfg.nav.tolerance,
+            goal_timeout=cfg.nav.goal_timeout,
+            deadman=cfg.teleop.deadman,
+        )
+        self.period = 1.0 / cfg.loop.rate
+        self.schedule = Schedule(self.period, lead=SIP_LEAD)
+        self.counters = LoopCounters()
+        self.robot: RobotState | None = None
+        self.ring: SonarRing | None = None
+        self._sip_t = -math.inf
+        self._fresh_sip = False
+        self._nav_geometry: str | None = None
+        r, lk = cfg.robot, cfg.link
+        self.link = RobotLink(
+            LinkSettings(
+                url=r.port,
+                baud=r.baud,
+                switch_baud=r.switch_baud,
+                enable_motors=r.enable_motors,
+                sonar=r.sonar,
+                handshake_timeout=lk.handshake_timeout,
+                sip_timeout=lk.sip_timeout,
+                reconnect_min=lk.reconnect_min,
+                reconnect_max=lk.reconnect_max,
+            ),
+            self.clock,
+            on_sip=self._on_sip,
+            on_state=self._on_link_state,
+        )
+        self.api: ZenohApi | None = None
+        self._last_out = Output(0.0, 0.0, motion=False)
+
+    # --- link callbacks ---------------------------------------------------------------------
+
+    def _on_sip(self, state: RobotState, t: float) -> None:
+        if self._sip_t > -math.inf and t - self._sip_t > 1.5 * SIP_PERIOD:
+            self.counters.late_sips += 1
+        self._sip_t = t
+        self.robot = state
+        if self.ring is not None:
+            self.ring.update(state.sonar, t)
+        self.schedule.align(t)
+        self._fresh_sip = True
+
+    def _on_link_state(self, state: LinkState, detail: str) -> None:
+        now = self.clock.now()
+        if state == "connected":
+            params = self.link.params
+            assert params is not None
+            if self._nav_geometry != params.name:
+                self.machine.navigator = FusedNavigator(
+                    NavigatorConfig(), sonar_poses=params.sonars
+                )
+                self._nav_geometry = params.name
+            self.ring = SonarRing(len(params.sonars), params.sonar_max_range)
+            self.reflector.reset()
+            self.limiter.reset()
+            self.robot = None
+            self._sip_t = -math.inf
+        elif state == "disconnected":
+            self.machine.link_lost(now)
+            self.limiter.reset()
+            self.robot = None
+        self.notifier.status(f"link {state}: {detail}")
+
+    # --- requests -----------------------------------------------------------------------------
+
+    def _handle(self, req: Request, now: float) -> None:
+        m = self.machine
+        if isinstance(req, GoalRequest):
+            c = req.cmd
+            d = m.request_goal(c.x, c.y, c.tolerance, now, self.link.connected and bool(self.robot))
+            if d.accepted:
+                log.info("goal %s accepted: (%.2f, %.2f)", d.id, c.x, c.y)
+            else:
+                log.info("goal (%.2f, %.2f) rejected: %s", c.x, c.y, d.reason)
+            if req.query is not None and self.api is not None:
+                self.api.reply_goal(
+                    req.query, GoalReply(accepted=d.accepted, id=d.id, reason=d.reason)
+                )
+        elif isinstance(req, VelRequest):
+            d = m.request_vel(req.cmd.v, req.cmd.w, now)
+            if not d.accepted:
+                log.debug("teleop refused: %s", d.reason)
+        elif isinstance(req, StopRequest):
+            log.info("stop requested")
+            m.request_stop(now)
+        elif isinstance(req, EstopRequest):
+            if req.engage:
+                log.warning("e-stop engaged")
+                m.engage_estop(now)
+            else:
+                log.warning("e-stop cleared")
+                m.clear_estop()
+
+    # --- the cycle ----------------------------------------------------------------------------
+
+    def cycle(self, now: float, dt: float) -> None:
+        if self.api is not None:
+            for req in self.api.drain():
+                self._handle(req, now)
+        m = self.machine
+        if self.link.connected and self.robot is not None and self.ring is not None:
+            st = self.robot
+            out = m.step(now, dt, (st.x, st.y, st.theta), self.ring.ranges)
+            if out.motion:
+                v, w = self.limiter.apply(out.v, out.w, dt)  # limits applied last
+            elif m.mode in ("stopped", "estop"):
+                self.limiter.reset()
+                v = w = 0.0
+            else:
+                v, w = self.limiter.apply(0.0, 0.0, dt)
+            if out.send_estop:
+                self.link.send(commands_si.estop())
+            if out.send_stop:
+                self.link.send(commands_si.stop())
+            for cmd in self.reflector.cycle(v, w, out.motion, now):
+                if not self.link.send(cmd):
+                    break
+            self._last_out = out
+        else:
+            self._last_out = Output(0.0, 0.0, motion=False)
+        self._publish(now)
+
+    def _publish(self, now: float) -> None:
+        api = self.api
+        if api is None:
+            return
+        st, ring, params = self.robot, self.ring, self.link.params
+        if self.link.connected and st is not None:
+            api.publish("odom", Odom(t=self._sip_t, x=st.x, y=st.y, theta=st.theta, v=st.v, w=st.w))
+            if ring is not None and params is not None:
+                api.publish(
+                    "sonar",
+                    Sonar(
+                        t=self._sip_t,
+                        ranges=[float(r) for r in ring.ranges],
+                        stamps=[float(s) if math.isfinite(s) else -1.0 for s in ring.stamps],
+                        max_range=ring.max_range,
+                        poses=[
+                            SonarPoseMsg(x=p.x, y=p.y, heading=p.heading) for p in params.sonars
+                        ],
+                    ),
+                )
+        api.publish("status", self.status(now))
+        api.publish("nav", self.nav(now))
+
+    def status(self, now: float) -> Status:
+        st, lk = self.robot, self.link
+        ident = lk.identity
+        c = lk.counters
+        return Status(
+            t=now,
+            link=lk.state,
+            link_detail=lk.detail,
+            robot=RobotIdentity(
+                name=ident.name, robot_class=ident.robot_class, subclass=ident.subclass
+            )
+            if ident
+            else None,
+            motors_enabled=bool(st and st.motors_enabled),
+            sonar_enabled=bool(st and st.sonar_enabled),
+            battery_v=st.battery_v if st else None,
+            stall_left=bool(st and st.stall_left),
+            stall_right=bool(st and st.stall_right),
+            bumpers_front=st.bumpers_front if st else 0,
+            bumpers_rear=st.bumpers_rear if st else 0,
+            robot_estop=bool(st and st.estop),
+            estop=self.machine.mode == "estop",
+            mode=self.machine.mode,
+            loop=LoopStats(
+                target_hz=self.cfg.loop.rate,
+                rate_hz=self.counters.rate_hz,
+                cycles=self.counters.cycles,
+                overruns=self.schedule.overruns,
+                late_sips=self.counters.late_sips,
+            ),
+            errors=ErrorCounters(
+                bad_checksum=c.bad_checksum,
+                bad_length=c.bad_length,
+                junk_bytes=c.junk_bytes,
+                link_losses=c.losses,
+                handshake_failures=c.handshake_failures,
+                bad_commands=self.api.bad_commands if self.api else 0,
+            ),
+            baud=lk.baud,
+        )
+
+    def nav(self, now: float) -> Nav:
+        m, out = self.machine, self._last_out
+        g = m.goal
+        diag = out.nav_diag
+        res = m.last_result
+        return Nav(
+            t=now,
+            state="navigating" if g is not None else "idle",
+            goal=GoalMsg(id=g.id, x=g.x, y=g.y, tolerance=g.tolerance) if g else None,
+            distance=m.goal_distance if g else None,
+            u=out.nav_u,
+            w=out.nav_w,
+            controllers=[
+                ControllerMsg(
+                    name=n,
+                    u=d.u,
+                    w=d.w,
+                    covariance_u=_fin(d.covariance_u),
+                    covariance_w=_fin(d.covariance_w),
+                    active=d.active,
+                    in_context=d.in_context,
+                    energy=_fin(d.energy),
+                )
+                for n, d in diag.controllers.items()
+            ]
+            if diag is not None and g is not None
+            else [],
+            system_energy=_fin(diag.system_energy) if diag is not None and g else None,
+            phase_change=bool(diag.phase_change) if diag is not None and g else False,
+            elapsed=now - g.started if g else None,
+            last_result=GoalResult(
+                id=res.id, outcome=res.outcome, t=res.t, distance=res.distance, detail=res.detail
+            )
+            if res
+            else None,
+        )
+
+    def info(self) -> Info:
+        ident, params = self.link.identity, self.link.params
+        return Info(
+            name=self.cfg.robot.name,
+            key_prefix=self.prefix,
+            robot=RobotIdentity(
+                name=ident.name, robot_class=ident.robot_class, subclass=ident.subclass
+            )
+            if ident
+            else None,
+            robot_params=params.name if params else None,
+            versions=Versions(
+                bridge=_version("pioneer-bridge"),
+                schema_version=SCHEMA_VERSION,
+                zenoh=_version("eclipse-zenoh"),
+                python=platform.python_version(),
+            ),
+            config=self.cfg.model_dump(mode="json"),
+            keys={
+                k: f"{self.prefix}/{k}"
+                for k in (
+                    "odom",
+                    "sonar",
+                    "status",
+                    "nav",
+                    "cmd/goal",
+                    "goal",
+                    "cmd/vel",
+                    "cmd/stop",
+                    "cmd/estop",
+                    "info",
+                    "alive",
+                )
+            },
+        )
+
+    # --- run ----------------------------------------------------------------------------------
+
+    def run(self) -> None:
+        """Open Zenoh, loop until ``stop_event``, then stop the robot, CLOSE, close Zenoh."""
+        self.api = ZenohApi(self.cfg.zenoh, self.prefix, self.info)
+        try:
+            self._run_loop()
+        finally:
+            self.shutdown()
+
+    def _run_loop(self) -> None:
+        now = self.clock.now()
+        self.schedule.origin = now
+        last_tick = now
+        ready = False
+        rate_ema = 0.0
+        while not self.stop_event.is_set():
+            target = self.schedule.next_tick()
+            self.link.service(target, self.stop_event)
+            if self.stop_event.is_set():
+                break
+            now = self.clock.now()
+            if now < target:
+                continue  # service() returned early (schedule re-aligned); keep waiting
+            dt = now - last_tick
+            if dt > 0:
+                inst = 1.0 / dt
+                rate_ema = inst if rate_ema == 0.0 else 0.9 * rate_ema + 0.1 * inst
+            self.counters.rate_hz = rate_ema
+            last_tick = now
+            self.cycle(now, min(dt, 5 * self.period))
+            self.counters.cycles += 1
+            self.schedule.advance(self.clock.now())
+            self.notifier.tick()
+            if not ready:
+                self.notifier.ready(f"running; link {self.link.state}")
+                ready = True
+            else:
+                self.notifier.status(self._status_line())
+
+    def _status_line(self) -> str:
+        st = self.robot
+        batt = f", battery {st.battery_v:.1f} V" if st is not None else ""
+        return f"link {self.link.state}, mode {self.machine.mode}{batt}"
+
+    def shutdown(self) -> None:
+        """Zero velocity, STOP, CLOSE (via the client), then close Zenoh."""
+        self.notifier.stopping()
+        try:
+            if self.link.connected:
+                self.link.send(commands_si.vel(0.0))
+                self.link.send(commands_si.rvel(0.0))
+                self.link.send(commands_si.stop())
+            self.link.close("shutdown")
+        finally:
+            if self.api is not None:
+                self.api.close()
+                self.api = None
+
+
+def _fin(x: float) -> float:
+    """JSON has no inf/nan: report them as a large sentinel / zero."""
+    if math.isnan(x):
+        return 0.0
+    return x if math.isfinite(x) else 1e300 * (1 if x > 0 else -1)

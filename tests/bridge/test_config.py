@@ -1,0 +1,93 @@
+"""Config: TOML file, env overrides, CLI precedence, errors naming field and range."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from bridge.config import ConfigError, example_toml, load_config
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "bridge.toml"
+    p.write_text(text)
+    return p
+
+
+def test_defaults_listen_loopback_only_and_scouting_off() -> None:
+    cfg = load_config(environ={})
+    assert cfg.zenoh.listen == ["tcp/127.0.0.1:7447"]
+    assert cfg.zenoh.multicast_scouting is False
+    assert cfg.robot.baud == 9600
+    assert cfg.loop.rate == 10.0
+    assert cfg.key_prefix == "pioneer/pioneer1"
+
+
+def test_precedence_file_env_cli(tmp_path: Path) -> None:
+    p = write(tmp_path, '[robot]\nname = "r2"\nport = "/dev/ttyUSB3"\n[loop]\nrate = 20\n')
+    cfg = load_config(p, environ={})
+    assert (cfg.robot.name, cfg.robot.port, cfg.loop.rate) == ("r2", "/dev/ttyUSB3", 20.0)
+    env = {"PIONEER_BRIDGE_LOOP_RATE": "25", "PIONEER_BRIDGE_PORT": "socket://127.0.0.1:8101"}
+    cfg = load_config(p, environ=env)
+    assert cfg.loop.rate == 25.0 and cfg.robot.port == "socket://127.0.0.1:8101"
+    cfg = load_config(p, environ=env, cli={"loop": {"rate": 50}, "robot": {"name": "r3"}})
+    assert cfg.loop.rate == 50.0 and cfg.key_prefix == "pioneer/r3"
+
+
+def test_env_lists() -> None:
+    env = {"PIONEER_BRIDGE_ZENOH_CONNECT": "tcp/10.0.0.1:7447, tcp/10.0.0.2:7447"}
+    assert load_config(environ=env).zenoh.connect == ["tcp/10.0.0.1:7447", "tcp/10.0.0.2:7447"]
+    env = {"PIONEER_BRIDGE_LISTEN": '["tcp/0.0.0.0:7447"]'}
+    assert load_config(environ=env).zenoh.listen == ["tcp/0.0.0.0:7447"]
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("[loop]\nrate = 80\n", "loop.rate"),
+        ("[loop]\nrate = 80\n", "<= 50.0"),
+        ("[robot]\nbaud = 1234\n", "robot.baud"),
+        ("[robot]\nbaud = 1234\n", "9600"),
+        ("[limits]\nmax_v = -1\n", ">= 0.0"),
+        ("[robot]\nspeed = 3\n", "robot.speed: unknown field"),
+        ("[zenoh]\nlisten = ['nonsense']\n", "zenoh.listen"),
+        ("[robot]\nname = 'a/b'\n", "robot.name"),
+        ("[loop\n", "invalid TOML"),
+    ],
+)
+def test_errors_name_field_and_range(tmp_path: Path, text: str, needle: str) -> None:
+    with pytest.raises(ConfigError) as ei:
+        load_config(write(tmp_path, text), environ={})
+    assert needle in str(ei.value)
+
+
+def test_env_error_named() -> None:
+    with pytest.raises(ConfigError, match="PIONEER_BRIDGE_NOPE"):
+        load_config(environ={"PIONEER_BRIDGE_NOPE": "1"})
+    with pytest.raises(ConfigError, match=r"environment.*\n.*loop.rate"):
+        load_config(environ={"PIONEER_BRIDGE_RATE": "0"})
+
+
+def test_example_toml_is_valid_and_complete(tmp_path: Path) -> None:
+    text = example_toml()
+    tomllib.loads(text)
+    assert load_config(write(tmp_path, text), environ={}) == load_config(environ={})
+
+
+def test_check_config_cli(tmp_path: Path) -> None:
+    good = write(tmp_path, "[loop]\nrate = 20\n")
+    r = subprocess.run([sys.executable, "-m", "bridge", "check-config", str(good)],
+                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "OK" in r.stdout
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[loop]\nrate = 500\n[link]\nsip_timeout = 0\n")
+    r = subprocess.run([sys.executable, "-m", "bridge", "check-config", str(bad)],
+                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    assert r.returncode == 2
+    assert "loop.rate" in r.stderr and "link.sip_timeout" in r.stderr
+    assert "allowed range" in r.stderr

@@ -1,0 +1,163 @@
+"""Pure loop logic: modes, limits, schedule, sonar ring, sdnotify."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bridge.limits import VelocityLimiter
+from bridge.modes import ModeMachine
+from bridge.schedule import Schedule
+from bridge.sdnotify import Notifier, notify, watchdog_interval
+from bridge.sonar_ring import SonarRing
+
+
+class StraightNav:
+    """Drives at 0.3 m/s towards the goal heading; enough to test the mode machine."""
+
+    def __init__(self) -> None:
+        self.resets = 0
+
+    def step(
+        self, ranges: Sequence[float], pose: tuple[float, float, float], goal: Any, dt: float
+    ) -> tuple[float, float, Any]:
+        return 0.3, 0.1, None
+
+    def reset(self) -> None:
+        self.resets += 1
+
+
+def machine() -> ModeMachine:
+    return ModeMachine(StraightNav(), default_tolerance=0.2, goal_timeout=10.0, deadman=0.5)
+
+
+R = np.full(16, 5.0)
+
+
+def test_goal_reached_and_timeout() -> None:
+    m = machine()
+    d = m.request_goal(1.0, 0.0, None, 0.0, link_ok=True)
+    assert d.accepted and d.id == "g1" and m.mode == "navigating"
+    out = m.step(0.1, 0.1, (0.0, 0.0, 0.0), R)
+    assert out.motion and out.v == 0.3
+    m.step(0.2, 0.1, (0.85, 0.0, 0.0), R)
+    assert m.mode == "idle" and m.last_result is not None
+    assert m.last_result.outcome == "reached" and m.last_result.id == "g1"
+    d = m.request_goal(5.0, 0.0, 0.5, 1.0, link_ok=True)
+    m.step(11.5, 0.1, (0.0, 0.0, 0.0), R)
+    assert m.last_result.outcome == "unreachable" and m.last_result.id == d.id
+    assert not m.step(11.6, 0.1, (0.0, 0.0, 0.0), R).motion
+
+
+def test_goal_rejections_and_preemption() -> None:
+    m = machine()
+    assert m.request_goal(1, 1, None, 0.0, link_ok=False).reason == "robot link is down"
+    m.request_goal(1, 1, None, 0.0, link_ok=True)
+    m.request_goal(2, 2, None, 0.1, link_ok=True)
+    assert m.last_result is not None and m.last_result.outcome == "preempted"
+    m.engage_estop(0.2)
+    assert m.last_result.outcome == "estop" and m.mode == "estop"
+    d = m.request_goal(1, 1, None, 0.3, link_ok=True)
+    assert not d.accepted and "e-stop" in (d.reason or "")
+    assert not m.request_vel(0.2, 0.0, 0.3).accepted
+    out = m.step(0.4, 0.1, (0, 0, 0), R)
+    assert out.send_estop and not out.motion
+    assert not m.step(0.5, 0.1, (0, 0, 0), R).send_estop  # one-shot
+    m.clear_estop()
+    assert m.mode == "idle" and m.request_vel(0.2, 0.0, 0.6).accepted
+
+
+def test_teleop_deadman_and_stop() -> None:
+    m = machine()
+    m.request_vel(0.2, -0.3, 0.0)
+    out = m.step(0.4, 0.1, (0, 0, 0), R)
+    assert out.motion and (out.v, out.w) == (0.2, -0.3)
+    out = m.step(0.6, 0.1, (0, 0, 0), R)
+    assert not out.motion and m.mode == "idle"  # 0.6 s > 0.5 s dead-man
+    m.request_vel(0.2, 0.0, 1.0)
+    m.request_stop(1.1)
+    out = m.step(1.2, 0.1, (0, 0, 0), R)
+    assert out.send_stop and not out.motion and m.mode == "stopped"
+
+
+def test_limiter_clamps_and_slews() -> None:
+    lim = VelocityLimiter(max_v=0.5, max_w=1.0, accel=0.5, rot_accel=2.0)
+    assert lim.apply(2.0, -5.0, 0.1) == (0.05, -0.2)
+    for _ in range(20):
+        v, w = lim.apply(2.0, -5.0, 0.1)
+    assert (v, w) == (0.5, -1.0)
+    v, _ = lim.apply(0.0, 0.0, 0.1)
+    assert math.isclose(v, 0.45)
+
+
+def test_schedule_drift_free_overruns_and_alignment() -> None:
+    s = Schedule(0.1, origin=0.0, lead=0.0)
+    assert s.next_tick() == 0.0
+    for k in range(1, 50):
+        assert math.isclose(s.advance(s.next_tick() + 0.03), k * 0.1)  # late work, no drift
+    assert s.overruns == 0
+    t = s.advance(5.0 + 0.35)  # next slot was 5.0; we are 3.5 periods late
+    assert s.overruns == 1 and math.isclose(t, 5.4)
+    s2 = Schedule(0.1, origin=0.0, lead=0.002, gain=0.5)
+    for k in range(30):  # SIPs arrive 40 ms after each slot -> ticks move towards them
+        s2.align(k * 0.1 + 0.04 + (s2.origin - s2.origin % 0.1))
+    assert math.isclose(s2.origin % 0.1, 0.042, abs_tol=1e-3)
+
+
+def test_sonar_ring_merges_partial_readings() -> None:
+    ring = SonarRing(16, 5.0)
+    assert not ring.complete
+    ring.update({0: 1.0, 1: 2.0}, 0.1)
+    ring.update({1: 2.5, 15: 9.0}, 0.2)
+    assert ring.ranges[0] == 1.0 and ring.ranges[1] == 2.5 and ring.ranges[15] == 5.0
+    assert ring.stamps[0] == 0.1 and ring.stamps[1] == 0.2
+    ring.update({i: 3.0 for i in range(16)}, 0.3)
+    assert ring.complete
+
+
+def _bind(path: str) -> socket.socket:
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    s.bind(path)
+    s.settimeout(2.0)
+    return s
+
+
+def test_sdnotify_path_and_abstract(tmp_path: Path) -> None:
+    path = str(tmp_path / "notify.sock")
+    srv = _bind(path)
+    assert notify("READY=1\nSTATUS=ok", {"NOTIFY_SOCKET": path})
+    assert srv.recv(1024) == b"READY=1\nSTATUS=ok"
+    srv.close()
+    name = f"pioneer-test-{os.getpid()}"
+    srv = _bind("\0" + name)
+    assert notify("WATCHDOG=1", {"NOTIFY_SOCKET": "@" + name})
+    assert srv.recv(1024) == b"WATCHDOG=1"
+    srv.close()
+    assert not notify("READY=1", {})
+
+
+def test_notifier_watchdog_rate(tmp_path: Path) -> None:
+    path = str(tmp_path / "n.sock")
+    srv = _bind(path)
+    env = {"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "2000000", "WATCHDOG_PID": str(os.getpid())}
+    assert watchdog_interval(env) == 1.0
+    assert watchdog_interval({**env, "WATCHDOG_PID": "1"}) is None
+    n = Notifier(env)
+    n.ready("running")
+    n.tick()
+    n.tick()  # rate-limited: only one ping
+    assert srv.recv(1024).startswith(b"READY=1")
+    assert srv.recv(1024) == b"WATCHDOG=1"
+    srv.setblocking(False)
+    try:
+        extra = srv.recv(1024)
+    except BlockingIOError:
+        extra = b""
+    assert extra == b""
+    srv.close()
