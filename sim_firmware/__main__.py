@@ -1,0 +1,7 @@
+"""`python -m sim_firmware` = `pioneer-sim`."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

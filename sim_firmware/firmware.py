@@ -1,0 +1,469 @@
+"""Emulated Pioneer controller firmware (sans-I/O): bytes + time in, bytes out.
+
+The handshake is `protocol.server.ServerConnection` (§2.1); this module is everything after
+OPEN: command handling (§3.1), SIP generation (§4), CONFIGpac (§5.1), ENCODERpac, SIMSTAT (§7.3),
+the 2 s communication watchdog (§2.4) and the motion servers (fw_motion). It drives a
+`sim_firmware.robot.SimRobot` with fixed physics steps, so a run is reproducible for a seed no
+matter how the transport slices time.
+
+Two personalities, chosen by the SYNC2 identity name (§7.1):
+* MobileSim ("MobileSim"/"AMRISim"): SIP type always 0x32, MS tail through SOC, CONTROL 0,
+  stall = bits 0+8 without bumpers, serial "SIM" in CONFIGpac.
+* ARCOS (any other name): 0x32/0x33 stopped/moving, tail up to FAULTFLAGS, bumpers reported.
+Both: motors disabled until ENABLE 1 (§2.1 step 4), sonar on at OPEN, 15-bit position counter
+(§9.1 #1), watchdog that *stops* the robot (real firmware; MobileSim only warns, §2.4).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Literal
+
+from protocol.commands import Command, CommandPacket, decode_sim_set_pose, split_vel2
+from protocol.geometry import RobotParams
+from protocol.packets import SyncReply
+from protocol.server import (
+    Closed,
+    CommandReceived,
+    HandshakeReset,
+    Opened,
+    ServerConnection,
+    ServerEvent,
+    ServerState,
+)
+
+from .fw_motion import MotionController, wrap_angle
+from .fw_packets import (
+    SipInputs,
+    build_config,
+    build_encoder,
+    build_simstat,
+    build_sip,
+)
+from .fw_sonar import FiringSchedule, SonarScheduleName, default_banks
+from .physics import Limits
+from .robot import SimRobot
+
+log = logging.getLogger("sim_firmware.firmware")
+
+MOBILESIM_NAMES = frozenset({"mobilesim", "amrisim"})
+HOSTBAUD_CODES = {0: 9600, 1: 19200, 2: 38400, 3: 57600, 4: 115200}  # §2.6
+MOTOR_TRANS_ACCEL = 5.0  # m/s^2: what the drive can do at most (firmware profiles are lower)
+MOTOR_ROT_ACCEL = math.radians(1000.0)  # rad/s^2
+TICKS_PER_MM = 128  # ENCODERpac scale (ARCOS TicksMM default; an assumption, §5.2)
+Transport = Literal["serial", "tcp"]
+
+# Commands a real controller accepts but this emulator does not model (not "unknown").
+_IGNORED = frozenset(
+    {
+        Command.POLLING,
+        Command.SAY,
+        Command.JOYINFO,
+        Command.SETRVDIR,
+        Command.DCHEAD,  # MS ignores it (§3.1)
+        Command.IMUREQUEST,
+        Command.DIGOUT,
+        Command.TIMER,
+        Command.GRIPPER,
+        Command.ADSEL,
+        Command.GRIPPERVAL,
+        Command.GRIPPERPACREQUEST,
+        Command.GYROCALCW,
+        Command.GYROCALCCW,
+        Command.IOREQUEST,
+        Command.PTUPOS,
+        Command.TTY2,
+        Command.GETAUX,
+        Command.TCM2,
+        Command.DOCK,
+        Command.JOYDRIVE,
+        Command.SONARCYCLE,
+        Command.MOVINGBLINK,
+        Command.AUX1BAUD,
+        Command.AUX2BAUD,
+        Command.AUX3BAUD,
+        Command.ESTALL,
+        Command.GYRO,
+        Command.MESSAGE,
+        Command.BATTERYINFO,  # MS ignores 62 (§7.1)
+        Command.SOUNDTOG,
+        Command.SOUND,
+        Command.PLAYLIST,
+        Command.SIM_MESSAGE,
+        Command.SIM_LRF_ENABLE,
+        Command.SIM_LRF_SET_FOV_START,
+        Command.SIM_LRF_SET_FOV_END,
+        Command.SIM_LRF_SET_RES,
+        Command.SIM_CTRL,
+        *range(Command.ROTKP, Command.TICKSMM + 1),
+    }
+)
+
+
+@dataclass
+class FirmwareStats:
+    commands: int = 0
+    unknown_commands: int = 0
+    unknown_ids: Counter[int] = field(default_factory=Counter)
+    ignored_commands: int = 0  # known commands this emulator does not model
+    motion_ignored: int = 0  # motion while disabled / ESTOP latched
+    sips_sent: int = 0
+    configs_sent: int = 0
+    encoders_sent: int = 0
+    simstats_sent: int = 0
+    sessions: int = 0
+    closes: int = 0
+    watchdog_trips: int = 0
+    handshake_resets: int = 0
+    host_baud: int | None = None  # last HOSTBAUD, in baud
+
+
+@dataclass
+class Firmware:
+    robot: SimRobot
+    params: RobotParams
+    identity: SyncReply
+    sip_period: float = 0.1  # §2.5 SipCycle
+    watchdog: float = 2.0  # §2.4; 0 disables (MobileSim: warn only)
+    sonar_schedule: SonarScheduleName = "all"
+    physics_dt: float = 0.01
+    transport: Transport = "serial"
+    autobaud: int = 2  # CONFIGpac ResetBaud (§2.6, §5.1)
+    host_baud: int = 9600  # current host link rate (HOSTBAUD changes it; CLOSE restores it)
+    pose_log_period: float = 1.0  # true pose to the log every this many sim seconds (0 = off)
+    start_time: float = 0.0
+    stats: FirmwareStats = field(default_factory=FirmwareStats)
+
+    def __post_init__(self) -> None:
+        self.server = ServerConnection(self.identity)
+        self.mobilesim = self.identity.name.strip().lower() in MOBILESIM_NAMES
+        self.motion = MotionController(self.params)
+        self._t = self.start_time
+        self._default_baud = self.host_baud
+        self._next_pose_log = self.start_time
+        self._firing = FiringSchedule(default_banks(len(self.params.sonars)))
+        # A controller counts from (0, 0, 0) at power-on (the capture starts at 0 too).
+        self.robot.reset_odometry((0.0, 0.0, 0.0))
+        # The firmware runs the velocity profiles (fw_motion, SETA/SETRA); the body model only
+        # limits what the motors can do, so SETA above the FLASH default is honoured.
+        self.robot.limits = Limits.from_params(
+            self.params,
+            trans_accel=MOTOR_TRANS_ACCEL,
+            trans_decel=MOTOR_TRANS_ACCEL,
+            rot_accel=MOTOR_ROT_ACCEL,
+            rot_decel=MOTOR_ROT_ACCEL,
+        )
+        self._wheel_mm = [0.0, 0.0]  # integrated wheel travel for ENCODERpac
+        self._close_requested = False
+        self._wd_tripped = False
+        self._last_rx: float = self._t
+        self._next_sip: float = self._t + self.sip_period
+        self._new_session_state()
+
+    # -- public API ----------------------------------------------------------------------------
+    @property
+    def state(self) -> ServerState:
+        return self.server.state
+
+    @property
+    def now(self) -> float:
+        return self._t
+
+    def receive_data(self, data: bytes, now: float) -> None:
+        self.advance(now)
+        for ev in self.server.receive_data(data, now):
+            self._on_event(ev, now)
+        if self.server.last_packet_time is not None:
+            self._last_rx = max(self._last_rx, self.server.last_packet_time)
+        if self._wd_tripped and self._watchdog_ok(now):
+            self._wd_tripped = False
+            log.info("watchdog: packets again at t=%.2f, resuming setpoints", now)
+
+    def advance(self, now: float) -> None:
+        """Run physics in fixed steps up to `now`, emitting SIPs etc. at their scheduled times."""
+        dt = self.physics_dt
+        while self._t + dt <= now + 1e-9:
+            self._step(dt)
+
+    def data_to_send(self) -> bytes:
+        return self.server.data_to_send()
+
+    def next_deadline(self) -> float:
+        """The next simulated time at which `advance` would produce output or state changes."""
+        cands = [self._next_pose_log] if self.pose_log_period > 0 else []
+        if self.state is ServerState.OPEN:
+            cands.append(self._next_sip)
+            if self.watchdog > 0 and not self._wd_tripped:
+                cands.append(self._last_rx + self.watchdog + self.physics_dt)
+        if not cands:
+            return self._t + 1.0
+        return max(min(cands), self._t + self.physics_dt)
+
+    def take_close_request(self) -> bool:
+        """True once after a CLOSE over TCP: the transport should close the socket (§7.1)."""
+        req, self._close_requested = self._close_requested, False
+        return req
+
+    def link_lost(self, now: float) -> None:
+        """The TCP client went away: MobileSim ends the session (§7.1). (A serial unplug is *not*
+        this: the controller cannot notice, it stays open and the watchdog stops it, §2.4.)"""
+        self.advance(now)
+        for ev in self.server.reset("client disconnected"):
+            self._on_event(ev, now)
+
+    def odometry(self) -> tuple[float, float, float]:
+        """Pose as this firmware reports it (the robot's odometry; SETO resets it)."""
+        return self.robot.odom_pose
+
+    # -- session state -------------------------------------------------------------------------
+    def _new_session_state(self) -> None:
+        """FLASH defaults, restored on CLOSE (§2.1 "end")."""
+        self.motion.reset()
+        self.motors_enabled = False  # §2.1 step 4: disabled after connecting
+        self.sonar_on = True  # MS: on from the start; ARCOS leaves it to SONAR (§10.3)
+        self.encoder_mode = 0
+        self.simstat_mode = 0
+        self.bumpstall = 0
+        self._pending: list[bytes] = []  # replies sent right after the next SIP (capture order)
+        self._sonar_new: dict[int, float] = {}
+        self._wd_tripped = False
+        self._last_rx = self._t
+        self._next_sip = self._t + self.sip_period
+        self.host_baud = self._default_baud
+
+    def _on_event(self, ev: ServerEvent, now: float) -> None:
+        if isinstance(ev, Opened):
+            self._new_session_state()
+            self._last_rx = now
+            self._next_sip = now + self.sip_period  # first SIP one cycle after OPEN (capture)
+            self._firing.restart(now)
+            self.stats.sessions += 1
+            log.info("OPEN at t=%.2f: SIPs every %.0f ms", now, self.sip_period * 1000)
+        elif isinstance(ev, Closed):
+            self.stats.closes += 1
+            log.info("CLOSE at t=%.2f: motors off, back to wait-for-sync", now)
+            self._new_session_state()
+            if self.transport == "tcp":
+                self._close_requested = True
+        elif isinstance(ev, HandshakeReset):
+            self.stats.handshake_resets += 1
+            log.debug("handshake reset: %s", ev.reason)
+        elif isinstance(ev, CommandReceived):
+            self._on_command(ev.cmd, now)
+
+    # -- commands (§3.1) -----------------------------------------------------------------------
+    def _motion_allowed(self) -> bool:
+        if not self.motors_enabled:
+            self.stats.motion_ignored += 1
+            return False
+        return True
+
+    def _on_command(self, cmd: CommandPacket, now: float) -> None:
+        self.stats.commands += 1
+        c = cmd.command
+        v = cmd.value
+        iv = 0 if v is None else v
+        mag = abs(iv)
+        m = self.motion
+        lim = m.limits
+        if c == Command.PULSE:
+            return  # only resets the watchdog
+        if c == Command.ENABLE:
+            self.motors_enabled = mag != 0  # MS uses the magnitude
+            m.stop()
+            m.v_out = m.w_out = 0.0
+            log.info("motors %s", "enabled" if self.motors_enabled else "disabled")
+        elif c in (Command.VEL, Command.RVEL, Command.ROTATE, Command.VEL2, Command.HEAD):
+            if not self._motion_allowed():
+                return
+            ok = True
+            if c == Command.VEL:
+                ok = m.set_vel(iv / 1000.0)
+            elif c in (Command.RVEL, Command.ROTATE):
+                ok = m.set_rvel(math.radians(iv))
+            elif c == Command.VEL2:
+                left, right = split_vel2(iv, self.params.vel2_divisor)
+                ok = m.set_wheels(left / 1000.0, right / 1000.0)
+            else:
+                ok = m.set_heading(math.radians(iv))
+            if not ok:
+                self.stats.motion_ignored += 1
+        elif c == Command.DHEAD:
+            if self._motion_allowed() and not m.set_heading(self.odometry()[2] + math.radians(iv)):
+                self.stats.motion_ignored += 1
+        elif c == Command.MOVE:
+            if self._motion_allowed() and not m.move(iv / 1000.0):
+                self.stats.motion_ignored += 1
+        elif c == Command.STOP:
+            m.stop()
+        elif c in (Command.ESTOP, Command.QSTOP):  # MS: QSTOP is handled like ESTOP
+            m.estop()
+            self.robot.halt()  # fast stop, overriding the decel limits
+            log.info("ESTOP at t=%.2f", now)
+        elif c == Command.SETV:
+            lim.max_vel = min(mag / 1000.0, self.params.max_vel)
+        elif c == Command.SETRV:
+            lim.max_rot_vel = min(math.radians(mag), self.params.max_rot_vel)
+        elif c == Command.SETA:  # > 0 accel, < 0 decel (§3.1)
+            if iv > 0:
+                lim.trans_accel = iv / 1000.0
+            elif iv < 0:
+                lim.trans_decel = -iv / 1000.0
+        elif c == Command.SETRA:
+            if iv > 0:
+                lim.rot_accel = math.radians(iv)
+            elif iv < 0:
+                lim.rot_decel = math.radians(-iv)
+        elif c == Command.SONAR:
+            self.sonar_on = mag != 0
+            self._sonar_new.clear()
+        elif c == Command.CONFIG:
+            self._pending.append(self._config_bytes())
+        elif c == Command.ENCODER:
+            self.encoder_mode = min(mag, 2)  # 0 stop, 1 one, >=2 continuous (§3.1)
+        elif c == Command.SETO:
+            self._seto(cmd)
+        elif c == Command.BUMPSTALL:
+            self.bumpstall = mag & 3
+        elif c == Command.HOSTBAUD:
+            baud = HOSTBAUD_CODES.get(mag)
+            self.stats.host_baud = baud
+            if baud is not None and self.transport == "serial":
+                self.host_baud = baud
+                log.info("HOSTBAUD %d -> %d baud", mag, baud)
+        elif c == Command.SIM_STAT:
+            self.simstat_mode = min(mag, 2)
+        elif c == Command.SIM_SET_POSE:
+            pose = decode_sim_set_pose(cmd)
+            if pose is not None:
+                x, y, th = pose
+                self.robot.set_true_pose(x / 1000.0, y / 1000.0, math.radians(th))
+        elif c == Command.SIM_RESET:  # §7.2: odometry 0,0,0 and back to the start pose
+            self.robot.reset(odometry=(0.0, 0.0, 0.0))
+            self.motion.stop()
+        elif c in _IGNORED:
+            self.stats.ignored_commands += 1
+        else:
+            self.stats.unknown_commands += 1
+            self.stats.unknown_ids[c] += 1
+            log.debug("unknown command %d ignored", c)
+
+    def _seto(self, cmd: CommandPacket) -> None:
+        """SETO: odometry to (0,0,0); MS also accepts x, y, th as 3 x s16 (mm, mm, deg, §3.1)."""
+        extra = cmd.data or b""
+        pose = (0.0, 0.0, 0.0)
+        if cmd.value is not None and len(extra) >= 4:
+            y = int.from_bytes(extra[0:2], "little", signed=True)
+            th = int.from_bytes(extra[2:4], "little", signed=True)
+            pose = (cmd.value / 1000.0, y / 1000.0, wrap_angle(math.radians(th)))
+        self.robot.reset_odometry(pose)
+
+    def _config_bytes(self) -> bytes:
+        self.stats.configs_sent += 1
+        return build_config(
+            self.params,
+            self.identity,
+            self.motion.limits,
+            sip_period=self.sip_period,
+            watchdog=self.watchdog or 2.0,
+            autobaud=self.autobaud,
+            host_baud=self.host_baud,
+            mobilesim=self.mobilesim,
+        )
+
+    # -- time ----------------------------------------------------------------------------------
+    def _watchdog_ok(self, now: float) -> bool:
+        return self.watchdog <= 0 or now - self._last_rx <= self.watchdog
+
+    def _step(self, dt: float) -> None:
+        r = self.robot
+        is_open = self.state is ServerState.OPEN
+        t = self._t + dt
+        if is_open and not self._wd_tripped and not self._watchdog_ok(t):
+            self._wd_tripped = True
+            self.stats.watchdog_trips += 1
+            log.warning("watchdog: no packet for %.1f s at t=%.2f, stopping", self.watchdog, t)
+        hold = not is_open or not self.motors_enabled or self._wd_tripped
+        v, w = self.motion.step(dt, self.odometry()[2], r.v, r.w, hold=hold)
+        r.command(v, w)
+        r.step(dt)
+        self._t = t
+        half = r.w * self.params.wheel_base / 2.0 * 1000.0
+        self._wheel_mm[0] += (r.v * 1000.0 - half) * dt
+        self._wheel_mm[1] += (r.v * 1000.0 + half) * dt
+        if self.bumpstall and is_open:
+            front, rear = r.bumped
+            if (self.bumpstall & 1 and front) or (self.bumpstall & 2 and rear):
+                self.motion.stop()
+        if is_open:
+            if self.sonar_on and self.sonar_schedule == "firmware":
+                fired = self._firing.due(t)
+                if fired:
+                    ranges = r.sonar_ranges()
+                    for _, discs in fired:
+                        for d in discs:
+                            self._sonar_new[d] = float(ranges[d])
+            if t >= self._next_sip - 1e-9:
+                self._emit_cycle()
+                self._next_sip += self.sip_period
+                if self._next_sip <= t:  # never burst after a long pause
+                    self._next_sip = t + self.sip_period
+        if self.pose_log_period > 0 and t >= self._next_pose_log - 1e-9:
+            x, y, th = r.true_pose
+            ox, oy, oth = self.odometry()
+            log.info(
+                "TRUE_POSE t=%.2f x=%.4f y=%.4f th=%.4f odom_x=%.4f odom_y=%.4f odom_th=%.4f",
+                t,
+                x,
+                y,
+                th,
+                ox,
+                oy,
+                oth,
+            )
+            self._next_pose_log = t + self.pose_log_period
+
+    def _emit_cycle(self) -> None:
+        """One SIP cycle: SIP, then ENCODERpac/SIMSTAT/queued replies (capture order, §2.1)."""
+        r = self.robot
+        if self.sonar_on:
+            if self.sonar_schedule == "all":
+                ranges = r.sonar_ranges()
+                sonar = {i: float(ranges[i]) for i in range(len(ranges))}
+            else:
+                sonar, self._sonar_new = self._sonar_new, {}
+        else:
+            sonar = {}
+        heading_sp = self.motion.heading_setpoint
+        inputs = SipInputs(
+            odom=self.odometry(),
+            v=r.v,
+            w=r.w,
+            battery_v=r.battery_v,
+            stalled=r.stalled,
+            bumped=r.bumped,
+            motors_enabled=self.motors_enabled,
+            sonar_on=self.sonar_on,
+            sonar=sonar,
+            heading_setpoint=heading_sp,
+            moving=abs(self.motion.v_out) > 1e-4 or abs(self.motion.w_out) > 1e-4,
+        )
+        s = self.server
+        s.send(build_sip(self.params, inputs, mobilesim=self.mobilesim))
+        self.stats.sips_sent += 1
+        if self.encoder_mode:
+            s.send(build_encoder(self._wheel_mm, TICKS_PER_MM))
+            self.stats.encoders_sent += 1
+            if self.encoder_mode == 1:
+                self.encoder_mode = 0
+        if self.simstat_mode:
+            s.send(build_simstat(r.true_pose, self.sip_period))
+            self.stats.simstats_sent += 1
+            if self.simstat_mode == 1:
+                self.simstat_mode = 0
+        for b in self._pending:
+            s.send(b)
+        self._pending.clear()

@@ -1,0 +1,362 @@
+"""Serve a `Firmware` over a pty (like a serial port) or TCP (like MobileSim on 8101).
+
+One thread, one `select()` loop. Time is a `SimClock`: simulated seconds run `scale` times
+faster than real ones; the SIP period, watchdog and UART pacing all count simulated time.
+
+pty facts (ecosystem §4.5): `tty.setraw` on the slave, and the slave fd stays open in this
+process so a client can close/reopen the port without the master seeing EIO.
+
+Unplug simulation (for fault tests): send **SIGUSR1** to the emulator process. It "pulls the
+cable" for `unplug_seconds` (real time; CLI `--unplug-seconds`, default 3): pty mode closes the
+master and slave fds and removes the `--link` symlink (the client's pyserial read then raises
+SerialException, its write EIO, a reopen fails with ENOENT), then opens a *new* pty and points
+the same link at it. TCP mode drops the client and stops listening for that long. **SIGUSR2**
+plugs back in at once. The controller itself notices nothing on a serial unplug: it stays open,
+its watchdog stops the robot after 2 s (§2.4), and a reconnecting client meets a still-open
+robot that answers SYNC0 with SIPs (§2.2). (Over TCP a disconnect ends the session, as in MS.)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import logging
+import os
+import select
+import signal
+import socket
+import struct
+import sys
+import termios
+import time
+import tty
+from dataclasses import dataclass, field
+from types import FrameType
+
+from .firmware import Firmware
+from .pacing import UartPacer
+
+log = logging.getLogger("sim_firmware.transport")
+
+_STALE_INPUT = 2048  # bytes unread in the pty: nobody is listening -> drop like a real line
+_MAX_WAIT = 0.5  # s real: upper bound on one select() so signals/timers are never starved
+
+
+@dataclass
+class SimClock:
+    """Simulated time = (monotonic - t0) * scale."""
+
+    scale: float = 1.0
+    t0: float = field(default_factory=time.monotonic)
+
+    def now(self) -> float:
+        return (time.monotonic() - self.t0) * self.scale
+
+    def real_delay(self, sim_dt: float) -> float:
+        return max(0.0, sim_dt / self.scale)
+
+
+class PtyEndpoint:
+    """A pty pair; the emulator owns the master and also holds the slave open."""
+
+    def __init__(self, link: str | None = None) -> None:
+        self.link = link
+        self.master: int | None = None
+        self.slave: int | None = None
+        self.path = ""
+
+    def open(self) -> str:
+        m, s = os.openpty()
+        tty.setraw(s)
+        os.set_blocking(m, False)
+        self.master, self.slave, self.path = m, s, os.ttyname(s)
+        if self.link:
+            tmp = f"{self.link}.tmp{os.getpid()}"
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            os.symlink(self.path, tmp)
+            os.replace(tmp, self.link)  # atomic: the link never dangles half-made
+        log.info("pty %s%s", self.path, f" (link {self.link})" if self.link else "")
+        return self.link or self.path
+
+    @property
+    def connected(self) -> bool:
+        return self.master is not None
+
+    def read_fds(self) -> list[int]:
+        return [self.master] if self.master is not None else []
+
+    def read(self, fd: int) -> bytes:
+        try:
+            return os.read(fd, 4096)
+        except BlockingIOError:
+            return b""
+        except OSError as e:  # EIO only if every slave fd closed, which we prevent
+            if e.errno != errno.EIO:
+                raise
+            return b""
+
+    def write(self, data: bytes) -> None:
+        if self.master is None or self.slave is None:
+            return
+        self._drop_stale_input()
+        try:
+            os.write(self.master, data)
+        except BlockingIOError:
+            pass  # pty full: nobody is reading; bytes are lost as on a real line
+        except OSError as e:
+            if e.errno != errno.EIO:
+                raise
+
+    def _drop_stale_input(self) -> None:
+        assert self.slave is not None
+        buf = fcntl.ioctl(self.slave, termios.FIONREAD, b"\0\0\0\0")
+        if struct.unpack("i", buf)[0] > _STALE_INPUT:
+            termios.tcflush(self.slave, termios.TCIFLUSH)
+
+    def close(self, *, remove_link: bool = True) -> None:
+        for fd in (self.master, self.slave):
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self.master = self.slave = None
+        if remove_link and self.link:
+            with contextlib.suppress(FileNotFoundError):
+                if os.path.islink(self.link):
+                    os.unlink(self.link)
+
+    unplug = close
+
+    def plug(self) -> None:
+        path = self.open()
+        log.info("replugged: %s", path)
+
+    def drop_client(self) -> None:
+        """Nothing to do on a serial line (CLOSE does not hang up a UART)."""
+
+
+class TcpEndpoint:
+    """Listening socket, one client at a time (MobileSim: one client per port, §7.1)."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.host, self.port = host, port
+        self.listener: socket.socket | None = None
+        self.client: socket.socket | None = None
+
+    def open(self) -> str:
+        ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        ls.bind((self.host, self.port))
+        ls.listen(4)
+        ls.setblocking(False)
+        self.listener = ls
+        self.port = ls.getsockname()[1]  # port 0 -> the one the kernel chose
+        log.info("listening on %s:%d", self.host, self.port)
+        return f"{self.host}:{self.port}"
+
+    @property
+    def connected(self) -> bool:
+        return self.client is not None
+
+    def read_fds(self) -> list[int]:
+        if self.client is not None:
+            return [self.client.fileno()]
+        return [self.listener.fileno()] if self.listener is not None else []
+
+    def accept(self) -> bool:
+        assert self.listener is not None
+        try:
+            c, addr = self.listener.accept()
+        except BlockingIOError:
+            return False
+        c.setblocking(False)
+        c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.client = c
+        log.info("client connected from %s:%d", *addr[:2])
+        return True
+
+    def read(self, fd: int) -> bytes | None:
+        """Bytes from the client; None when it has gone (EOF or reset)."""
+        assert self.client is not None
+        try:
+            data = self.client.recv(4096)
+        except BlockingIOError:
+            return b""
+        except OSError:
+            return None
+        return data or None
+
+    def write(self, data: bytes) -> None:
+        if self.client is None:
+            return
+        try:
+            self.client.sendall(data)  # tiny packets; the socket buffer absorbs them
+        except BlockingIOError:
+            log.warning("client not reading; dropped %d bytes", len(data))
+        except OSError:
+            pass  # the next read reports the disconnect
+
+    def drop_client(self) -> None:
+        if self.client is not None:
+            with contextlib.suppress(OSError):
+                self.client.shutdown(socket.SHUT_RDWR)
+            self.client.close()
+            self.client = None
+            log.info("client connection closed")
+
+    def unplug(self) -> None:
+        self.drop_client()
+        if self.listener is not None:
+            self.listener.close()
+            self.listener = None
+
+    def plug(self) -> None:
+        self.open()
+
+    def close(self) -> None:
+        self.unplug()
+
+
+Endpoint = PtyEndpoint | TcpEndpoint
+
+
+@dataclass
+class Runner:
+    """The select loop around one Firmware and one endpoint."""
+
+    firmware: Firmware
+    endpoint: Endpoint
+    clock: SimClock
+    paced: bool = False  # release bytes at firmware.host_baud (10 bits/byte)
+    unplug_seconds: float = 3.0
+    _stop: bool = False
+    _unplug_req: bool = False
+    _plug_req: bool = False
+    _replug_at: float | None = None  # monotonic
+    _closing: bool = False
+
+    def __post_init__(self) -> None:
+        self.pacer = UartPacer(self.firmware.host_baud if self.paced else None)
+
+    # -- signals -------------------------------------------------------------------------------
+    def _on_stop(self, signum: int, frame: FrameType | None) -> None:
+        self._stop = True
+
+    def _on_unplug(self, signum: int, frame: FrameType | None) -> None:
+        self._unplug_req = True
+
+    def _on_plug(self, signum: int, frame: FrameType | None) -> None:
+        self._plug_req = True
+
+    def install_signals(self) -> int:
+        r, w = os.pipe()
+        os.set_blocking(r, False)
+        os.set_blocking(w, False)
+        signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        signal.signal(signal.SIGINT, self._on_stop)
+        signal.signal(signal.SIGTERM, self._on_stop)
+        signal.signal(signal.SIGUSR1, self._on_unplug)
+        signal.signal(signal.SIGUSR2, self._on_plug)
+        return r
+
+    # -- loop ----------------------------------------------------------------------------------
+    def announce(self, line: str) -> None:
+        sys.stdout.write(line + "\n")
+        sys.stdout.flush()
+
+    def run(self, ready_line: str) -> int:
+        wake_r = self.install_signals()
+        self.announce(ready_line)
+        fw, ep, clock = self.firmware, self.endpoint, self.clock
+        try:
+            while not self._stop:
+                self._handle_plug_requests()
+                now = clock.now()
+                fw.advance(now)
+                self._pump_out(now)
+                deadline = fw.next_deadline()
+                nxt = self.pacer.next_release()
+                if nxt is not None:
+                    deadline = min(deadline, nxt)
+                timeout = min(_MAX_WAIT, clock.real_delay(deadline - clock.now()))
+                if self._replug_at is not None:
+                    timeout = min(timeout, max(0.0, self._replug_at - time.monotonic()))
+                fds = [*ep.read_fds(), wake_r]
+                try:
+                    readable, _, _ = select.select(fds, [], [], timeout)
+                except InterruptedError:
+                    continue
+                for fd in readable:
+                    if fd == wake_r:
+                        with contextlib.suppress(BlockingIOError):
+                            os.read(wake_r, 512)
+                    else:
+                        self._on_readable(fd)
+        finally:
+            ep.close()
+            signal.set_wakeup_fd(-1)
+            s = fw.stats
+            log.info(
+                "exit: sessions=%d sips=%d commands=%d unknown=%d watchdog_trips=%d",
+                s.sessions,
+                s.sips_sent,
+                s.commands,
+                s.unknown_commands,
+                s.watchdog_trips,
+            )
+        return 0
+
+    def _on_readable(self, fd: int) -> None:
+        ep, fw = self.endpoint, self.firmware
+        if isinstance(ep, TcpEndpoint) and ep.client is None:
+            ep.accept()
+            return
+        data = ep.read(fd)
+        if data is None:  # TCP client gone: MS ends the session (§7.1)
+            ep.drop_client()
+            self.pacer.clear()
+            fw.link_lost(self.clock.now())
+            fw.data_to_send()
+            self._closing = False
+            return
+        if data:
+            fw.receive_data(data, self.clock.now())
+
+    def _pump_out(self, now: float) -> None:
+        fw, ep = self.firmware, self.endpoint
+        if self.paced:
+            self.pacer.baud = fw.host_baud
+        out = fw.data_to_send()
+        if fw.take_close_request():
+            self._closing = True
+        if not ep.connected:
+            self.pacer.clear()  # cable out / no client: bytes go nowhere
+            return
+        if out:
+            self.pacer.push(out, now)
+        data = self.pacer.pop(now)
+        if data:
+            ep.write(data)
+        if self._closing and not self.pacer.pending():
+            ep.drop_client()  # MS closes the socket on CLOSE (§2.1 "end")
+            self._closing = False
+
+    def _handle_plug_requests(self) -> None:
+        ep = self.endpoint
+        if self._unplug_req:
+            self._unplug_req = False
+            if ep.connected or (isinstance(ep, PtyEndpoint) and ep.master is not None):
+                log.warning("UNPLUG for %.1f s (SIGUSR1)", self.unplug_seconds)
+                if isinstance(ep, TcpEndpoint) and ep.client is not None:
+                    self.firmware.link_lost(self.clock.now())
+                    self.firmware.data_to_send()
+                ep.unplug()
+                self.pacer.clear()
+            self._replug_at = time.monotonic() + self.unplug_seconds
+        if self._plug_req or (self._replug_at is not None and time.monotonic() >= self._replug_at):
+            self._plug_req = False
+            if self._replug_at is not None:
+                self._replug_at = None
+                ep.plug()
+                log.warning("REPLUG (cable back)")
