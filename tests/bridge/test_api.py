@@ -30,6 +30,11 @@ def _wait(pred: Callable[[], bool], timeout: float = 5.0) -> bool:
     return False
 
 
+def _collect(api: ZenohApi, acc: list[object]) -> int:
+    acc.extend(api.drain())
+    return len(acc)
+
+
 def test_api_round_trip(endpoint: str, client_factory: Callable[[str], zenoh.Session]) -> None:
     api = ZenohApi(ZenohSection(listen=[endpoint]), "pioneer/t1", _info)
     try:
@@ -54,7 +59,7 @@ def test_api_round_trip(endpoint: str, client_factory: Callable[[str], zenoh.Ses
         c.put("pioneer/t1/cmd/estop", json.dumps({"action": "maybe"}))
         c.put("pioneer/t1/cmd/goal", json.dumps({"x": 1, "y": 2}))
         reqs: list[object] = []
-        assert _wait(lambda: (reqs.extend(api.drain()), len(reqs) >= 4)[1])
+        assert _wait(lambda: _collect(api, reqs) >= 4)
         by_type = {type(r): r for r in reqs}  # order across keys is not guaranteed
         assert len(reqs) == 4 and set(by_type) == {
             VelRequest,
@@ -80,7 +85,7 @@ def test_api_round_trip(endpoint: str, client_factory: Callable[[str], zenoh.Ses
         t0 = time.monotonic()
         th.start()
         pending: list[object] = []
-        assert _wait(lambda: (pending.extend(api.drain()), bool(pending))[1])
+        assert _wait(lambda: _collect(api, pending) >= 1)
         req = pending[0]
         assert isinstance(req, GoalRequest) and req.cmd.x == 5 and req.query is not None
         api.reply_goal(req.query, GoalReply(accepted=True, id="g1"))

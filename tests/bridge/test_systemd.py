@@ -1,0 +1,49 @@
+"""systemd units: `systemd-analyze verify` must print nothing (it exits 0 even on bad keys)."""
+
+from __future__ import annotations
+
+import configparser
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+UNITS = ("pioneer-bridge.service", "pioneer-sim.service")
+INSTALL_VENV = "/opt/pioneer-bridge/venv"
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze absent")
+@pytest.mark.parametrize("unit", UNITS)
+def test_unit_verifies_clean(tmp_path: Path, unit: str) -> None:
+    venv = Path(sys.executable).parent.parent  # ExecStart must exist for verify
+    text = (ROOT / "systemd" / unit).read_text().replace(INSTALL_VENV, str(venv))
+    (tmp_path / unit).write_text(text)
+    r = subprocess.run(["systemd-analyze", "verify", str(tmp_path / unit)],
+                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert r.returncode == 0
+    assert r.stdout + r.stderr == ""
+
+
+def _service(unit: str) -> configparser.SectionProxy:
+    cp = configparser.ConfigParser(strict=False, interpolation=None)
+    cp.optionxform = str  # type: ignore[assignment,method-assign]
+    cp.read(ROOT / "systemd" / unit)
+    return cp["Service"]
+
+
+def test_bridge_unit_contract() -> None:
+    s = _service("pioneer-bridge.service")
+    assert s["Type"] == "notify" and s["Restart"] == "on-failure"
+    assert "WatchdogSec" in s and s["SupplementaryGroups"] == "dialout"
+    assert s["ProtectSystem"] == "strict" and "PrivateDevices" not in s
+    assert s["ExecStart"].startswith(INSTALL_VENV + "/bin/pioneer-bridge run")
+
+
+def test_udev_rule_makes_dev_pioneer() -> None:
+    text = (ROOT / "systemd" / "70-pioneer.rules").read_text()
+    active = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    assert any('SYMLINK+="pioneer"' in ln for ln in active)
+    assert any('GROUP="dialout"' in ln for ln in active)
