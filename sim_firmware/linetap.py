@@ -1,0 +1,829 @@
+"""Line tap: a fault-injecting relay between the emulated robot and the daemon.
+
+    robot side (emulator pty or TCP)  <->  linetap  <->  host side (new pty + stable link, or TCP)
+
+Every byte is relayed in both directions. The relay is frame-aware (fact sheet §1.1, §1.2): it
+splits each direction into packets (FA FB N body CK) and raw bytes, so faults can be applied to a
+seeded fraction of packets — drop, duplicate, delay, truncate, checksum corruption, a flipped
+bit, a garbage burst before the packet — and the host side can be "unplugged" for N seconds (the
+pty master is closed, the link removed, then a new pty is created and linked at the same path; in
+TCP mode the listener and connection are closed and reopened on the same port). If the robot side
+goes away (emulator restarted) the tap reopens it by path/address and carries on.
+
+Faults are changed at run time through a unix control socket (one JSON object per line, one JSON
+reply per line; see `TapControl`), e.g.
+    {"cmd": "set", "dir": "both", "faults": {"checksum": 0.1, "garbage": 0.05}}
+    {"cmd": "unplug", "seconds": 3.0}       {"cmd": "stats"}       {"cmd": "clear"}
+    {"cmd": "robot", "connected": false}    (drop the robot side until told otherwise)
+
+With `--log FILE` every packet is logged, one CSV line per packet:
+    dir,t_first,t_last,t_out,id,length,action
+`dir` is r2h (robot->host) or h2r; `t_first`/`t_last` are time.monotonic() (CLOCK_MONOTONIC,
+comparable across processes on one machine) when the packet's first and last byte were read by the
+tap, `t_out` when it was written on. For latency work: the last byte of a robot->host packet is
+`t_last` of r2h lines; the first byte of a host->robot packet is `t_first` of h2r lines.
+
+CLI (prints `PTY <path>` or `TCP <host>:<port>`, then `CTL <socket>`, flushed, when ready):
+    python -m sim_firmware.linetap --robot PATH|tcp://HOST:PORT (--pty [--link PATH] |
+        --tcp HOST:PORT) [--control SOCK] [--seed N] [--log FILE] [--faults JSON]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import heapq
+import json
+import logging
+import os
+import random
+import selectors
+import signal
+import socket
+import sys
+import time
+import tty
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, Literal, TextIO
+
+from protocol.framing import HEADER, MAX_COUNT, MIN_COUNT, checksum
+
+log = logging.getLogger("sim_firmware.linetap")
+
+Direction = Literal["r2h", "h2r"]
+DIRECTIONS: tuple[Direction, Direction] = ("r2h", "h2r")
+PARTIAL_FLUSH_S = 0.25  # an incomplete packet held longer than this is relayed as raw bytes
+MAX_PENDING = 8192  # output queued for a reader that does not drain; beyond it the queue is dropped
+RECONNECT_S = 0.05  # robot-side reopen period
+
+
+@dataclass
+class Faults:
+    """Fault probabilities per packet (0..1) and delays (s) for one direction."""
+
+    drop: float = 0.0  # packet not relayed
+    duplicate: float = 0.0  # packet relayed twice
+    truncate: float = 0.0  # packet cut to a random shorter length
+    checksum: float = 0.0  # checksum bytes corrupted (§1.2)
+    bitflip: float = 0.0  # one random bit of the packet flipped
+    garbage: float = 0.0  # a burst of random bytes before the packet
+    garbage_len: int = 32  # burst length 1..garbage_len
+    delay: float = 0.0  # constant extra latency for every byte (order kept)
+    delay_p: float = 0.0  # fraction of packets held back an extra `delay_extra` s (reorders)
+    delay_extra: float = 0.2
+
+    def update(self, values: dict[str, Any]) -> None:
+        known = {f.name: f.type for f in fields(self)}
+        for key, value in values.items():
+            if key not in known:
+                raise ValueError(f"unknown fault {key!r}; known: {sorted(known)}")
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"fault {key!r} must be a number")
+            if not value >= 0:  # also rejects NaN
+                raise ValueError(f"fault {key!r} must be >= 0")
+            if key == "garbage_len":
+                setattr(self, key, max(1, int(value)))
+            else:
+                setattr(self, key, float(value))
+
+
+@dataclass
+class DirStats:
+    packets: int = 0
+    raw_bytes: int = 0  # bytes relayed that were not part of a valid packet
+    bytes_out: int = 0
+    dropped: int = 0
+    duplicated: int = 0
+    truncated: int = 0
+    checksum_corrupted: int = 0
+    bitflipped: int = 0
+    garbage_bursts: int = 0
+    garbage_bytes: int = 0
+    delayed: int = 0
+    lost_unplugged: int = 0  # bytes read while the other side was absent
+    lost_overflow: int = 0  # bytes dropped because the reader did not drain
+
+
+@dataclass
+class Chunk:
+    """A unit to relay: a packet (is_packet) or raw bytes, with read times of first/last byte."""
+
+    data: bytes
+    is_packet: bool
+    t_first: float
+    t_last: float
+
+
+class Framer:
+    """Split a byte stream into packets and raw runs, keeping per-byte arrival times.
+
+    Uses the fact-sheet framing rules (§1.1 header + count 3..249, §1.2 checksum). Unlike a
+    decoder it loses nothing: bytes that are not a valid packet are returned as raw chunks."""
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self._times: list[float] = []
+
+    def feed(self, data: bytes, now: float) -> list[Chunk]:
+        self._buf += data
+        self._times += [now] * len(data)
+        return self._scan(None)
+
+    def flush_stale(self, now: float) -> list[Chunk]:
+        if self._buf and now - self._times[0] > PARTIAL_FLUSH_S:
+            return self._scan(now - PARTIAL_FLUSH_S)
+        return []
+
+    def reset(self) -> None:
+        self._buf.clear()
+        self._times.clear()
+
+    def _take(self, n: int, is_packet: bool) -> Chunk:
+        c = Chunk(bytes(self._buf[:n]), is_packet, self._times[0], self._times[n - 1])
+        del self._buf[:n]
+        del self._times[:n]
+        return c
+
+    def _scan(self, stale_before: float | None) -> list[Chunk]:
+        """Split off what is complete; a partial whose first byte arrived before `stale_before`
+        is given up on (its first byte relayed raw, the rest rescanned)."""
+        out: list[Chunk] = []
+        buf = self._buf
+        while buf:
+            flush = stale_before is not None and self._times[0] < stale_before
+            start = buf.find(HEADER)
+            if start < 0:
+                keep = 1 if buf[-1] == HEADER[0] and not flush else 0
+                if len(buf) > keep:
+                    out.append(self._take(len(buf) - keep, False))
+                break
+            if start > 0:
+                out.append(self._take(start, False))
+                continue
+            if len(buf) < 3:
+                if flush:
+                    out.append(self._take(len(buf), False))
+                break
+            count = buf[2]
+            if not MIN_COUNT <= count <= MAX_COUNT:
+                out.append(self._take(1, False))
+                continue
+            end = count + 3
+            if len(buf) < end:
+                if flush:  # a stale partial: relay its first byte raw and rescan
+                    out.append(self._take(1, False))
+                    continue
+                break
+            if checksum(buf[3 : end - 2]) == (buf[end - 2] << 8) | buf[end - 1]:
+                out.append(self._take(end, True))
+            else:
+                out.append(self._take(1, False))
+        return _merge_raw(out)
+
+
+def _merge_raw(chunks: list[Chunk]) -> list[Chunk]:
+    out: list[Chunk] = []
+    for c in chunks:
+        if out and not c.is_packet and not out[-1].is_packet:
+            p = out[-1]
+            out[-1] = Chunk(p.data + c.data, False, p.t_first, c.t_last)
+        else:
+            out.append(c)
+    return out
+
+
+class Endpoint:
+    """One side of the relay: an fd we read from and write to, with an output queue."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.fd: int | None = None
+        self.sock: socket.socket | None = None
+        self.out = bytearray()
+
+    @property
+    def connected(self) -> bool:
+        return self.fd is not None
+
+    def attach(self, fd: int, sock: socket.socket | None = None) -> None:
+        self.fd = fd
+        self.sock = sock
+        self.out.clear()
+
+    def detach(self) -> None:
+        if self.sock is not None:
+            with contextlib.suppress(OSError):
+                self.sock.close()
+        elif self.fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self.fd)
+        self.fd = None
+        self.sock = None
+        self.out.clear()
+
+    def read(self) -> bytes | None:
+        """Bytes available, b"" if none, None if the peer is gone."""
+        assert self.fd is not None
+        try:
+            data = os.read(self.fd, 4096)
+        except BlockingIOError:
+            return b""
+        except OSError:
+            return None
+        return data if data else None
+
+    def flush(self) -> bool:
+        """Write what is queued; False if the peer is gone."""
+        if self.fd is None or not self.out:
+            return True
+        try:
+            n = os.write(self.fd, self.out)
+        except BlockingIOError:
+            return True
+        except OSError:
+            return False
+        del self.out[:n]
+        return True
+
+
+@dataclass
+class TapConfig:
+    robot: str  # emulator pty path or tcp://host:port
+    host_pty: bool = True
+    link: str | None = None  # stable symlink for the host pty
+    host_tcp: tuple[str, int] | None = None  # listen address instead of a pty
+    control: str | None = None  # unix control socket path
+    seed: int = 0
+    log_path: str | None = None
+    faults: dict[str, Faults] = field(default_factory=lambda: {d: Faults() for d in DIRECTIONS})
+
+
+class LineTap:
+    """The relay: a single-threaded selector loop. `run()` until `stop()` or a signal."""
+
+    def __init__(self, cfg: TapConfig) -> None:
+        self.cfg = cfg
+        self.faults = cfg.faults
+        self.rng = random.Random(cfg.seed)
+        self.stats = {d: DirStats() for d in DIRECTIONS}
+        self.counters = {"unplugs": 0, "robot_reconnects": 0, "host_connections": 0}
+        self.robot = Endpoint("robot")
+        self.host = Endpoint("host")
+        self.framers = {d: Framer() for d in DIRECTIONS}
+        self.sel = selectors.DefaultSelector()
+        self._timers: list[tuple[float, int, Callable[[], None]]] = []
+        self._seq = 0
+        self._running = False
+        self._host_slave: int | None = None  # held open so the master never sees EIO (§4.5)
+        self._host_listener: socket.socket | None = None
+        self._host_path: str | None = None
+        self._host_port: int | None = None  # TCP: kept across unplugs
+        self._unplugged_until: float | None = None
+        self._robot_wanted = True
+        self._next_robot_try = 0.0
+        self._ctl_sock: socket.socket | None = None
+        self._ctl_clients: dict[int, tuple[socket.socket, bytearray]] = {}
+        self._log: TextIO | None = (
+            open(cfg.log_path, "w", buffering=1)  # noqa: SIM115 - closed in close()
+            if cfg.log_path
+            else None
+        )
+        if self._log:
+            self._log.write("dir,t_first,t_last,t_out,id,length,action\n")
+
+    # --- host side -------------------------------------------------------------------------
+    def host_address(self) -> str:
+        """`PTY <path>` or `TCP host:port` (what the daemon should open)."""
+        if self.cfg.host_tcp is not None:
+            return f"TCP {self.cfg.host_tcp[0]}:{self._host_port}"
+        return f"PTY {self.cfg.link or self._host_path}"
+
+    def _plug_host(self) -> None:
+        self._unplugged_until = None
+        if self.cfg.host_tcp is not None:
+            ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            host, port = self.cfg.host_tcp
+            ls.bind((host, port if self._host_port is None else self._host_port))
+            self._host_port = ls.getsockname()[1]
+            ls.listen(1)
+            ls.setblocking(False)
+            self._host_listener = ls
+            self.sel.register(ls, selectors.EVENT_READ, self._accept_host)
+            return
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self._host_slave = slave
+        self._host_path = os.ttyname(slave)
+        if self.cfg.link:
+            tmp = f"{self.cfg.link}.tmp{os.getpid()}"
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            os.symlink(self._host_path, tmp)
+            os.replace(tmp, self.cfg.link)  # atomic: the link never points nowhere
+        self.host.attach(master)
+        self.counters["host_connections"] += 1
+        self.sel.register(master, selectors.EVENT_READ, self._on_host_readable)
+        log.info("host side: pty %s (link %s)", self._host_path, self.cfg.link)
+
+    def _accept_host(self) -> None:
+        assert self._host_listener is not None
+        try:
+            conn, addr = self._host_listener.accept()
+        except BlockingIOError:
+            return
+        if self.host.connected:  # one host at a time: the newest wins, like a re-plugged cable
+            self._drop_host_conn()
+        conn.setblocking(False)
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.host.attach(conn.fileno(), conn)
+        self.counters["host_connections"] += 1
+        self.framers["h2r"].reset()
+        self.sel.register(conn.fileno(), selectors.EVENT_READ, self._on_host_readable)
+        log.info("host connected from %s", addr)
+
+    def _drop_host_conn(self) -> None:
+        if self.host.fd is not None:
+            self.sel.unregister(self.host.fd)
+        self.host.detach()
+
+    def unplug(self, seconds: float) -> None:
+        """Pull the cable on the host side for `seconds` (then a new pty at the same link)."""
+        if self._unplugged_until is not None:
+            self._unplugged_until = max(self._unplugged_until, time.monotonic() + seconds)
+            return
+        self.counters["unplugs"] += 1
+        log.info("unplug host side for %.2f s", seconds)
+        self._drop_host_conn()
+        if self._host_slave is not None:
+            os.close(self._host_slave)
+            self._host_slave = None
+        if self._host_listener is not None:
+            self.sel.unregister(self._host_listener)
+            self._host_listener.close()
+            self._host_listener = None
+        if self.cfg.link:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.cfg.link)
+        self.framers["h2r"].reset()
+        until = time.monotonic() + seconds
+        self._unplugged_until = until
+        self._at(until, self._maybe_replug)
+
+    def _maybe_replug(self) -> None:
+        if self._unplugged_until is None:
+            return
+        if time.monotonic() + 1e-3 < self._unplugged_until:  # extended meanwhile
+            self._at(self._unplugged_until, self._maybe_replug)
+            return
+        self._plug_host()
+        log.info("host side plugged back: %s", self.host_address())
+
+    # --- robot side ------------------------------------------------------------------------
+    def _try_robot(self) -> None:
+        if self.robot.connected or not self._robot_wanted:
+            return
+        target = self.cfg.robot
+        try:
+            if target.startswith("tcp://"):
+                host, _, port = target[6:].rpartition(":")
+                s = socket.create_connection((host, int(port)), timeout=0.5)
+                s.setblocking(False)
+                s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                self.robot.attach(s.fileno(), s)
+            else:
+                fd = os.open(target, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+                with contextlib.suppress(OSError):
+                    tty.setraw(fd)
+                self.robot.attach(fd)
+        except OSError:
+            return
+        assert self.robot.fd is not None
+        self.sel.register(self.robot.fd, selectors.EVENT_READ, self._on_robot_readable)
+        self.counters["robot_reconnects"] += 1
+        self.framers["r2h"].reset()
+        log.info("robot side connected: %s", target)
+
+    def _drop_robot(self) -> None:
+        if self.robot.fd is not None:
+            self.sel.unregister(self.robot.fd)
+            log.info("robot side lost: %s", self.cfg.robot)
+        self.robot.detach()
+        self.framers["r2h"].reset()
+
+    def set_robot_connected(self, wanted: bool) -> None:
+        self._robot_wanted = wanted
+        if not wanted:
+            self._drop_robot()
+
+    # --- relaying --------------------------------------------------------------------------
+    def _on_robot_readable(self) -> None:
+        data = self.robot.read()
+        if data is None:
+            self._drop_robot()
+            return
+        if data:
+            self._relay("r2h", data)
+
+    def _on_host_readable(self) -> None:
+        data = self.host.read()
+        if data is None:
+            if self.cfg.host_tcp is not None:
+                self._drop_host_conn()
+            return
+        if data:
+            self._relay("h2r", data)
+
+    def _relay(self, d: Direction, data: bytes) -> None:
+        now = time.monotonic()
+        for chunk in self.framers[d].feed(data, now):
+            self._inject(d, chunk)
+
+    def _inject(self, d: Direction, c: Chunk) -> None:
+        f, st, rng = self.faults[d], self.stats[d], self.rng
+        if not c.is_packet:
+            st.raw_bytes += len(c.data)
+            self._emit(d, c.data, f.delay)
+            return
+        st.packets += 1
+        data = bytearray(c.data)
+        action: list[str] = []
+        if f.garbage and rng.random() < f.garbage:
+            burst = rng.randbytes(rng.randint(1, f.garbage_len))
+            st.garbage_bursts += 1
+            st.garbage_bytes += len(burst)
+            self._emit(d, burst, f.delay)
+            action.append("garbage")
+        if f.drop and rng.random() < f.drop:
+            st.dropped += 1
+            self._log_packet(d, c, None, "drop")
+            return
+        if f.checksum and rng.random() < f.checksum:
+            data[-1 - rng.randrange(2)] ^= rng.randint(1, 255)
+            st.checksum_corrupted += 1
+            action.append("checksum")
+        if f.bitflip and rng.random() < f.bitflip:
+            i = rng.randrange(len(data))
+            data[i] ^= 1 << rng.randrange(8)
+            st.bitflipped += 1
+            action.append("bitflip")
+        if f.truncate and rng.random() < f.truncate:
+            del data[rng.randint(1, len(data) - 1) :]
+            st.truncated += 1
+            action.append("truncate")
+        delay = f.delay
+        if f.delay_p and rng.random() < f.delay_p:
+            delay += f.delay_extra
+            st.delayed += 1
+            action.append("delay")
+        copies = 1
+        if f.duplicate and rng.random() < f.duplicate:
+            copies = 2
+            st.duplicated += 1
+            action.append("duplicate")
+        payload = bytes(data)
+        for _ in range(copies):
+            self._emit(d, payload, delay, c, "+".join(action) or "pass")
+
+    def _emit(
+        self, d: Direction, data: bytes, delay: float, c: Chunk | None = None, action: str = ""
+    ) -> None:
+        if delay > 0:
+            self._at(time.monotonic() + delay, lambda: self._write(d, data, c, action))
+        else:
+            self._write(d, data, c, action)
+
+    def _write(self, d: Direction, data: bytes, c: Chunk | None, action: str) -> None:
+        ep = self.host if d == "r2h" else self.robot
+        st = self.stats[d]
+        if not ep.connected:
+            st.lost_unplugged += len(data)
+            if c is not None:
+                self._log_packet(d, c, None, "lost")
+            return
+        if len(ep.out) + len(data) > MAX_PENDING:  # nobody reads (pty closed): drop stale bytes
+            st.lost_overflow += len(ep.out)
+            ep.out.clear()
+        ep.out += data
+        st.bytes_out += len(data)
+        if not ep.flush():
+            if ep is self.robot:
+                self._drop_robot()
+            elif self.cfg.host_tcp is not None:
+                self._drop_host_conn()
+        if c is not None:
+            self._log_packet(d, c, time.monotonic(), action)
+
+    def _log_packet(self, d: Direction, c: Chunk, t_out: float | None, action: str) -> None:
+        if self._log is None:
+            return
+        pid = c.data[3] if len(c.data) > 3 else -1
+        out = f"{t_out:.6f}" if t_out is not None else ""
+        self._log.write(f"{d},{c.t_first:.6f},{c.t_last:.6f},{out},{pid},{len(c.data)},{action}\n")
+
+    # --- control socket --------------------------------------------------------------------
+    def _open_control(self) -> None:
+        path = self.cfg.control
+        if not path:
+            return
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
+        s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        s.bind(path)
+        s.listen(4)
+        s.setblocking(False)
+        self._ctl_sock = s
+        self.sel.register(s, selectors.EVENT_READ, self._accept_ctl)
+
+    def _accept_ctl(self) -> None:
+        assert self._ctl_sock is not None
+        try:
+            conn, _ = self._ctl_sock.accept()
+        except BlockingIOError:
+            return
+        conn.setblocking(False)
+        self._ctl_clients[conn.fileno()] = (conn, bytearray())
+        fd = conn.fileno()
+        self.sel.register(conn, selectors.EVENT_READ, lambda: self._on_ctl(fd))
+
+    def _on_ctl(self, fd: int) -> None:
+        conn, buf = self._ctl_clients[fd]
+        try:
+            data = conn.recv(65536)
+        except BlockingIOError:
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self.sel.unregister(conn)
+            conn.close()
+            del self._ctl_clients[fd]
+            return
+        buf += data
+        while b"\n" in buf:
+            line, _, rest = bytes(buf).partition(b"\n")
+            buf[:] = rest
+            reply = self.handle_command(line)
+            with contextlib.suppress(OSError):
+                conn.setblocking(True)
+                conn.sendall(json.dumps(reply).encode() + b"\n")
+                conn.setblocking(False)
+
+    def handle_command(self, line: bytes | str) -> dict[str, Any]:
+        """Apply one JSON control command; returns the reply object (never raises)."""
+        try:
+            msg = json.loads(line)
+            if not isinstance(msg, dict):
+                raise ValueError("command must be a JSON object")
+            cmd = msg.get("cmd")
+            if cmd == "set":
+                dirs = _dirs(msg.get("dir", "both"))
+                values = msg.get("faults", {})
+                if not isinstance(values, dict):
+                    raise ValueError("faults must be an object")
+                for d in dirs:
+                    trial = Faults(**asdict(self.faults[d]))
+                    trial.update(values)  # validate before applying
+                    self.faults[d] = trial
+            elif cmd == "clear":
+                for d in _dirs(msg.get("dir", "both")):
+                    self.faults[d] = Faults()
+            elif cmd == "unplug":
+                seconds = float(msg.get("seconds", 1.0))
+                if not 0 <= seconds < 3600:
+                    raise ValueError("seconds must be in [0, 3600)")
+                self.unplug(seconds)
+            elif cmd == "robot":
+                self.set_robot_connected(bool(msg.get("connected", True)))
+            elif cmd != "stats":
+                raise ValueError(f"unknown cmd {cmd!r}")
+            return {"ok": True, **self.snapshot()}
+        except (ValueError, TypeError) as e:
+            return {"ok": False, "error": str(e)}
+
+    def snapshot(self) -> dict[str, Any]:
+        return {
+            "host": self.host_address() if self._unplugged_until is None else None,
+            "host_connected": self.host.connected,
+            "robot_connected": self.robot.connected,
+            "unplugged": self._unplugged_until is not None,
+            "counters": dict(self.counters),
+            "stats": {d: asdict(s) for d, s in self.stats.items()},
+            "faults": {d: asdict(f) for d, f in self.faults.items()},
+        }
+
+    # --- loop ------------------------------------------------------------------------------
+    def _at(self, when: float, fn: Callable[[], None]) -> None:
+        self._seq += 1
+        heapq.heappush(self._timers, (when, self._seq, fn))
+
+    def start(self) -> None:
+        """Open the host side and the control socket (before printing readiness)."""
+        self._plug_host()
+        self._open_control()
+        self._try_robot()
+
+    def stop(self) -> None:
+        self._running = False
+
+    def run(self) -> None:
+        self._running = True
+        while self._running:
+            now = time.monotonic()
+            while self._timers and self._timers[0][0] <= now:
+                _, _, fn = heapq.heappop(self._timers)
+                fn()
+            if not self.robot.connected and now >= self._next_robot_try:
+                self._next_robot_try = now + RECONNECT_S
+                self._try_robot()
+            for d in DIRECTIONS:
+                for chunk in self.framers[d].flush_stale(now):
+                    self._inject(d, chunk)
+            for ep in (self.robot, self.host):
+                if ep.out and not ep.flush():
+                    if ep is self.robot:
+                        self._drop_robot()
+                    else:
+                        self._drop_host_conn()
+            timeout = 0.05
+            if self._timers:
+                timeout = min(timeout, max(0.0, self._timers[0][0] - time.monotonic()))
+            if self.robot.out or self.host.out:
+                timeout = min(timeout, 0.005)
+            for key, _ in self.sel.select(timeout):
+                key.data()
+        self.close()
+
+    def close(self) -> None:
+        self._drop_robot()
+        self._drop_host_conn()
+        if self._host_slave is not None:
+            with contextlib.suppress(OSError):
+                os.close(self._host_slave)
+            self._host_slave = None
+        if self.cfg.link:
+            with contextlib.suppress(OSError):
+                if os.path.islink(self.cfg.link):
+                    os.unlink(self.cfg.link)
+        if self._host_listener is not None:
+            self._host_listener.close()
+        if self._ctl_sock is not None:
+            self._ctl_sock.close()
+            if self.cfg.control:
+                with contextlib.suppress(OSError):
+                    os.unlink(self.cfg.control)
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+
+
+def _dirs(value: object) -> Sequence[Direction]:
+    if value == "both":
+        return DIRECTIONS
+    if value in DIRECTIONS:
+        return (value,)
+    raise ValueError(f"dir must be 'r2h', 'h2r' or 'both', not {value!r}")
+
+
+class TapControl:
+    """Client for a running tap's control socket (used by tests and the soak bench)."""
+
+    def __init__(self, path: str, timeout: float = 5.0) -> None:
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self._sock.settimeout(timeout)
+        self._sock.connect(path)
+        self._rfile = self._sock.makefile("rb")
+
+    def command(self, **msg: Any) -> dict[str, Any]:
+        self._sock.sendall(json.dumps(msg).encode() + b"\n")
+        line = self._rfile.readline()
+        if not line:
+            raise ConnectionError("linetap closed the control socket")
+        reply: dict[str, Any] = json.loads(line)
+        if not reply.get("ok"):
+            raise ValueError(reply.get("error", "linetap error"))
+        return reply
+
+    def set(self, dir: str = "both", **faults: float) -> dict[str, Any]:
+        return self.command(cmd="set", dir=dir, faults=faults)
+
+    def clear(self, dir: str = "both") -> dict[str, Any]:
+        return self.command(cmd="clear", dir=dir)
+
+    def unplug(self, seconds: float) -> dict[str, Any]:
+        return self.command(cmd="unplug", seconds=seconds)
+
+    def robot(self, connected: bool) -> dict[str, Any]:
+        return self.command(cmd="robot", connected=connected)
+
+    def stats(self) -> dict[str, Any]:
+        return self.command(cmd="stats")
+
+    def close(self) -> None:
+        self._rfile.close()
+        self._sock.close()
+
+    def __enter__(self) -> TapControl:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def parse_faults(text: str | None) -> dict[str, Faults]:
+    """`--faults` JSON: {"both"|"r2h"|"h2r": {...}} or a flat {...} for both directions."""
+    out: dict[str, Faults] = {d: Faults() for d in DIRECTIONS}
+    if not text:
+        return out
+    obj = json.loads(text)
+    if not isinstance(obj, dict):
+        raise ValueError("--faults must be a JSON object")
+    if not any(k in obj for k in ("both", *DIRECTIONS)):
+        obj = {"both": obj}
+    for key, values in obj.items():
+        for d in _dirs(key):
+            out[d].update(values)
+    return out
+
+
+def _parse_hostport(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    return host or "127.0.0.1", int(port)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m sim_firmware.linetap", description=__doc__)
+    p.add_argument("--robot", required=True, help="emulator pty path or tcp://HOST:PORT")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--pty", action="store_true", help="offer a pty to the host (default)")
+    g.add_argument("--tcp", metavar="HOST:PORT", help="offer a TCP listener to the host instead")
+    p.add_argument("--link", help="stable symlink to the host pty (recreated on replug)")
+    p.add_argument("--control", help="unix socket for run-time fault control")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--log", help="CSV log of every packet (see module doc)")
+    p.add_argument("--faults", help='initial faults, JSON, e.g. \'{"r2h": {"checksum": 0.1}}\'')
+    p.add_argument("-v", "--verbose", action="store_true")
+    a = p.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if a.verbose else logging.INFO,
+        stream=sys.stderr,
+        format="%(asctime)s linetap %(levelname)s %(message)s",
+    )
+    try:
+        faults = parse_faults(a.faults)
+    except ValueError as e:
+        p.error(str(e))
+    cfg = TapConfig(
+        robot=a.robot,
+        host_pty=a.tcp is None,
+        link=a.link,
+        host_tcp=_parse_hostport(a.tcp) if a.tcp else None,
+        control=a.control,
+        seed=a.seed,
+        log_path=a.log,
+        faults=faults,
+    )
+    tap = LineTap(cfg)
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: tap.stop())
+    tap.start()
+    print(tap.host_address(), flush=True)
+    if cfg.control:
+        print(f"CTL {cfg.control}", flush=True)
+    try:
+        tap.run()
+    finally:
+        tap.close()
+    return 0
+
+
+def _iter_lines(path: str) -> Iterator[list[str]]:
+    with open(path) as f:
+        next(f, None)
+        for line in f:
+            yield line.rstrip("\n").split(",")
+
+
+def read_log(path: str) -> list[dict[str, Any]]:
+    """Parse a `--log` CSV into dicts (t_out None for dropped/lost packets)."""
+    out: list[dict[str, Any]] = []
+    for d, t0, t1, to, pid, n, action in _iter_lines(path):
+        out.append(
+            {
+                "dir": d,
+                "t_first": float(t0),
+                "t_last": float(t1),
+                "t_out": float(to) if to else None,
+                "id": int(pid),
+                "length": int(n),
+                "action": action,
+            }
+        )
+    return out
+
+
+if __name__ == "__main__":
+    with contextlib.suppress(KeyboardInterrupt):
+        sys.exit(main())
