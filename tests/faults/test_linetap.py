@@ -1,4 +1,4 @@
-"""linetap: the fault-injecting relay, over real ptys / TCP, against a fake robot and the emulator."""
+"""linetap: the fault-injecting relay over real ptys and TCP (fake robot and emulator)."""
 
 from __future__ import annotations
 
