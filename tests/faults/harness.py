@@ -89,9 +89,11 @@ class Proc:
                 f"{name} ready line",
             )
 
-    def _dead(self) -> None:
+    def _dead(self) -> bool:
+        """False while running; raises (with its log) once it has exited."""
         if self.p.poll() is not None:
             raise AssertionError(f"{self.name} exited {self.p.returncode}:\n{self.text()[-3000:]}")
+        return False
 
     def _pump_err(self) -> None:
         assert self.p.stderr is not None

@@ -154,13 +154,12 @@ def test_faults_are_applied_and_counted(tmp_path: Path, fake_robot: FakeRobot, t
         fake_robot.write(last)  # a clean sentinel
         dec = StreamDecoder()
         got: list[Packet] = []
-        wait_for(
-            lambda: (got.extend(dec.feed(port.read(4096))), got and got[-1].payload[0] == n & 255)[
-                1
-            ],
-            10,
-            "sentinel packet",
-        )
+
+        def sentinel() -> bool:
+            got.extend(dec.feed(port.read(4096)))
+            return bool(got) and got[-1].payload[0] == n & 255
+
+        wait_for(sentinel, 10, "sentinel packet")
         st = c.stats()["stats"]["r2h"]
     port.close()
     # every fault kind happened, at roughly its rate, and the decoder saw the damage
