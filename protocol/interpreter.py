@@ -114,6 +114,6 @@ class SipInterpreter:
             estop=bool(sip.flags & 0x0020),
             moving=sip.packet_id == SIP_MOVING or sip.left_vel != 0 or sip.right_vel != 0,
             # ARIA ignores disc numbers its parameter file does not know (§4.1)
-            sonar={r.number: r.range * rc for r in sip.sonar if r.number < n_sonar},
+            sonar={num: rng * rc for num, rng in sip.sonar if num < n_sonar},
             raw=sip,
         )
