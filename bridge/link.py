@@ -23,8 +23,10 @@ from protocol import (
     ClientConnection,
     ClientState,
     Command,
+    ConfigPacket,
     ConfigReceived,
     Connected,
+    Event,
     HandshakeFailed,
     ProtocolError,
     RobotParams,
@@ -191,6 +193,10 @@ class RobotLink:
     def _drop(self, reason: str, *, count: bool = True) -> None:
         """Close the port; the next ``service`` retries after the backoff."""
         was = self.state
+        self._update_decoder_stats()
+        self._base = {
+            n: getattr(self.counters, n) for n in ("bad_checksum", "bad_length", "junk_bytes")
+        }
         if self._port is not None:
             with contextlib.suppress(serial.SerialException, OSError):
                 self._port.close()
@@ -255,7 +261,7 @@ class RobotLink:
                 return
         self._flush()
 
-    def _handle(self, events: list[object], now: float) -> None:
+    def _handle(self, events: list[Event], now: float) -> None:
         for ev in events:
             if self._client is None:
                 return
@@ -291,8 +297,8 @@ class RobotLink:
 
     # --- §2.6 baud switch: serial only, CONFIGpac AUTOBAUD == 2, higher rate configured --------
 
-    def _maybe_switch_baud(self, cfg: object, now: float) -> None:
-        autobaud = getattr(cfg, "reset_baud", getattr(cfg, "autobaud", None))
+    def _maybe_switch_baud(self, cfg: ConfigPacket, now: float) -> None:
+        autobaud = cfg.reset_baud
         target = self.s.switch_baud
         if not (self.s.is_serial and autobaud == 2 and target and self.baud and target > self.baud):
             return
@@ -336,10 +342,8 @@ class RobotLink:
             self.send(commands_si.pulse())
 
     def _update_decoder_stats(self) -> None:
-        stats = getattr(self._client, "decoder_stats", None) or getattr(self._client, "stats", None)
-        if stats is None:
+        if self._client is None:
             return
+        stats = self._client.decoder.stats
         for name in ("bad_checksum", "bad_length", "junk_bytes"):
-            value = getattr(stats, name, None)
-            if isinstance(value, int):
-                setattr(self.counters, name, self._base.get(name, 0) + value)
+            setattr(self.counters, name, self._base.get(name, 0) + getattr(stats, name))

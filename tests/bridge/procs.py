@@ -1,0 +1,188 @@
+"""Real processes for the acceptance tests: the emulator (`python -m sim_firmware`) and the daemon
+(`python -m bridge run`), plus a Zenoh test session and helpers that wait on events."""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import re
+import select
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+from pydantic import BaseModel
+
+from bridge.messages import GoalReply, Nav, Odom, Sonar, Status
+from bridge.zconf import client_config
+
+PY = sys.executable
+
+
+@dataclass
+class Proc:
+    popen: subprocess.Popen[bytes]
+    log: Path
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = 5.0) -> int | None:
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(5)
+        return self.popen.returncode
+
+
+def _read_ready_line(p: subprocess.Popen[bytes], timeout: float) -> str:
+    assert p.stdout is not None
+    end = time.monotonic() + timeout
+    buf = b""
+    while time.monotonic() < end and b"\n" not in buf:
+        r, _, _ = select.select([p.stdout], [], [], 0.1)
+        if r:
+            chunk = os.read(p.stdout.fileno(), 256)
+            if not chunk:
+                break
+            buf += chunk
+    return buf.decode().strip()
+
+
+def start_sim(tmp: Path, *, mode: str, scale: float, seed: int = 1, extra: tuple[str, ...] = ()) -> tuple[Proc, str]:  # fmt: skip
+    """Start the emulator; returns it and the port URL for the daemon."""
+    log = tmp / f"sim-{mode}.log"
+    where = ["--pty"] if mode == "pty" else ["--tcp", "127.0.0.1:0"]
+    cmd = [PY, "-m", "sim_firmware", "--world", "office", *where, "--time-scale", str(scale),
+           "--seed", str(seed), *extra]  # fmt: skip
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log.open("wb"))
+    line = _read_ready_line(p, 20.0)
+    m = re.fullmatch(r"(PTY|TCP) (\S+)", line)
+    if m is None:
+        p.kill()
+        raise RuntimeError(f"emulator did not get ready: {line!r}\n{log.read_text()}")
+    url = m.group(2) if m.group(1) == "PTY" else f"socket://{m.group(2)}"
+    return Proc(p, log), url
+
+
+def start_daemon(
+    tmp: Path, *, port: str, endpoint: str, scale: float, name: str = "t1",
+    rate: float = 10.0, env: dict[str, str] | None = None, extra: tuple[str, ...] = (),
+) -> Proc:  # fmt: skip
+    log = tmp / f"daemon-{name}.log"
+    cmd = [PY, "-m", "bridge", "run", "--port", port, "--name", name, "--listen", endpoint,
+           "--time-scale", str(scale), "--rate", str(rate), *extra]  # fmt: skip
+    full_env = {**os.environ, **(env or {})}
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log.open("wb"), env=full_env)
+    return Proc(p, log)
+
+
+T = Any
+
+
+@dataclass
+class Watcher:
+    """Test-side Zenoh session collecting every telemetry key of one robot."""
+
+    session: zenoh.Session
+    prefix: str
+    q: dict[str, queue.SimpleQueue[bytes]] = field(default_factory=dict)
+    latest: dict[str, Any] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
+    _subs: list[Any] = field(default_factory=list)
+
+    MODELS: Any = None
+
+    def __post_init__(self) -> None:
+        models: dict[str, type[BaseModel]] = {"odom": Odom, "sonar": Sonar, "status": Status,
+                                              "nav": Nav}  # fmt: skip
+        self.MODELS = models
+        for key in models:
+            self.q[key] = queue.SimpleQueue()
+            self.counts[key] = 0
+            self._subs.append(
+                self.session.declare_subscriber(f"{self.prefix}/{key}", self._cb(key))
+            )
+
+    def _cb(self, key: str) -> Callable[[zenoh.Sample], None]:
+        def cb(sample: zenoh.Sample) -> None:
+            self.q[key].put(sample.payload.to_bytes())
+
+        return cb
+
+    def pump(self) -> None:
+        for key, q in self.q.items():
+            while True:
+                try:
+                    raw = q.get_nowait()
+                except queue.Empty:
+                    break
+                self.latest[key] = self.MODELS[key].model_validate_json(raw)
+                self.counts[key] += 1
+
+    def wait_for(self, pred: Callable[[Watcher], bool], timeout: float, what: str = "") -> None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.pump()
+            try:
+                if pred(self):
+                    return
+            except (KeyError, AttributeError):
+                pass
+            time.sleep(0.005)
+        raise AssertionError(f"timed out waiting for {what or pred}; latest: {self.latest}")
+
+    @property
+    def status(self) -> Status:
+        return self.latest["status"]  # type: ignore[no-any-return]
+
+    @property
+    def odom(self) -> Odom:
+        return self.latest["odom"]  # type: ignore[no-any-return]
+
+    @property
+    def nav(self) -> Nav:
+        return self.latest["nav"]  # type: ignore[no-any-return]
+
+    def put(self, key: str, body: dict[str, Any] | None = None) -> None:
+        self.session.put(f"{self.prefix}/{key}", json.dumps(body or {}))
+
+    def goal(self, x: float, y: float, tolerance: float | None = None) -> GoalReply:
+        body: dict[str, float] = {"x": x, "y": y}
+        if tolerance is not None:
+            body["tolerance"] = tolerance
+        for r in self.session.get(f"{self.prefix}/goal", payload=json.dumps(body), timeout=5.0):
+            assert r.ok is not None
+            return GoalReply.model_validate_json(r.ok.payload.to_bytes())
+        raise AssertionError("no reply from the goal queryable")
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+
+
+@contextmanager
+def watcher(endpoint: str, prefix: str) -> Iterator[Watcher]:
+    with zenoh.open(client_config([endpoint])) as session:
+        w = Watcher(session, prefix)
+        try:
+            yield w
+        finally:
+            w.close()
+
+
+def true_poses(sim_log: str) -> list[tuple[float, float, float]]:
+    """(t, x, y) from the emulator's TRUE_POSE log lines."""
+    pat = re.compile(r"TRUE_POSE t=(\S+) x=(\S+) y=(\S+)")
+    return [(float(a), float(b), float(c)) for a, b, c in pat.findall(sim_log)]

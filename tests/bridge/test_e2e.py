@@ -1,0 +1,203 @@
+"""Acceptance: emulator subprocess (pty or TCP) + daemon subprocess + a separate Zenoh session.
+
+Time-scaled (K simulated seconds per wall second): waits are computed in simulated seconds and
+converted, with generous margins; never fixed sleeps for synchronisation.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from .conftest import free_port
+from .procs import Proc, Watcher, start_daemon, start_sim, true_poses, watcher
+
+K = 5.0  # time scale for most tests
+K_GOAL = 10.0
+
+
+@dataclass
+class Rig:
+    sim: Proc
+    daemon: Proc
+    w: Watcher
+    scale: float
+    tmp: Path
+
+    def wall(self, sim_seconds: float) -> float:
+        return sim_seconds / self.scale
+
+
+@pytest.fixture
+def rig_factory(tmp_path: Path) -> Iterator[object]:
+    made: list[tuple[Proc, Proc, object]] = []
+
+    def make(mode: str, scale: float = K, env: dict[str, str] | None = None,
+             sim_extra: tuple[str, ...] = ()) -> Rig:  # fmt: skip
+        sim, url = start_sim(tmp_path, mode=mode, scale=scale, extra=sim_extra)
+        ep = f"tcp/127.0.0.1:{free_port()}"
+        d = start_daemon(tmp_path, port=url, endpoint=ep, scale=scale, env=env)
+        cm = watcher(ep, "pioneer/t1")
+        w = cm.__enter__()
+        made.append((sim, d, cm))
+        rig = Rig(sim, d, w, scale, tmp_path)
+        try:
+            w.wait_for(lambda w: w.status.link == "connected" and "odom" in w.latest,
+                       timeout=20, what="daemon connected to the emulator")  # fmt: skip
+        except AssertionError:
+            print(d.text(), sim.text()[-3000:], sep="\n----\n")
+            raise
+        return rig
+
+    yield make
+    for sim, d, cm in made:
+        d.stop(timeout=5)
+        cm.__exit__(None, None, None)  # type: ignore[attr-defined]
+        sim.stop(timeout=5)
+
+
+def _drive(rig: Rig, v: float, w: float, sim_seconds: float) -> None:
+    """Publish teleop at ~10 Hz (simulated) for a while."""
+    end = time.monotonic() + rig.wall(sim_seconds)
+    while time.monotonic() < end:
+        rig.w.put("cmd/vel", {"v": v, "w": w})
+        rig.w.pump()
+        time.sleep(rig.wall(0.1))
+
+
+def test_telemetry_rate_info_and_sd_notify(rig_factory, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    sock_path = str(tmp_path / "notify.sock")
+    srv = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    srv.bind(sock_path)
+    srv.settimeout(10)
+    env = {"NOTIFY_SOCKET": sock_path, "WATCHDOG_USEC": "400000"}  # ping every 0.2 s wall
+    rig: Rig = rig_factory("pty", env=env)
+    w = rig.w
+    msgs = []
+    while not any(m.startswith(b"READY=1") for m in msgs) or b"WATCHDOG=1" not in msgs:
+        msgs.append(srv.recv(4096))
+    srv.close()
+
+    # rate measured on the daemon's own (simulated) clock: count / span of status stamps
+    w.pump()
+    start = {k: w.counts[k] for k in w.counts}
+    t0 = w.status.t
+    w.wait_for(lambda w: w.status.t - t0 >= 10.0, timeout=rig.wall(10) * 3 + 5, what="10 s")
+    span = w.status.t - t0
+    rates = {k: (w.counts[k] - start[k]) / span for k in w.counts}
+    assert all(8.5 <= r <= 11.5 for r in rates.values()), rates
+    st = w.status
+    assert st.robot is not None and st.robot.subclass == "p3dx-sh"
+    assert st.motors_enabled and st.sonar_enabled and st.mode == "idle" and not st.estop
+    assert st.battery_v is not None and 10.0 < st.battery_v < 15.0
+    assert 8.0 <= st.loop.rate_hz <= 12.0 and st.loop.target_hz == 10.0
+    assert st.errors.bad_checksum == 0 and st.errors.link_losses == 0
+    sonar = w.latest["sonar"]
+    assert len(sonar.ranges) == len(sonar.poses) == 16
+    assert all(0.0 < r <= sonar.max_range for r in sonar.ranges)
+    from bridge.messages import Info
+
+    replies = list(w.session.get("pioneer/t1/info", timeout=5.0))
+    info = Info.model_validate_json(replies[0].ok.payload.to_bytes())
+    assert info.schema_version == "1.0" and info.robot_params == "p3dx-sh"
+    assert info.keys["goal"] == "pioneer/t1/goal"
+    alive = [r.ok for r in w.session.liveliness().get("pioneer/t1/alive", timeout=2.0) if r.ok]
+    assert len(alive) == 1
+
+
+@pytest.mark.parametrize("mode", ["pty", "tcp"])
+def test_teleop_deadman_and_estop(rig_factory, mode: str) -> None:  # type: ignore[no-untyped-def]
+    rig: Rig = rig_factory(mode)
+    w = rig.w
+    x0 = w.odom.x
+    _drive(rig, 0.3, 0.0, 3.0)
+    w.wait_for(lambda w: w.odom.v > 0.2 and w.status.mode == "teleop", rig.wall(2) + 5, "moving")
+    assert w.odom.x > x0 + 0.2
+    # dead-man: no more commands -> idle and stopped within 0.5 s + decel
+    w.wait_for(lambda w: w.status.mode == "idle", rig.wall(1.0) + 3, "dead-man")
+    w.wait_for(lambda w: abs(w.odom.v) < 0.01, rig.wall(3.0) + 3, "robot stopped")
+
+    w.put("cmd/estop", {"action": "engage"})
+    w.wait_for(lambda w: w.status.estop and w.status.mode == "estop", 5, "e-stop")
+    _drive(rig, 0.3, 0.0, 1.5)
+    w.pump()
+    assert abs(w.odom.v) < 0.01 and w.status.mode == "estop"  # latched: teleop ignored
+    rep = w.goal(1.0, 0.0)
+    assert not rep.accepted and "e-stop" in (rep.reason or "")
+    w.put("cmd/estop", {"action": "clear"})
+    w.wait_for(lambda w: w.status.mode == "idle" and not w.status.estop, 5, "cleared")
+    rep = w.goal(0.5, 0.0)
+    assert rep.accepted and rep.id
+    w.put("cmd/stop")
+    w.wait_for(lambda w: w.status.mode == "stopped", 5, "stopped")
+    w.wait_for(lambda w: w.nav.last_result is not None and w.nav.last_result.id == rep.id,
+               5, "goal cancelled")  # fmt: skip
+    assert w.nav.last_result.outcome == "cancelled"  # type: ignore[union-attr]
+
+
+@pytest.mark.parametrize("mode", ["pty", "tcp"])
+def test_goal_reached_in_office(rig_factory, mode: str) -> None:  # type: ignore[no-untyped-def]
+    rig: Rig = rig_factory(mode, scale=K_GOAL)
+    w = rig.w
+    rep = w.goal(5.0, 5.5)
+    assert rep.accepted and rep.id
+    w.wait_for(lambda w: w.nav.state == "navigating" and w.nav.goal.id == rep.id, 5, "navigating")
+    w.wait_for(lambda w: w.nav.last_result is not None and w.nav.last_result.id == rep.id,
+               rig.wall(180) + 10, "goal ended")  # fmt: skip
+    res = w.nav.last_result
+    assert res is not None and res.outcome == "reached", res
+    assert w.status.loop.overruns <= 2 and w.status.errors.link_losses == 0
+
+
+@pytest.mark.parametrize("mode", ["pty", "tcp"])
+def test_sigterm_stops_and_closes(rig_factory, mode: str) -> None:  # type: ignore[no-untyped-def]
+    rig: Rig = rig_factory(mode)
+    w = rig.w
+    _drive(rig, 0.4, 0.2, 2.0)
+    w.wait_for(lambda w: w.odom.v > 0.2, 5, "moving")
+    t0 = time.monotonic()
+    rc = rig.daemon.stop(timeout=5)
+    elapsed = time.monotonic() - t0
+    assert rc == 0, rig.daemon.text()
+    assert elapsed < 1.0, elapsed
+    # emulator: CLOSE logged, and the true pose stops changing after it
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        log = rig.sim.text()
+        if "CLOSE at" in log:
+            after = true_poses(log[log.rindex("CLOSE at") :])
+            if len(after) >= 3:
+                break
+        time.sleep(0.05)
+    assert "CLOSE at" in log, log[-2000:]
+    xs = [(x, y) for _, x, y in after[1:]]
+    assert (
+        len(xs) >= 2 and max(abs(a[0] - b[0]) + abs(a[1] - b[1]) for a, b in zip(xs, xs[1:])) < 1e-3
+    )
+
+
+def test_link_loss_reconnects(rig_factory) -> None:  # type: ignore[no-untyped-def]
+    rig: Rig = rig_factory("pty", sim_extra=("--unplug-seconds", "1"))
+    w = rig.w
+    os.kill(rig.sim.popen.pid, __import__("signal").SIGUSR1)
+    w.wait_for(lambda w: w.status.link != "connected", 10, "link lost")
+    w.wait_for(lambda w: w.status.link == "connected" and w.status.errors.link_losses >= 1,
+               20, "reconnected")  # fmt: skip
+    assert rig.daemon.popen.poll() is None  # same process
+    rep = w.goal(0.5, 0.0)
+    assert rep.accepted
+
+
+def test_run_rejects_bad_config(tmp_path: Path) -> None:
+    r = subprocess.run([sys.executable, "-m", "bridge", "run", "--rate", "100", "--port", "x"],
+                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    assert r.returncode == 2
+    assert "loop.rate" in r.stderr and "<= 50" in r.stderr
