@@ -60,7 +60,9 @@ def _read_ready_line(p: subprocess.Popen[bytes], timeout: float) -> str:
     return buf.decode().strip()
 
 
-def start_sim(tmp: Path, *, mode: str, scale: float, seed: int = 1, extra: tuple[str, ...] = ()) -> tuple[Proc, str]:  # fmt: skip
+def start_sim(
+    tmp: Path, *, mode: str, scale: float, seed: int = 1, extra: tuple[str, ...] = ()
+) -> tuple[Proc, str]:
     """Start the emulator; returns it and the port URL for the daemon."""
     log = tmp / f"sim-{mode}.log"
     where = ["--pty"] if mode == "pty" else ["--tcp", "127.0.0.1:0"]

@@ -178,10 +178,9 @@ def test_sigterm_stops_and_closes(rig_factory, mode: str) -> None:  # type: igno
                 break
         time.sleep(0.05)
     assert "CLOSE at" in log, log[-2000:]
-    xs = [(x, y) for _, x, y in after[1:]]
-    assert (
-        len(xs) >= 2 and max(abs(a[0] - b[0]) + abs(a[1] - b[1]) for a, b in zip(xs, xs[1:])) < 1e-3
-    )
+    xs = [(x, y) for _, x, y in after[1:]]  # the first one may still be decelerating
+    moves = [abs(a[0] - b[0]) + abs(a[1] - b[1]) for a, b in zip(xs, xs[1:], strict=False)]
+    assert moves and max(moves) < 1e-3, after
 
 
 def test_link_loss_reconnects(rig_factory) -> None:  # type: ignore[no-untyped-def]
