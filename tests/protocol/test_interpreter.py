@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from protocol import Sip, SipInterpreter, params_for, wrap_angle
+from protocol import Sip, SipInterpreter, SonarReading, params_for, wrap_angle
 
 
 def run(params_name: str, raws: list[tuple[int, int]]) -> list[tuple[float, float]]:
@@ -73,7 +73,7 @@ def test_conversion_factors(name: str, dist: float, rng: float) -> None:
             left_vel=-50,
             right_vel=50,
             battery=131,
-            sonar=((3, 1000), (15, 2000), (40, 10)),
+            sonar=(SonarReading(3, 1000), SonarReading(15, 2000), SonarReading(40, 10)),
         )
     )
     assert st.x == pytest.approx(dist) and st.y == pytest.approx(dist / 10)
@@ -84,8 +84,8 @@ def test_conversion_factors(name: str, dist: float, rng: float) -> None:
 
 
 def test_battery_prefers_x10_and_rotvel() -> None:
-    io = {"grip_state": 0, "anport": 0, "analog": 0, "digin": 0, "digout": 0}
-    st = SipInterpreter(params_for("p3dx-sh")).update(Sip(battery=130, battery_x10=127, **io))
+    s = Sip(battery=130, grip_state=0, anport=0, analog=0, digin=0, digout=0, battery_x10=127)
+    st = SipInterpreter(params_for("p3dx-sh")).update(s)
     assert st.battery_v == pytest.approx(12.7)
 
 

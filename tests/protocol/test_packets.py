@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pytest
 
@@ -96,7 +97,7 @@ def test_sip_tail_groups_are_never_split(keep: int) -> None:
 
 
 def test_sip_encode_stops_at_first_absent_group() -> None:
-    io = {"grip_state": 0, "anport": 0, "analog": 0, "digin": 1, "digout": 0}
+    io: dict[str, Any] = {"grip_state": 0, "anport": 0, "analog": 0, "digin": 1, "digout": 0}
     with_gap = Sip(**io, charge_state=3)  # battery_x10 absent -> charge_state not sent
     assert with_gap.to_packet().payload == Sip(**io).to_packet().payload
     assert len(Sip(**io).to_packet().payload) == 19 + 5

@@ -102,7 +102,9 @@ def simstats(draw: st.DrawFn) -> SimStat:
     odom = [draw(s32) for _ in range(3)] if blocks == 2 else [None] * 3
     return SimStat(
         draw(u32), draw(u16), draw(u16), draw(u16), draw(s32), draw(s32), draw(s32), draw(s32),
-        *gps, *odom, str1=draw(text), str2=draw(text),
+        lat=gps[0], lon=gps[1], alt=gps[2], dop=gps[3],
+        odom_err_x=odom[0], odom_err_y=odom[1], odom_err_th=odom[2],
+        str1=draw(text), str2=draw(text),
     )  # fmt: skip
 
 
