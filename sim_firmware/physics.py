@@ -23,7 +23,7 @@ import numpy as np
 if TYPE_CHECKING:
     from protocol.geometry import RobotParams
 
-    from .world import World
+    from .world import SegmentArrays, World
 
 CONTACT_SKIN = 0.005  # m: a wall within radius + skin is "in contact" (bumper pressed)
 NUM_BUMPERS = 5  # per ring, p2dx/p3dx NumFrontBumpers = NumRearBumpers = 5 (§6.2)
@@ -138,25 +138,24 @@ def bumper_bits(bearings: np.ndarray) -> tuple[int, int]:
     return front, rear
 
 
-def _closest(seg: np.ndarray, x: float, y: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distance and closest points from (x, y) to each segment row."""
-    ax = seg[:, 0]
-    ay = seg[:, 1]
-    ex = seg[:, 2] - ax
-    ey = seg[:, 3] - ay
-    u = np.clip(((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+def _closest(seg: SegmentArrays, x: float, y: float) -> tuple[np.ndarray, ...]:
+    """Distance and closest points from (x, y) to each segment."""
+    ax, ay, ex, ey, inv_l2 = seg
+    u = np.minimum(np.maximum(((x - ax) * ex + (y - ay) * ey) * inv_l2, 0.0), 1.0)
     qx = ax + u * ex
     qy = ay + u * ey
     return np.hypot(qx - x, qy - y), qx, qy
 
 
-def time_of_impact(seg: np.ndarray, x: float, y: float, dx: float, dy: float, r: float) -> float:
+def _subset(seg: SegmentArrays, mask: np.ndarray) -> SegmentArrays:
+    ax, ay, ex, ey, inv_l2 = seg
+    return (ax[mask], ay[mask], ex[mask], ey[mask], inv_l2[mask])
+
+
+def time_of_impact(seg: SegmentArrays, x: float, y: float, dx: float, dy: float, r: float) -> float:
     """Smallest tau in [0, 1] at which a disc of radius r moving from (x, y) by (dx, dy) touches
-    a segment (rows x1 y1 x2 y2 all farther than r at tau = 0); math.inf if none."""
-    ax = seg[:, 0]
-    ay = seg[:, 1]
-    ex = seg[:, 2] - ax
-    ey = seg[:, 3] - ay
+    a segment (all farther than r at tau = 0); math.inf if none."""
+    ax, ay, ex, ey, inv_l2 = seg
     length = np.hypot(ex, ey)
     nx = -ey / length
     ny = ex / length
@@ -167,13 +166,13 @@ def time_of_impact(seg: np.ndarray, x: float, y: float, dx: float, dy: float, r:
         rate = dx * nx + dy * ny
         side = np.where(sd0 >= 0.0, 1.0, -1.0)
         tau = (side * r - sd0) / rate
-        u = ((x + tau * dx - ax) * ex + (y + tau * dy - ay) * ey) / (length * length)
+        u = ((x + tau * dx - ax) * ex + (y + tau * dy - ay) * ey) * inv_l2
         ok = (side * rate < 0.0) & (tau >= 0.0) & (tau <= 1.0) & (u >= 0.0) & (u <= 1.0)
-        if np.any(ok):
+        if ok.any():
             best = float(tau[ok].min())
         # End caps: |p0 - P + tau d|^2 = r^2.
         a = dx * dx + dy * dy
-        for px, py in ((ax, ay), (seg[:, 2], seg[:, 3])):
+        for px, py in ((ax, ay), (ax + ex, ay + ey)):
             wx = x - px
             wy = y - py
             b = 2.0 * (wx * dx + wy * dy)
@@ -181,7 +180,7 @@ def time_of_impact(seg: np.ndarray, x: float, y: float, dx: float, dy: float, r:
             disc = b * b - 4.0 * a * c
             tau = (-b - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * a)
             ok = (disc >= 0.0) & (b < 0.0) & (tau >= 0.0) & (tau <= 1.0)
-            if np.any(ok):
+            if ok.any():
                 best = min(best, float(tau[ok].min()))
     return best
 
@@ -211,36 +210,39 @@ def step_body(
     reach = radius + CONTACT_SKIN + step_len
     seg = world.segments_near(x0, y0, reach)
     theta1 = wrap_angle(body.theta + phi)
-    if seg.shape[0] == 0:
+    if seg[0].shape[0] == 0:
         return Body(x0 + dx, y0 + dy, theta1, v1, w1, False, 0, 0, s, phi)
     d0, qx, qy = _closest(seg, x0, y0)
     if float(d0.min()) > reach:  # nothing can be reached or touched this step
         return Body(x0 + dx, y0 + dy, theta1, v1, w1, False, 0, 0, s, phi)
 
     contact = d0 <= radius + CONTACT_SKIN
+    any_contact = bool(contact.any())
     stalled = False
     tau = 1.0
     if step_len > 0.0:
-        if np.any(contact):
+        if any_contact:
             # Pushing into any touched wall blocks the translation (no sliding).
             push = (qx[contact] - x0) * dx + (qy[contact] - y0) * dy
             if float(push.max()) > 0.0:
                 tau, stalled = 0.0, True
         if not stalled:
-            free = ~contact
-            if np.any(free):
-                hit = time_of_impact(seg[free], x0, y0, dx, dy, radius + CONTACT_SKIN / 2.0)
-                if hit <= 1.0:
-                    tau, stalled = max(0.0, hit - 1e-9), True
-    x1 = x0 + tau * dx
-    y1 = y0 + tau * dy
+            sub = _subset(seg, ~contact) if any_contact else seg
+            hit = time_of_impact(sub, x0, y0, dx, dy, radius + CONTACT_SKIN / 2.0)
+            if hit <= 1.0:
+                tau, stalled = max(0.0, hit - 1e-9), True
+    if tau == 0.0 or step_len == 0.0:  # did not move: contacts unchanged
+        x1, y1, touching = x0, y0, contact
+    else:
+        x1 = x0 + tau * dx
+        y1 = y0 + tau * dy
+        d1, qx, qy = _closest(seg, x1, y1)
+        touching = d1 <= radius + CONTACT_SKIN
     if stalled:
         v1 = 0.0
         s = tau * s
-    d1, qx, qy = _closest(seg, x1, y1)
-    touching = d1 <= radius + CONTACT_SKIN
     front = rear = 0
-    if np.any(touching):
+    if touching.any():
         bearings = np.arctan2(qy[touching] - y1, qx[touching] - x1) - theta1
         front, rear = bumper_bits(bearings)
     return Body(x1, y1, theta1, v1, w1, stalled, front, rear, s, phi)

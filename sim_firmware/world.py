@@ -21,6 +21,8 @@ from .grid import SegmentGrid
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 Pose = tuple[float, float, float]
+# Segment columns: start x, start y, direction x, direction y (end - start), 1 / length².
+SegmentArrays = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
 
 BUNDLED_WORLDS: tuple[str, ...] = ("office", "empty", "corridor")
 _TOP_LEVEL_KEYS = {
@@ -37,7 +39,7 @@ _TOP_LEVEL_KEYS = {
 # Segment end points closer than this are treated as touching (rays through wall joints).
 _S_EPS = 1e-9
 # Below this many segments brute force beats the grid (bench/bench_sonar.py).
-_BRUTE_FORCE_BELOW = 32
+_BRUTE_FORCE_BELOW = 200
 
 
 class WorldFormatError(ValueError):
@@ -53,6 +55,7 @@ class World:
     goal: tuple[float, float] | None = None
     name: str = "world"
     cell_size: float | None = None  # grid cell (m); None picks one from the segment density
+    use_index: bool = True  # False: brute-force ray casting (benchmarks, oracle tests)
     _grid: SegmentGrid | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -72,7 +75,9 @@ class World:
         self._len2 = self._ex * self._ex + self._ey * self._ey
         if np.any(self._len2 <= 0.0):
             raise ValueError(f"world {self.name!r}: zero-length segment(s)")
-        if len(seg) >= _BRUTE_FORCE_BELOW or (len(seg) and self.cell_size is not None):
+        self._arrays: SegmentArrays = (self._ax, self._ay, self._ex, self._ey, 1.0 / self._len2)
+        big = len(seg) >= _BRUTE_FORCE_BELOW or (len(seg) > 0 and self.cell_size is not None)
+        if self.use_index and big:
             self._grid = SegmentGrid(seg, self.cell_size)
 
     # ------------------------------------------------------------------ construction / JSON
@@ -134,12 +139,49 @@ class World:
         if m == 0 or self.n_segments == 0:
             return np.full(m, np.inf), np.full(m, -1, dtype=np.int64)
         if index and self._grid is not None:
-            ray_ids, seg_ids = self._grid.candidates(o[:, 0], o[:, 1], dx, dy, max_range)
-        else:
-            n = self.n_segments
-            ray_ids = np.repeat(np.arange(m, dtype=np.int64), n)
-            seg_ids = np.tile(np.arange(n, dtype=np.int64), m)
-        return self._closest_hits(o[:, 0], o[:, 1], dx, dy, max_range, ray_ids, seg_ids)
+            return self._grid_hits(o[:, 0], o[:, 1], dx, dy, max_range)
+        return self._brute_hits(o[:, 0], o[:, 1], dx, dy, max_range)
+
+    def _grid_hits(
+        self, ox: FloatArray, oy: FloatArray, dx: FloatArray, dy: FloatArray, max_range: float
+    ) -> tuple[FloatArray, IntArray]:
+        """Grid candidates in growing passes: a hit within a pass's range is final (every wall
+        crossed before it lies in a traversed cell), so only rays without one go on."""
+        assert self._grid is not None
+        dist = np.full(ox.shape[0], np.inf)
+        hit = np.full(ox.shape[0], -1, dtype=np.int64)
+        todo = np.arange(ox.shape[0])
+        for reach in (4.0 * self._grid.cell, 16.0 * self._grid.cell, max_range):
+            r = min(reach, max_range)
+            rays, segs = self._grid.candidates(ox[todo], oy[todo], dx[todo], dy[todo], r)
+            d, h = self._closest_hits(ox[todo], oy[todo], dx[todo], dy[todo], r, rays, segs)
+            dist[todo] = d
+            hit[todo] = h
+            todo = todo[~np.isfinite(d)]
+            if r >= max_range or todo.size == 0:
+                break
+        return dist, hit
+
+    def _brute_hits(
+        self, ox: FloatArray, oy: FloatArray, dx: FloatArray, dy: FloatArray, max_range: float
+    ) -> tuple[FloatArray, IntArray]:
+        """Every ray against every segment, broadcast as (M, N) arrays."""
+        ex = self._ex[None, :]
+        ey = self._ey[None, :]
+        px = self._ax[None, :] - ox[:, None]
+        py = self._ay[None, :] - oy[:, None]
+        rdx = dx[:, None]
+        rdy = dy[:, None]
+        denom = rdx * ey - rdy * ex
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / denom
+            t = (px * ey - py * ex) * inv
+            s = (px * rdy - py * rdx) * inv
+        ok = (denom != 0.0) & (t >= 0.0) & (t <= max_range) & (s >= -_S_EPS) & (s <= 1.0 + _S_EPS)
+        t = np.where(ok, t, np.inf)
+        hit = np.argmin(t, axis=1)
+        dist = np.take_along_axis(t, hit[:, None], axis=1)[:, 0]
+        return dist, np.where(np.isfinite(dist), hit, -1).astype(np.int64)
 
     def _closest_hits(
         self,
@@ -186,10 +228,13 @@ class World:
             return None
         return self._grid.in_box(x - radius, y - radius, x + radius, y + radius)
 
-    def segments_near(self, x: float, y: float, radius: float) -> FloatArray:
-        """A superset of the segments (K, 4) within `radius` of (x, y) (no copy without grid)."""
+    def segments_near(self, x: float, y: float, radius: float) -> SegmentArrays:
+        """Columns of a superset of the segments within `radius` of (x, y) (views, no grid)."""
         idx = self._near(x, y, radius)
-        return self.segments if idx is None else self.segments[idx]
+        if idx is None:
+            return self._arrays
+        ax, ay, ex, ey, inv = self._arrays
+        return (ax[idx], ay[idx], ex[idx], ey[idx], inv[idx])
 
     def nearest(
         self, x: float, y: float, radius: float = math.inf

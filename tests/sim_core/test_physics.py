@@ -163,7 +163,7 @@ def test_random_driving_never_penetrates() -> None:
 
 
 def test_time_of_impact_cases() -> None:
-    seg = np.array([[1.0, -1.0, 1.0, 1.0]])
+    seg = World(np.array([[1.0, -1.0, 1.0, 1.0]])).segments_near(0.0, 0.0, math.inf)
     assert time_of_impact(seg, 0.0, 0.0, 2.0, 0.0, 0.25) == pytest.approx(0.375)
     assert time_of_impact(seg, 0.0, 0.0, -2.0, 0.0, 0.25) == math.inf
     assert time_of_impact(seg, 0.0, 2.0, 2.0, 0.0, 0.25) == math.inf
