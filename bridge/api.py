@@ -159,8 +159,11 @@ class ZenohApi:
 
     def _on_info(self, query: zenoh.Query) -> None:
         try:
-            query.reply(query.key_expr, self._info().model_dump_json(),
-                        encoding=zenoh.Encoding.APPLICATION_JSON)  # fmt: skip
+            query.reply(
+                query.key_expr,
+                self._info().model_dump_json(),
+                encoding=zenoh.Encoding.APPLICATION_JSON,
+            )
         finally:
             query.drop()
 
@@ -176,8 +179,11 @@ class ZenohApi:
 
     def reply_goal(self, query: zenoh.Query, reply: GoalReply) -> None:
         try:
-            query.reply(f"{self.prefix}/goal", reply.model_dump_json(),
-                        encoding=zenoh.Encoding.APPLICATION_JSON)  # fmt: skip
+            query.reply(
+                f"{self.prefix}/goal",
+                reply.model_dump_json(),
+                encoding=zenoh.Encoding.APPLICATION_JSON,
+            )
         except zenoh.ZError as e:
             log.warning("goal reply failed: %s", e)
         finally:

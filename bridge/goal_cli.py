@@ -23,9 +23,13 @@ EXIT_REACHED, EXIT_ENDED, EXIT_REJECTED, EXIT_NO_DAEMON, EXIT_GONE, EXIT_WAIT = 
 
 
 def submit_goal(
-    session: zenoh.Session, prefix: str, x: float, y: float, tolerance: float | None,
+    session: zenoh.Session,
+    prefix: str,
+    x: float,
+    y: float,
+    tolerance: float | None,
     timeout: float = 5.0,
-) -> GoalReply | None:  # fmt: skip
+) -> GoalReply | None:
     """Ask ``<prefix>/goal``; None when no daemon answered within ``timeout``."""
     body: dict[str, float] = {"x": x, "y": y}
     if tolerance is not None:
@@ -62,8 +66,10 @@ class Follower:
         if self.start_distance is None:
             self.start_distance = max(nav.distance, 1e-6)
         frac = 1.0 - nav.distance / self.start_distance
-        line = (f"{bar(frac)} {100 * max(frac, 0):3.0f}%  distance {nav.distance:5.2f} m"
-                f"  t {nav.elapsed or 0:6.1f} s  v {nav.u:4.2f} m/s")  # fmt: skip
+        line = (
+            f"{bar(frac)} {100 * max(frac, 0):3.0f}%  distance {nav.distance:5.2f} m"
+            f"  t {nav.elapsed or 0:6.1f} s  v {nav.u:4.2f} m/s"
+        )
         now = time.monotonic()
         if self._tty:
             self.out.write("\r" + line)
@@ -75,9 +81,14 @@ class Follower:
 
 
 def follow(
-    session: zenoh.Session, prefix: str, x: float, y: float, tolerance: float | None,
-    wait: float | None, out: TextIO,
-) -> int:  # fmt: skip
+    session: zenoh.Session,
+    prefix: str,
+    x: float,
+    y: float,
+    tolerance: float | None,
+    wait: float | None,
+    out: TextIO,
+) -> int:
     navq: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     gone: queue.SimpleQueue[bool] = queue.SimpleQueue()
     sub = session.declare_subscriber(f"{prefix}/nav", lambda s: navq.put(s.payload.to_bytes()))
@@ -115,15 +126,22 @@ def follow(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="pioneer-goal", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    ap = argparse.ArgumentParser(
+        prog="pioneer-goal",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("x", type=float, help="goal x (m, odometry frame)")
     ap.add_argument("y", type=float, help="goal y (m)")
     ap.add_argument("--tolerance", type=float, help="goal radius (m); daemon default if absent")
     ap.add_argument("--name", default="pioneer1", help="robot name (key prefix pioneer/NAME)")
     ap.add_argument("--key-prefix", help="full key prefix instead of pioneer/NAME")
-    ap.add_argument("--connect", action="append", metavar="EP",
-                    help=f"Zenoh endpoint of the daemon (default {DEFAULT_ENDPOINT})")  # fmt: skip
+    ap.add_argument(
+        "--connect",
+        action="append",
+        metavar="EP",
+        help=f"Zenoh endpoint of the daemon (default {DEFAULT_ENDPOINT})",
+    )
     ap.add_argument("--wait", type=float, help="give up after this many seconds")
     args = ap.parse_args(argv)
     prefix = args.key_prefix or f"pioneer/{args.name}"

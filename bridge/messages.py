@@ -208,8 +208,17 @@ KEYS: dict[str, tuple[type[BaseModel], str]] = {
 
 def all_schemas() -> dict[str, object]:
     models: list[type[BaseModel]] = [
-        Odom, Sonar, Status, Nav, GoalCmd, GoalReply, VelCmd, StopCmd, EstopCmd, Info,
-    ]  # fmt: skip
+        Odom,
+        Sonar,
+        Status,
+        Nav,
+        GoalCmd,
+        GoalReply,
+        VelCmd,
+        StopCmd,
+        EstopCmd,
+        Info,
+    ]
     return {
         "schema_version": SCHEMA_VERSION,
         "keys": {k: {"model": m.__name__, "role": r} for k, (m, r) in KEYS.items()},

@@ -66,8 +66,19 @@ def start_sim(
     """Start the emulator; returns it and the port URL for the daemon."""
     log = tmp / f"sim-{mode}.log"
     where = ["--pty"] if mode == "pty" else ["--tcp", "127.0.0.1:0"]
-    cmd = [PY, "-m", "sim_firmware", "--world", "office", *where, "--time-scale", str(scale),
-           "--seed", str(seed), *extra]  # fmt: skip
+    cmd = [
+        PY,
+        "-m",
+        "sim_firmware",
+        "--world",
+        "office",
+        *where,
+        "--time-scale",
+        str(scale),
+        "--seed",
+        str(seed),
+        *extra,
+    ]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log.open("wb"))
     line = _read_ready_line(p, 20.0)
     m = re.fullmatch(r"(PTY|TCP) (\S+)", line)
@@ -79,12 +90,34 @@ def start_sim(
 
 
 def start_daemon(
-    tmp: Path, *, port: str, endpoint: str, scale: float, name: str = "t1",
-    rate: float = 10.0, env: dict[str, str] | None = None, extra: tuple[str, ...] = (),
-) -> Proc:  # fmt: skip
+    tmp: Path,
+    *,
+    port: str,
+    endpoint: str,
+    scale: float,
+    name: str = "t1",
+    rate: float = 10.0,
+    env: dict[str, str] | None = None,
+    extra: tuple[str, ...] = (),
+) -> Proc:
     log = tmp / f"daemon-{name}.log"
-    cmd = [PY, "-m", "bridge", "run", "--port", port, "--name", name, "--listen", endpoint,
-           "--time-scale", str(scale), "--rate", str(rate), *extra]  # fmt: skip
+    cmd = [
+        PY,
+        "-m",
+        "bridge",
+        "run",
+        "--port",
+        port,
+        "--name",
+        name,
+        "--listen",
+        endpoint,
+        "--time-scale",
+        str(scale),
+        "--rate",
+        str(rate),
+        *extra,
+    ]
     full_env = {**os.environ, **(env or {})}
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log.open("wb"), env=full_env)
     return Proc(p, log)
@@ -107,8 +140,12 @@ class Watcher:
     MODELS: Any = None
 
     def __post_init__(self) -> None:
-        models: dict[str, type[BaseModel]] = {"odom": Odom, "sonar": Sonar, "status": Status,
-                                              "nav": Nav}  # fmt: skip
+        models: dict[str, type[BaseModel]] = {
+            "odom": Odom,
+            "sonar": Sonar,
+            "status": Status,
+            "nav": Nav,
+        }
         self.MODELS = models
         for key in models:
             self.q[key] = queue.SimpleQueue()

@@ -17,8 +17,15 @@ from bridge.messages import GoalReply, Info, Odom, Versions
 
 def _info() -> Info:
     v = Versions(bridge="t", schema_version="1.0", zenoh="1", python="3")
-    return Info(name="t1", key_prefix="pioneer/t1", robot=None, robot_params=None, versions=v,
-                config={}, keys={})  # fmt: skip
+    return Info(
+        name="t1",
+        key_prefix="pioneer/t1",
+        robot=None,
+        robot_params=None,
+        versions=v,
+        config={},
+        keys={},
+    )
 
 
 def _wait(pred: Callable[[], bool], timeout: float = 5.0) -> bool:

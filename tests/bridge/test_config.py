@@ -80,14 +80,22 @@ def test_example_toml_is_valid_and_complete(tmp_path: Path) -> None:
 
 def test_check_config_cli(tmp_path: Path) -> None:
     good = write(tmp_path, "[loop]\nrate = 20\n")
-    r = subprocess.run([sys.executable, "-m", "bridge", "check-config", str(good)],
-                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "bridge", "check-config", str(good)],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 0, r.stderr
     assert "OK" in r.stdout
     bad = tmp_path / "bad.toml"
     bad.write_text("[loop]\nrate = 500\n[link]\nsip_timeout = 0\n")
-    r = subprocess.run([sys.executable, "-m", "bridge", "check-config", str(bad)],
-                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "bridge", "check-config", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 2
     assert "loop.rate" in r.stderr and "link.sip_timeout" in r.stderr
     assert "allowed range" in r.stderr

@@ -6,6 +6,7 @@ converted, with generous margins; never fixed sleeps for synchronisation.
 
 from __future__ import annotations
 
+import itertools
 import os
 import socket
 import subprocess
@@ -40,8 +41,12 @@ class Rig:
 def rig_factory(tmp_path: Path) -> Iterator[object]:
     made: list[tuple[Proc, Proc, object]] = []
 
-    def make(mode: str, scale: float = K, env: dict[str, str] | None = None,
-             sim_extra: tuple[str, ...] = ()) -> Rig:  # fmt: skip
+    def make(
+        mode: str,
+        scale: float = K,
+        env: dict[str, str] | None = None,
+        sim_extra: tuple[str, ...] = (),
+    ) -> Rig:
         sim, url = start_sim(tmp_path, mode=mode, scale=scale, extra=sim_extra)
         ep = f"tcp/127.0.0.1:{free_port()}"
         d = start_daemon(tmp_path, port=url, endpoint=ep, scale=scale, env=env)
@@ -50,8 +55,11 @@ def rig_factory(tmp_path: Path) -> Iterator[object]:
         made.append((sim, d, cm))
         rig = Rig(sim, d, w, scale, tmp_path)
         try:
-            w.wait_for(lambda w: w.status.link == "connected" and "odom" in w.latest,
-                       timeout=20, what="daemon connected to the emulator")  # fmt: skip
+            w.wait_for(
+                lambda w: w.status.link == "connected" and "odom" in w.latest,
+                timeout=20,
+                what="daemon connected to the emulator",
+            )
         except AssertionError:
             print(d.text(), sim.text()[-3000:], sep="\n----\n")
             raise
@@ -138,8 +146,11 @@ def test_teleop_deadman_and_estop(rig_factory, mode: str) -> None:  # type: igno
     assert rep.accepted and rep.id
     w.put("cmd/stop")
     w.wait_for(lambda w: w.status.mode == "stopped", 5, "stopped")
-    w.wait_for(lambda w: w.nav.last_result is not None and w.nav.last_result.id == rep.id,
-               5, "goal cancelled")  # fmt: skip
+    w.wait_for(
+        lambda w: w.nav.last_result is not None and w.nav.last_result.id == rep.id,
+        5,
+        "goal cancelled",
+    )
     assert w.nav.last_result.outcome == "cancelled"  # type: ignore[union-attr]
 
 
@@ -150,8 +161,11 @@ def test_goal_reached_in_office(rig_factory, mode: str) -> None:  # type: ignore
     rep = w.goal(5.0, 5.5)
     assert rep.accepted and rep.id
     w.wait_for(lambda w: w.nav.state == "navigating" and w.nav.goal.id == rep.id, 5, "navigating")
-    w.wait_for(lambda w: w.nav.last_result is not None and w.nav.last_result.id == rep.id,
-               rig.wall(180) + 10, "goal ended")  # fmt: skip
+    w.wait_for(
+        lambda w: w.nav.last_result is not None and w.nav.last_result.id == rep.id,
+        rig.wall(180) + 10,
+        "goal ended",
+    )
     res = w.nav.last_result
     assert res is not None and res.outcome == "reached", res
     assert w.status.loop.overruns <= 2 and w.status.errors.link_losses == 0
@@ -179,7 +193,7 @@ def test_sigterm_stops_and_closes(rig_factory, mode: str) -> None:  # type: igno
         time.sleep(0.05)
     assert "CLOSE at" in log, log[-2000:]
     xs = [(x, y) for _, x, y in after[1:]]  # the first one may still be decelerating
-    moves = [abs(a[0] - b[0]) + abs(a[1] - b[1]) for a, b in zip(xs, xs[1:], strict=False)]
+    moves = [abs(a[0] - b[0]) + abs(a[1] - b[1]) for a, b in itertools.pairwise(xs)]
     assert moves and max(moves) < 1e-3, after
 
 
@@ -188,15 +202,22 @@ def test_link_loss_reconnects(rig_factory) -> None:  # type: ignore[no-untyped-d
     w = rig.w
     os.kill(rig.sim.popen.pid, __import__("signal").SIGUSR1)
     w.wait_for(lambda w: w.status.link != "connected", 10, "link lost")
-    w.wait_for(lambda w: w.status.link == "connected" and w.status.errors.link_losses >= 1,
-               20, "reconnected")  # fmt: skip
+    w.wait_for(
+        lambda w: w.status.link == "connected" and w.status.errors.link_losses >= 1,
+        20,
+        "reconnected",
+    )
     assert rig.daemon.popen.poll() is None  # same process
     rep = w.goal(0.5, 0.0)
     assert rep.accepted
 
 
 def test_run_rejects_bad_config(tmp_path: Path) -> None:
-    r = subprocess.run([sys.executable, "-m", "bridge", "run", "--rate", "100", "--port", "x"],
-                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "bridge", "run", "--rate", "100", "--port", "x"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 2
     assert "loop.rate" in r.stderr and "<= 50" in r.stderr

@@ -21,8 +21,12 @@ def test_unit_verifies_clean(tmp_path: Path, unit: str) -> None:
     venv = Path(sys.executable).parent.parent  # ExecStart must exist for verify
     text = (ROOT / "systemd" / unit).read_text().replace(INSTALL_VENV, str(venv))
     (tmp_path / unit).write_text(text)
-    r = subprocess.run(["systemd-analyze", "verify", str(tmp_path / unit)],
-                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    r = subprocess.run(
+        ["systemd-analyze", "verify", str(tmp_path / unit)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0
     assert r.stdout + r.stderr == ""
 
