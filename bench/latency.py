@@ -1,0 +1,133 @@
+"""Sensor-to-command and telemetry latency at 10 Hz, beside the echo floor, in one run.
+
+    python -m bench.latency [--quick] [--duration S]
+
+Two robots run at once (same noise): emulator -> linetap -> daemon (navigating the office goal),
+and emulator -> linetap -> `bench.echo_floor` (a PULSE per SIP, nothing else). linetap stamps
+every packet with CLOCK_MONOTONIC: latency = first byte of the first host->robot packet after a
+SIP minus the moment the SIP's last byte was written to the host's pty. Telemetry latency = the
+same SIP moment to the receipt of the odom sample it produced by a Zenoh subscriber in this
+(separate) process; an upper bound on "SIP arrival in the daemon -> subscriber" by the pty hop.
+"""
+
+from __future__ import annotations
+
+import bisect
+import time
+
+from .common import (
+    OFFICE_GOAL,
+    Figure,
+    Fleet,
+    Stats,
+    TelemetryTap,
+    base_parser,
+    emit,
+    in_window,
+    print_header,
+    send_goal,
+    sip_to_command,
+    start_stack,
+    tap_log,
+    wait_connected,
+    zenoh_session,
+)
+
+WARMUP = 2.0
+
+
+def telemetry_latency(
+    odom: list[tuple[int, dict[str, object]]], sip_times: list[float], t0: float, t1: float
+) -> list[float]:
+    """Receipt of each new odom sample (new `t`) minus the newest SIP written before it."""
+    out: list[float] = []
+    last_t: object = None
+    for t_ns, d in odom:
+        t = t_ns / 1e9
+        if d.get("t") == last_t:
+            continue
+        last_t = d.get("t")
+        if not t0 <= t <= t1:
+            continue
+        i = bisect.bisect_right(sip_times, t) - 1
+        if i >= 0:
+            out.append(t - sip_times[i])
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = base_parser(__doc__)
+    p.add_argument("--duration", type=float, default=None, help="measured seconds (default 60)")
+    a = p.parse_args(argv)
+    duration = a.duration or (8.0 if a.quick else 60.0)
+    print_header(f"latency at 10 Hz, {duration:g} s, daemon beside echo floor")
+    with Fleet() as fleet:
+        st = start_stack(fleet, "lat", rate=10.0, seed=1)
+        _fsim, fpty = fleet.emulator("sim-floor", seed=2)
+        flog = fleet.dir / "tap-floor.csv"
+        ftap, fport = fleet.linetap("tap-floor", fpty, fleet.dir / "robot-floor", flog)
+        floor, _ = fleet.module("echo", "bench.echo_floor", [fport], "ECHO ready")
+        with zenoh_session([st.endpoint]) as z:
+            tel = TelemetryTap(st.prefix).attach(z)
+            wait_connected([st], [tel], 30.0)
+            send_goal(z, st.prefix, *OFFICE_GOAL)
+            time.sleep(WARMUP)
+            t0 = time.monotonic()
+            time.sleep(duration)
+            t1 = time.monotonic()
+            tel.detach()
+            odom = list(tel.odom)
+        for proc in (st.daemon, floor, st.tap, ftap):
+            if proc is not None:
+                proc.stop()
+        assert st.tap_log is not None
+        rows = in_window(tap_log(st.tap_log), t0, t1)
+        frows = in_window(tap_log(flog), t0, t1)
+
+    lat, missed, sips = sip_to_command(rows)
+    flat, fmissed, _ = sip_to_command(frows)
+    tl = telemetry_latency(odom, sips, t0, t1)
+    d, f, t = Stats.of(lat).scaled(1e3), Stats.of(flat).scaled(1e3), Stats.of(tl).scaled(1e3)
+    emit(
+        Figure(
+            "latency.cmd",
+            "sensor-to-command latency, daemon, 10 Hz",
+            "ms",
+            d,
+            target="p50 <= 1 ms, p99 <= 3 ms",
+            met=d.median <= 1.0 and d.p99 <= 3.0,
+            note=f"{missed} SIPs without a command; floor median {f.median:.3g} ms",
+        )
+    )
+    emit(
+        Figure(
+            "latency.floor",
+            "sensor-to-command latency, echo floor (same pty path)",
+            "ms",
+            f,
+            note=f"{fmissed} SIPs without a command",
+        )
+    )
+    emit(
+        Figure(
+            "latency.added",
+            "daemon median minus floor median",
+            "ms",
+            value=d.median - f.median,
+        )
+    )
+    emit(
+        Figure(
+            "latency.telemetry",
+            "telemetry latency, SIP on daemon pty -> odom at subscriber (other process)",
+            "ms",
+            t,
+            target="p50 <= 1 ms",
+            met=t.median <= 1.0,
+        )
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,89 @@
+"""Loop timing at 10 Hz and 50 Hz, side by side: period error and overruns.
+
+    python -m bench.loop_timing [--quick] [--duration S]   (default 300 s, --quick 10 s)
+
+Two robots run at once (emulator -> linetap -> daemon, office world, navigating goal to goal):
+one daemon at 10 Hz, one at 50 Hz. Period error = difference of the daemon's own cycle stamps
+(`status.t`, published every cycle) minus the nominal period; the same from the first command
+byte of each cycle on the wire (linetap); overruns = the daemon's counter over the window.
+"""
+
+from __future__ import annotations
+
+import time
+
+from .common import (
+    OFFICE_GOAL,
+    Figure,
+    Fleet,
+    GoalPinger,
+    Stats,
+    TelemetryTap,
+    base_parser,
+    emit,
+    in_window,
+    period_errors,
+    print_header,
+    start_stack,
+    tap_log,
+    wait_connected,
+    wire_periods,
+    zenoh_session,
+)
+
+RATES = (10.0, 50.0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = base_parser(__doc__)
+    p.add_argument("--duration", type=float, default=None, help="measured seconds (default 300)")
+    a = p.parse_args(argv)
+    duration = a.duration or (10.0 if a.quick else 300.0)
+    print_header(f"loop timing at {' and '.join(f'{r:g}' for r in RATES)} Hz, {duration:g} s")
+    with Fleet() as fleet:
+        stacks = [start_stack(fleet, f"loop{int(r)}", rate=r, seed=1 + i) for i, r in
+                  enumerate(RATES)]  # fmt: skip
+        with zenoh_session([s.endpoint for s in stacks]) as z:
+            taps = [TelemetryTap(s.prefix).attach(z) for s in stacks]
+            wait_connected(stacks, taps, 30.0)
+            with GoalPinger(z, taps, [OFFICE_GOAL, (0.0, 0.0)]):
+                time.sleep(2.0)
+                t0 = time.monotonic()
+                time.sleep(duration)
+                t1 = time.monotonic()
+            for t in taps:
+                t.detach()
+        for s in stacks:
+            s.daemon.stop()
+            if s.tap:
+                s.tap.stop()
+        for rate, s, tap in zip(RATES, stacks, taps, strict=True):
+            errs, gaps, overruns = period_errors(tap.status, rate, t0, t1)
+            assert s.tap_log is not None
+            wire = wire_periods(in_window(tap_log(s.tap_log), t0, t1), rate)
+            st = Stats.of([abs(e) for e in errs]).scaled(1e3)
+            emit(
+                Figure(
+                    f"loop.{int(rate)}hz",
+                    f"loop period |error| at {rate:g} Hz (daemon stamps)",
+                    "ms",
+                    st,
+                    target="p99 <= 2 ms, overruns 0",
+                    met=st.p99 <= 2.0 and overruns == 0,
+                    note=f"overruns {overruns}, {gaps} status gaps, {duration:g} s",
+                )
+            )
+            ws = Stats.of([abs(e) for e in wire]).scaled(1e3)
+            emit(
+                Figure(
+                    f"loop.{int(rate)}hz.wire",
+                    f"loop period |error| at {rate:g} Hz (first command byte on the wire)",
+                    "ms",
+                    ws,
+                )
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
