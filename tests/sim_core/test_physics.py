@@ -178,3 +178,20 @@ def test_bumper_bits_geometry() -> None:
     assert bumper_bits(deg(np.array([180.0]))) == (0, 1 << 2)
     assert bumper_bits(deg(np.array([234.0]))) == (0, 1)
     assert bumper_bits(deg(np.array([126.0]))) == (0, 1 << 4)
+
+
+def test_random_driving_in_dense_grid_world_never_penetrates() -> None:
+    rng = np.random.default_rng(12)
+    p = rng.uniform(-6, 6, (600, 2))
+    a = rng.uniform(-math.pi, math.pi, 600)
+    seg = np.c_[p, p + rng.uniform(0.1, 1.0, (600, 1)) * np.c_[np.cos(a), np.sin(a)]]
+    world = World(seg)
+    assert world._grid is not None
+    starts = [(x, y) for x, y in rng.uniform(-5, 5, (200, 2)) if world.clearance(x, y) > 0.4]
+    for x, y in starts[:10]:
+        b = Body(float(x), float(y), 0.0)
+        for _ in range(300):
+            v = float(rng.uniform(-1.0, 2.2))
+            w = float(rng.uniform(-3, 3))
+            b = step_body(b, world, v, w, 0.1, LIMITS, R)
+            assert world.clearance(b.x, b.y) >= R - 1e-9
