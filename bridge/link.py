@@ -157,7 +157,8 @@ class RobotLink:
         changed = state != self.state
         self.state, self.detail = state, detail
         if changed:
-            (log.info if state != "disconnected" else log.warning)("link %s: %s", state, detail)
+            quiet = state != "disconnected" or detail == "shutdown"
+            (log.info if quiet else log.warning)("link %s: %s", state, detail)
             if self.on_state is not None:
                 self.on_state(state, detail)
 

@@ -11,6 +11,7 @@ import logging
 import math
 import platform
 import threading
+from collections import deque
 from dataclasses import dataclass
 from importlib import metadata
 from typing import Any
@@ -366,7 +367,7 @@ class Daemon:
         self.schedule.origin = now
         last_tick = now
         ready = False
-        rate_ema = 0.0
+        recent: deque[float] = deque(maxlen=max(2, round(self.cfg.loop.rate)))  # ~1 s of ticks
         while not self.stop_event.is_set():
             target = self.schedule.next_tick()
             self.link.service(target, self.stop_event)
@@ -376,10 +377,9 @@ class Daemon:
             if now < target:
                 continue  # service() returned early (schedule re-aligned); keep waiting
             dt = now - last_tick
-            if dt > 0:
-                inst = 1.0 / dt
-                rate_ema = inst if rate_ema == 0.0 else 0.9 * rate_ema + 0.1 * inst
-            self.counters.rate_hz = rate_ema
+            recent.append(now)
+            if len(recent) >= 2 and recent[-1] > recent[0]:
+                self.counters.rate_hz = (len(recent) - 1) / (recent[-1] - recent[0])
             last_tick = now
             self.cycle(now, min(dt, 5 * self.period))
             self.counters.cycles += 1

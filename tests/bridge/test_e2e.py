@@ -32,6 +32,7 @@ class Rig:
     w: Watcher
     scale: float
     tmp: Path
+    endpoint: str
 
     def wall(self, sim_seconds: float) -> float:
         return sim_seconds / self.scale
@@ -53,7 +54,7 @@ def rig_factory(tmp_path: Path) -> Iterator[object]:
         cm = watcher(ep, "pioneer/t1")
         w = cm.__enter__()
         made.append((sim, d, cm))
-        rig = Rig(sim, d, w, scale, tmp_path)
+        rig = Rig(sim, d, w, scale, tmp_path, ep)
         try:
             w.wait_for(
                 lambda w: w.status.link == "connected" and "odom" in w.latest,
@@ -221,3 +222,62 @@ def test_run_rejects_bad_config(tmp_path: Path) -> None:
     )
     assert r.returncode == 2
     assert "loop.rate" in r.stderr and "<= 50" in r.stderr
+
+
+def test_goal_and_monitor_cli(rig_factory) -> None:  # type: ignore[no-untyped-def]
+    rig: Rig = rig_factory("pty")
+    ep = ["--connect", rig.endpoint, "--name", "t1"]
+    r = subprocess.run(
+        [sys.executable, "-m", "bridge.monitor", *ep, "--once"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "link     connected" in r.stdout and "sonar 15" in r.stdout
+    # a short goal down the corridor: followed to the end, exit 0 when reached
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bridge.goal_cli",
+            "1.5",
+            "0",
+            "--tolerance",
+            "0.3",
+            *ep,
+            "--wait",
+            "60",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "accepted" in r.stdout and "reached" in r.stdout
+    rig.w.put("cmd/estop", {"action": "engage"})
+    rig.w.wait_for(lambda w: w.status.estop, 5, "e-stop")
+    r = subprocess.run(
+        [sys.executable, "-m", "bridge.goal_cli", "2", "0", *ep],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert r.returncode == 2 and "rejected" in r.stderr
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bridge.goal_cli",
+            "2",
+            "0",
+            "--connect",
+            rig.endpoint,
+            "--name",
+            "nobody",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert r.returncode == 3
