@@ -211,8 +211,10 @@ class Firmware:
         """The TCP client went away: MobileSim ends the session (§7.1). (A serial unplug is *not*
         this: the controller cannot notice, it stays open and the watchdog stops it, §2.4.)"""
         self.advance(now)
-        for ev in self.server.reset("client disconnected"):
-            self._on_event(ev, now)
+        if self.server.reset("client disconnected"):
+            log.info("client gone at t=%.2f: session ended, motors off", now)
+            self._new_session_state()
+        self._close_requested = False
 
     def odometry(self) -> tuple[float, float, float]:
         """Pose as this firmware reports it (the robot's odometry; SETO resets it)."""

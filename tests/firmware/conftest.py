@@ -133,10 +133,12 @@ class Link:
         self.decoder = StreamDecoder()
         self.packets: list[tuple[float, Packet]] = []
         self.eof = False
+        self.last_write = time.monotonic()
 
     def write(self, data: bytes) -> None:
         if not data:
             return
+        self.last_write = time.monotonic()
         if self.sock is not None:
             self.sock.sendall(data)
         else:

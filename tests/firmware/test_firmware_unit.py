@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -31,12 +32,12 @@ from .conftest import wall_world
 class Bench:
     """A Firmware plus a host that speaks raw commands; time advances in 10 ms ticks."""
 
-    def __init__(self, world: str = "empty", name: str = "pioneer-sim", **kw: object) -> None:
+    def __init__(self, world: str = "empty", name: str = "pioneer-sim", **kw: Any) -> None:
         self.params = params_for("p3dx-sh")
         self.robot = SimRobot(load_world(world), self.params, seed=3, noise=False)
         self.fw = Firmware(
             self.robot, self.params, SyncReply(name, "Pioneer", "p3dx-sh"), pose_log_period=0, **kw
-        )  # type: ignore[arg-type]
+        )
         self.dec = StreamDecoder()
         self.t = 0.0
         self.packets: list[tuple[float, Packet]] = []
