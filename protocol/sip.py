@@ -15,7 +15,6 @@ SIP_IDS = frozenset({SIP_STOPPED, SIP_MOVING})  # AC accepts only these two (§2
 
 # type, XPOS, YPOS, THPOS, L VEL, R VEL, BATTERY, STALL+BUMPERS, CONTROL, FLAGS, COMPASS, count
 _HEAD = struct.Struct("<BHHhhhBHhHBB")
-_READING = struct.Struct("<BH")
 
 
 class SonarReading(NamedTuple):
@@ -24,18 +23,35 @@ class SonarReading(NamedTuple):
 
 
 # §4.1: optional tail groups, each read only if bytes remain; a group is never split.
-_GROUPS: tuple[tuple[tuple[str, ...], struct.Struct], ...] = (
-    (("grip_state", "anport", "analog", "digin", "digout"), struct.Struct("<BBBBB")),
-    (("battery_x10",), struct.Struct("<H")),
-    (("charge_state",), struct.Struct("<B")),
-    (("rot_vel",), struct.Struct("<h")),  # deg/s x 10
-    (("fault_flags",), struct.Struct("<H")),
-    (("lat_vel",), struct.Struct("<h")),
-    (("temperature",), struct.Struct("<b")),  # degC, MobileSim -127 = none
-    (("state_of_charge",), struct.Struct("<b")),  # percent
-    (("uc_time",), struct.Struct("<I")),  # us (MTX)
-    (("flags3",), struct.Struct("<I")),  # MTX
+_GROUPS: tuple[tuple[tuple[str, ...], str], ...] = (
+    (("grip_state", "anport", "analog", "digin", "digout"), "BBBBB"),
+    (("battery_x10",), "H"),
+    (("charge_state",), "B"),
+    (("rot_vel",), "h"),  # deg/s x 10
+    (("fault_flags",), "H"),
+    (("lat_vel",), "h"),
+    (("temperature",), "b"),  # degC, MobileSim -127 = none
+    (("state_of_charge",), "b"),  # percent
+    (("uc_time",), "I"),  # us (MTX)
+    (("flags3",), "I"),  # MTX
 )
+
+
+def _tail_layouts() -> list[tuple[tuple[str, ...], struct.Struct]]:
+    """Layout k = the first k groups as one struct (k = 0..10)."""
+    out = []
+    for k in range(len(_GROUPS) + 1):
+        names = tuple(n for g in _GROUPS[:k] for n in g[0])
+        out.append((names, struct.Struct("<" + "".join(g[1] for g in _GROUPS[:k]))))
+    return out
+
+
+_TAILS = _tail_layouts()
+_TAIL_BY_SIZE = {st.size: (names, st) for names, st in _TAILS}
+_FULL_TAIL = _TAILS[-1][1].size
+_TAIL_NAMES = _TAILS[-1][0]
+_TAILS_BY_FIELDS = {len(names): st for names, st in _TAILS}
+_READINGS = [struct.Struct("<" + "BH" * n) for n in range(256)]
 
 
 @dataclass(frozen=True)
@@ -75,61 +91,64 @@ class Sip:
         if p.id not in SIP_IDS:
             raise ProtocolError(f"packet id {p.id:#04x} is not a SIP")
         data = bytes((p.id,)) + p.payload
-        if len(data) < _HEAD.size:
-            raise ProtocolError(f"SIP of {len(data)} bytes is shorter than {_HEAD.size}")
+        size = len(data)
+        if size < _HEAD.size:
+            raise ProtocolError(f"SIP of {size} bytes is shorter than {_HEAD.size}")
         pid, x, y, th, lv, rv, batt, sb, ctl, flags, compass, n = _HEAD.unpack_from(data)
-        pos = _HEAD.size
-        end = pos + 3 * n
-        if end > len(data):
-            raise ProtocolError(f"SIP claims {n} sonar readings but has {len(data) - pos} bytes")
-        sonar = tuple(SonarReading(*_READING.unpack_from(data, pos + 3 * k)) for k in range(n))
-        tail: dict[str, int] = {}
-        pos = end
-        for names, st in _GROUPS:
-            left = len(data) - pos
-            if left == 0:
-                break
-            if left < st.size:
-                raise ProtocolError(f"SIP tail group {names[0]} split ({left} of {st.size} bytes)")
-            tail.update(zip(names, st.unpack_from(data, pos), strict=True))
-            pos += st.size
-        return cls(
-            pid, x, y, th, lv, rv, batt, sb, ctl, flags, compass, sonar, **tail, extra=data[pos:]
-        )
+        pos = _HEAD.size + 3 * n
+        if pos > size:
+            raise ProtocolError(f"SIP claims {n} sonar readings but has {size - _HEAD.size} bytes")
+        flat = _READINGS[n].unpack_from(data, _HEAD.size)
+        sonar = tuple(map(SonarReading, flat[0::2], flat[1::2]))
+        left = size - pos
+        layout = _TAIL_BY_SIZE.get(left)
+        extra = b""
+        if layout is None:
+            if left < _FULL_TAIL:  # ends inside a group
+                for names, st in _TAILS:
+                    if st.size > left:
+                        raise ProtocolError(f"SIP tail group {names[-1]} split")
+            layout = _TAILS[-1]
+            extra = data[pos + _FULL_TAIL :]
+        names, st = layout
+        tail = dict(zip(names, st.unpack_from(data, pos), strict=True))
+        return cls(pid, x, y, th, lv, rv, batt, sb, ctl, flags, compass, sonar, **tail, extra=extra)
 
     def to_packet(self) -> Packet:
+        values = [getattr(self, name) for name in _TAIL_NAMES]
+        k = 0  # §4.1: stop at the first absent group
+        for names, _ in _GROUPS:
+            if any(v is None for v in values[k : k + len(names)]):
+                break
+            k += len(names)
+        n = len(self.sonar)
         try:
-            out = [
-                _HEAD.pack(
-                    self.packet_id,
-                    self.x,
-                    self.y,
-                    self.th,
-                    self.left_vel,
-                    self.right_vel,
-                    self.battery,
-                    self.stall_bumpers,
-                    self.control,
-                    self.flags,
-                    self.compass,
-                    len(self.sonar),
+            data = b"".join(
+                (
+                    _HEAD.pack(
+                        self.packet_id,
+                        self.x,
+                        self.y,
+                        self.th,
+                        self.left_vel,
+                        self.right_vel,
+                        self.battery,
+                        self.stall_bumpers,
+                        self.control,
+                        self.flags,
+                        self.compass,
+                        n,
+                    ),
+                    _READINGS[n].pack(*(v for r in self.sonar for v in r)),
+                    _TAILS_BY_FIELDS[k].pack(*values[:k]),
                 )
-            ]
-            out.extend(_READING.pack(r[0], r[1]) for r in self.sonar)
-            complete = True
-            for names, st in _GROUPS:  # §4.1: stop at the first absent group
-                values = [getattr(self, name) for name in names]
-                if any(v is None for v in values):
-                    complete = False
-                    break
-                out.append(st.pack(*values))
-        except struct.error as e:
+            )
+        except (struct.error, IndexError) as e:
             raise ProtocolError(f"SIP field out of range: {e}") from None
         if self.extra:
-            if not complete:
+            if k < len(_TAIL_NAMES):
                 raise ProtocolError("SIP extra bytes need every tail group present")
-            out.append(self.extra)
-        data = b"".join(out)
+            data += self.extra
         return Packet(data[0], data[1:])
 
     def to_bytes(self) -> bytes:

@@ -33,6 +33,7 @@ class StreamDecoder:
         self.max_buffer = max_buffer
         self.stats = DecoderStats()
         self._buf = bytearray()
+        self._need = 0  # length of the pending candidate, 0 if none
 
     @property
     def buffered(self) -> int:
@@ -41,9 +42,14 @@ class StreamDecoder:
 
     def reset(self) -> None:
         self._buf.clear()
+        self._need = 0
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Packet]:
         """Append `data` and return every complete packet, in stream order."""
+        buf = self._buf
+        if len(buf) + len(data) < self._need:  # fast path: still inside a pending candidate
+            buf += data
+            return []
         step = self.max_buffer
         if len(data) <= step:
             return self._scan(data, 0)
@@ -67,6 +73,7 @@ class StreamDecoder:
         out: list[Packet] = []
         stats = self.stats
         n = len(buf)
+        self._need = 0
         while True:
             start = buf.find(HEADER, pos)
             if start < 0:
@@ -90,6 +97,7 @@ class StreamDecoder:
                 pos += 1
                 continue
             if end > n:
+                self._need = end - pos
                 break  # wait for the rest
             body = buf[pos + 3 : end - 2]
             if checksum(body) != (buf[end - 2] << 8) | buf[end - 1]:
