@@ -153,18 +153,23 @@ class ImpedanceGains:
 
     u_max: float = 0.3
     l0: float = 1.0  # m, local goal ahead (Sec. III-D)
-    d_max: float = 1.0  # m, force starts
-    d_min: float = 0.2  # m, force saturates
+    d_max: float = 1.5  # m, force starts
+    d_min: float = 0.3  # m, force saturates
+    path_half: float = 0.25  # m, echo points this close to the motion line push fully
+    path_fade: float = 0.45  # m, ... and not at all beyond this
+    behind: float = -0.05  # m, echo points behind this x are ignored
     f_max: float = 1.0
     quadratic: bool = False
     use_max: bool = False  # Balch: max magnitude instead of sum
-    k_t: float = 1.0  # stiffness along motion
-    k_r: float = 0.8  # stiffness normal to motion
+    k_t: float = 4.0  # stiffness along motion
+    k_r: float = 2.0  # stiffness normal to motion
     tau: float = 0.3  # s, B/K of the dynamic impedance (0 = static)
     x_min: float = 0.2  # m, local goal never behind the robot
     k_alpha: float = 1.0
     w_max: float = 1.0
-    tie_fr: float = 0.05
+    sideways: bool = True  # F_r = m * side (full lateral push) instead of m * p_y/|p|
+    centre_band: float = 0.12  # m, echoes this close to the motion line push to the freer side
+    side_hold: float = 1.0  # s, the chosen free side is kept this long (no flip-flop)
 
 
 class ImpedanceAvoider:
@@ -175,28 +180,64 @@ class ImpedanceAvoider:
     def __init__(self, perception: Perception, gains: ImpedanceGains = ImpedanceGains()) -> None:
         self.g = gains
         self.ring = perception.ring
-        self.sx = 0.0  # goal shift (impedance state)
-        self.sy = 0.0
+        self.reset()
 
     def reset(self) -> None:
         self.sx = self.sy = 0.0
+        self.side = 0.0  # +1 left, -1 right, 0 undecided
+        self.side_age = math.inf
+        self._side_now = 0.0
 
-    def forces(self, r: list[float]) -> tuple[float, float]:
-        """(F_t, F_r): repulsive force along / normal to the motion (robot frame)."""
+    def _free_side(self, r: list[float]) -> float:
+        """+1 if the left half of the ring is freer than the right, else -1 (held)."""
+        if self.side != 0.0 and self.side_age <= self.g.side_hold:
+            return self.side
+        ring = self.ring
+        left = sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] > 0.1)
+        right = -sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] < -0.1)
+        self.side = 1.0 if left >= right else -1.0
+        self.side_age = 0.0
+        return self.side
+
+    def forces(self, r: list[float], path_angle: float = 0.0) -> tuple[float, float]:
+        """(F_t, F_r): repulsive force along / normal to the motion (robot frame).
+
+        Each echo point p_j pushes along -p_j/|p_j| with a magnitude ramping up as the range
+        falls from d_max to d_min, weighted by how far p_j lies inside the swept path ahead
+        (|p_y| < path_half), so walls parallel to the motion do not push (PROPOSAL)."""
         g, ring = self.g, self.ring
         ft = fr = 0.0
         mx = 0.0
         span = g.d_max - g.d_min
+        fade = g.path_fade - g.path_half
+        cp, sp = math.cos(path_angle), math.sin(path_angle)
         for k in range(len(ring.idx)):
             d = r[k]
             if d >= g.d_max:
                 continue
+            px = ring.x[k] + d * ring.c[k]
+            py = ring.y[k] + d * ring.s[k]
+            if px * cp - py * sp < g.behind:
+                continue
+            lat = abs(px * sp + py * cp)  # offset from the path line (path frame)
+            if lat >= g.path_fade:
+                continue
             m = min((g.d_max - d) / span, 1.0)
             if g.quadratic:
                 m *= m
+            if lat > g.path_half:
+                m *= (g.path_fade - lat) / fade
             m *= g.f_max
-            ft -= m * ring.c[k]
-            fr -= m * ring.s[k]
+            lon = px * cp - py * sp
+            yl = px * sp + py * cp
+            n = math.hypot(lon, yl)
+            ft -= m * lon / n
+            if not g.sideways:
+                fr -= m * yl / n
+            elif abs(yl) < g.centre_band:  # (nearly) head-on: towards the freer side
+                fr += m * self._free_side(r)
+            else:
+                fr -= m * (1.0 if yl > 0.0 else -1.0)
             mx = max(mx, m)
         if g.use_max:
             n = math.hypot(ft, fr)
@@ -205,15 +246,16 @@ class ImpedanceAvoider:
         return ft, fr
 
     def compute(self, f: Features, pose: Pose, goal: Point, dt: float) -> ControlOutput:
-        return self.compute_ranges(f.r, dt)
+        return self.compute_ranges(f.r, dt, f.path_angle)
 
-    def compute_ranges(self, ranges: list[float], dt: float) -> ControlOutput:
-        g, ring = self.g, self.ring
-        ft, fr = self.forces(ranges)
-        if abs(fr) < g.tie_fr and ft < -0.2:  # head-on tie-break: the freer side
-            left = sum(ranges[k] for k in range(len(ring.idx)) if ring.s[k] > 0.1)
-            right = sum(ranges[k] for k in range(len(ring.idx)) if ring.s[k] < -0.1)
-            fr = g.tie_fr if left >= right else -g.tie_fr
+    def compute_ranges(
+        self, ranges: list[float], dt: float, path_angle: float = 0.0
+    ) -> ControlOutput:
+        g = self.g
+        ft, fr = self.forces(ranges, path_angle)
+        self.side_age += dt
+        if ft < 0.0:
+            self.side_age = min(self.side_age, 0.0)  # obstacle present: keep the side
         tx, ty = ft / g.k_t, fr / g.k_r  # static impedance K s = F
         if g.tau > 0.0:  # B s' + K s = F  (first order, time constant B/K)
             a = min(dt / g.tau, 1.0)

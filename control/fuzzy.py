@@ -61,6 +61,8 @@ def _d(near: MF, medium: MF, far: MF) -> dict[str, MF]:
 
 
 _DIST = _d((0.0, 0.0, 0.35, 0.6), (0.35, 0.8, 0.8, 1.3), (0.9, 1.5, INF, INF))
+# diagonal discs: NEAR only when the body edge is about 0.1 m away (PROPOSAL change, README)
+_DIAG = _d((0.0, 0.0, 0.2, 0.35), (0.2, 0.5, 0.5, 1.0), (0.6, 1.2, INF, INF))
 
 
 def A(var: str, term: str) -> Atom:
@@ -71,60 +73,84 @@ def NOT(var: str, term: str) -> Atom:
     return Atom(var, term, True)
 
 
-# control-notes §1.1 rule table (R1..R8). Inputs: d_f, d_fl, d_fr, d_l, d_r, width, rho.
+# control-notes §1.1 rule table (R1..R8); d_f is the path clearance d_path, R2 gives OA LOW.
 PAPER_RULES = RuleBase(
     inputs={
-        "d_f": _DIST,
-        "d_fl": _DIST,
-        "d_fr": _DIST,
+        "d_path": _DIST,
+        "d_fl": _DIAG,
+        "d_fr": _DIAG,
+        "d_goal": _DIST,
         "d_l": _DIST,
         "d_r": _DIST,
         "width": {
-            "NARROW": (0.0, 0.0, 0.8, 1.1),
-            "CORRIDOR": (0.9, 1.2, 1.8, 2.3),
+            "NARROW": (0.0, 0.0, 0.5, 0.7),
+            "CORRIDOR": (0.6, 0.9, 1.8, 2.3),
             "WIDE": (1.9, 2.6, INF, INF),
         },
         "rho": {"CLOSE": (0.0, 0.0, 0.5, 1.0), "DISTANT": (0.5, 1.0, INF, INF)},
+        # goal bearing alpha (Fig. 2), rad, + = left: an opening on the goal side (PROPOSAL)
+        "alpha": {
+            "RIGHT": (-INF, -INF, -0.8, -0.3),
+            "AHEAD": (-0.5, 0.0, 0.0, 0.5),
+            "LEFT": (0.3, 0.8, INF, INF),
+        },
     },
     outputs={"LOW": -2.0, "MED": 0.0, "HIGH": 2.0},
     controllers=("CN", "WF_L", "WF_R", "GS", "OA"),
     rules=(
         Rule(
             "R1",
-            ((A("d_f", "NEAR"), A("d_fl", "NEAR"), A("d_fr", "NEAR")),),
+            ((A("d_path", "NEAR"), A("d_fl", "NEAR"), A("d_fr", "NEAR")),),
             (("OA", "LOW"), ("CN", "HIGH"), ("WF_L", "HIGH"), ("WF_R", "HIGH"), ("GS", "HIGH")),
         ),
         Rule(
             "R2",
-            ((A("d_f", "MEDIUM"),), (NOT("d_fl", "NEAR"),), (NOT("d_fr", "NEAR"),)),
-            (("OA", "MED"), ("CN", "MED"), ("GS", "HIGH")),
+            ((A("d_path", "MEDIUM"),), (NOT("d_fl", "NEAR"),), (NOT("d_fr", "NEAR"),)),
+            (("OA", "LOW"), ("CN", "MED"), ("GS", "HIGH")),
         ),
         Rule(
             "R3",
-            ((A("d_f", "FAR"),), (A("width", "CORRIDOR"),)),
+            ((A("d_path", "FAR"),), (A("width", "CORRIDOR"),)),
             (("CN", "LOW"), ("WF_L", "MED"), ("WF_R", "MED"), ("GS", "HIGH"), ("OA", "HIGH")),
         ),
         Rule(
             "R4",
-            ((A("d_f", "FAR"),), (A("d_l", "NEAR"), A("d_l", "MEDIUM")), (A("d_r", "FAR"),)),
+            (
+                (A("d_path", "FAR"),),
+                (A("d_l", "NEAR"), A("d_l", "MEDIUM")),
+                (A("d_r", "FAR"),),
+                (NOT("alpha", "RIGHT"),),
+            ),
             (("WF_L", "LOW"), ("GS", "MED"), ("OA", "HIGH")),
         ),
         Rule(
             "R5",
-            ((A("d_f", "FAR"),), (A("d_r", "NEAR"), A("d_r", "MEDIUM")), (A("d_l", "FAR"),)),
+            (
+                (A("d_path", "FAR"),),
+                (A("d_r", "NEAR"), A("d_r", "MEDIUM")),
+                (A("d_l", "FAR"),),
+                (NOT("alpha", "LEFT"),),
+            ),
             (("WF_R", "LOW"), ("GS", "MED"), ("OA", "HIGH")),
+        ),
+        # free space toward the goal (an opening on the goal side): the goal seeker takes
+        # the robot through it (Sec. V narrative; PROPOSAL)
+        Rule(
+            "R9",
+            ((A("d_path", "FAR"),), (A("d_goal", "FAR"),)),
+            (("GS", "LOW"), ("CN", "MED"), ("WF_L", "HIGH"), ("WF_R", "HIGH")),
         ),
         Rule(
             "R6",
-            ((A("d_f", "FAR"),), (A("d_l", "FAR"),), (A("d_r", "FAR"),)),
+            ((A("d_path", "FAR"),), (A("d_l", "FAR"),), (A("d_r", "FAR"),)),
             (("GS", "LOW"), ("OA", "HIGH")),
         ),
         Rule(
             "R7",
-            ((A("d_f", "FAR"),), (A("width", "WIDE"),)),
+            ((A("d_path", "FAR"),), (A("width", "WIDE"),)),
             (("GS", "LOW"), ("CN", "HIGH")),
         ),
-        Rule("R8", ((A("rho", "CLOSE"),), (NOT("d_f", "NEAR"),)), (("GS", "LOW"),)),
+        Rule("R8", ((A("rho", "CLOSE"),), (NOT("d_path", "NEAR"),)), (("GS", "LOW"),)),
     ),
 )
 

@@ -25,6 +25,7 @@ from .controllers import (
 )
 from .dif import InformationFilter
 from .fuzzy import PAPER_RULES, FuzzyCovariance, RuleBase
+from .localization import HeadingCorrector, HeadingFixConfig
 from .perception import Features, Perception, PerceptionConfig, SonarPoseLike
 from .supervisor import Supervisor, SupervisorConfig
 
@@ -44,6 +45,8 @@ class NavigatorConfig:
     q_w: float = math.inf
     u_max: float = 0.3
     w_max: float = 1.0
+    heading_fix: HeadingFixConfig = field(default_factory=HeadingFixConfig)
+    goal_hold_rate: float = 1.0  # m/s, release rate of the goal-direction clearance hold
     goal_tolerance: float = 0.0  # m, stop (0, 0) inside this radius; 0 = never stop
     controllers: tuple[str, ...] = NAMES
 
@@ -71,6 +74,7 @@ class StepDiagnostics:
     fused_var_u: float = math.inf
     fused_var_w: float = math.inf
     state: dict[str, bool] = field(default_factory=dict)
+    pose: Pose = (0.0, 0.0, 0.0)  # pose used (odometry after heading correction)
 
 
 class FusedNavigator:
@@ -91,26 +95,47 @@ class FusedNavigator:
         self.fuzzy = FuzzyCovariance(cfg.rules)
         self._fuzzy_inputs = tuple(cfg.rules.inputs)
         self.supervisor = Supervisor(self.names, cfg.supervisor)
+        self.localizer = HeadingCorrector(cfg.heading_fix)
         self.dif_u = InformationFilter(len(self.names), cfg.q_u)
         self.dif_w = InformationFilter(len(self.names), cfg.q_w)
+        self.t = 0.0
+        self._d_goal = 0.0
+        self.localizer.reset()
 
     def reset(self) -> None:
+        self.perception.reset()
         for c in self.ctrl.values():
             c.reset()
         self.supervisor.reset()
         self.dif_u.reset()
         self.dif_w.reset()
+        self.t = 0.0
+        self._d_goal = 0.0
+        self.localizer.reset()
 
     def step(
         self, ranges: Sequence[float], pose: Pose, goal: Point, dt: float
     ) -> tuple[float, float, StepDiagnostics]:
         cfg = self.cfg
-        f = self.perception.features(ranges)
-        rho, _ = goal_polar(pose, goal)
+        self.t += dt
+        odom = pose
+        pose = self.localizer.update(odom)
+        f = self.perception.features(ranges, pose[2])
+        if f.wall_l and f.wall_r:
+            self.localizer.observe_wall(0.5 * (f.phi_l + f.phi_r))
+        elif f.wall_l or f.wall_r:
+            self.localizer.observe_wall(f.phi_l if f.wall_l else f.phi_r)
+        rho, alpha = goal_polar(pose, goal)
+        # clearance toward the goal with peak hold (released at goal_hold_rate m/s), so an
+        # opening on the goal side stays "seen" while the robot turns into it (PROPOSAL)
+        dg = self.perception.clearance_toward(f.r, alpha)
+        self._d_goal = max(dg, self._d_goal - cfg.goal_hold_rate * dt)
+        f.d_goal = self._d_goal
         outs: dict[str, ControlOutput] = {
             n: c.compute(f, pose, goal, dt) for n, c in self.ctrl.items()
         }
-        x = {n: (rho if n == "rho" else getattr(f, n)) for n in self._fuzzy_inputs}
+        x = {n: getattr(f, n, 0.0) for n in self._fuzzy_inputs}
+        x["rho"], x["alpha"] = rho, alpha
         cov = self.fuzzy.evaluate(x).covariance  # Sec. II-B
         energies = {n: o.energy for n, o in outs.items()}
         ctx = {n: f.in_context[n] for n in self.names}
@@ -118,8 +143,7 @@ class FusedNavigator:
         names = self.names
         act = [sup.active[n] for n in names]
         covs = [cov[n] for n in names]
-        u = self.dif_u.step([outs[n].u for n in names], covs, act)  # Sec. II-A
-        w = self.dif_w.step([outs[n].w for n in names], covs, act)
+        u, w = self._combine(outs, covs, act, f)
         u = min(max(u, 0.0), cfg.u_max)
         w = sat(w, cfg.w_max)
         if cfg.goal_tolerance > 0.0 and rho < cfg.goal_tolerance:
@@ -140,5 +164,15 @@ class FusedNavigator:
             fused_var_u=self.dif_u.variance,
             fused_var_w=self.dif_w.variance,
             state=sup.state,
+            pose=pose,
         )
         return u, w, diag
+
+    def _combine(
+        self, outs: dict[str, ControlOutput], covs: list[float], act: list[bool], f: Features
+    ) -> tuple[float, float]:
+        """Behaviour coordination: the two DIFs (Sec. II-A). Baselines override this."""
+        names = self.names
+        u = self.dif_u.step([outs[n].u for n in names], covs, act)
+        w = self.dif_w.step([outs[n].w for n in names], covs, act)
+        return u, w

@@ -32,17 +32,24 @@ class PerceptionConfig:
     r_max: float = 3.0  # m, readings clipped here
     wall_max: float = 1.5  # m, a lateral reading beyond this sees no wall
     phi_max: float = math.radians(45.0)  # wall-angle estimates beyond this are rejected
-    corridor_min: float = 0.9  # m, corridor width range for CN context
+    corridor_min: float = 0.6  # m, corridor width range for CN context (robot: 0.5 m)
     corridor_max: float = 2.3
     obstacle_range: float = 1.0  # m, front clearance below this -> obstacle present
     opening_range: float = 2.0  # m, lateral reading beyond this -> opening on that side
+    path_half: float = 0.3  # m, half-width of the swept path for the path clearance
+    wall_agree: float = math.radians(12.0)  # max disagreement of wall directions
+    wall_memory: int = 10  # samples the tracked wall direction is trusted without walls
+    path_frame: bool = False  # measure the swept path along the tracked walls
+    goal_cone: float = math.radians(45.0)  # half-angle of the goal-direction clearance
 
 
 @dataclass(slots=True)
 class Features:
     """Environment features of one sonar sweep (metres / radians)."""
 
-    d_f: float  # front clearance (|heading| <= 15 deg)
+    d_f: float  # front sonars' minimum (|heading| <= 15 deg)
+    d_path: float  # front clearance: min range of echoes inside the swept path ahead
+    path_angle: float  # heading of the path frame relative to the robot (rad)
     d_fl: float  # front-left / front-right diagonal clearance
     d_fr: float
     d_l: float  # raw lateral minima
@@ -62,6 +69,7 @@ class Features:
     min_range: float  # min over used sonars (safety index input)
     r: list[float]  # clipped ranges of the used sonars, ring order
     in_context: dict[str, bool] = field(default_factory=dict)
+    d_goal: float = 3.0  # clearance toward the goal bearing (set by the navigator)
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,6 +79,7 @@ class _Ring:
     y: tuple[float, ...]
     c: tuple[float, ...]
     s: tuple[float, ...]
+    h: tuple[float, ...]
     front: tuple[int, ...]  # positions into idx
     front_l: tuple[int, ...]
     front_r: tuple[int, ...]
@@ -96,6 +105,7 @@ def _ring(poses: Sequence[SonarPoseLike], sonars: tuple[int, ...]) -> _Ring:
         y=y,
         c=tuple(math.cos(a) for a in h),
         s=tuple(math.sin(a) for a in h),
+        h=h,
         front=tuple(k for k in pos if abs(deg[k]) <= 15.0),
         front_l=tuple(k for k in pos if 15.0 < deg[k] < 75.0),
         front_r=tuple(k for k in pos if -75.0 < deg[k] < -15.0),
@@ -105,12 +115,61 @@ def _ring(poses: Sequence[SonarPoseLike], sonars: tuple[int, ...]) -> _Ring:
     )
 
 
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
 class Perception:
     """Extracts :class:`Features` from a (16,) range array (metres)."""
 
     def __init__(self, sonar_poses: Sequence[SonarPoseLike], config: PerceptionConfig) -> None:
         self.cfg = config
         self.ring = _ring(sonar_poses, config.sonars)
+        self.reset()
+
+    def clearance_toward(self, r: list[float], bearing: float) -> float:
+        """Free range toward a bearing (robot frame): min over the front-ring discs within
+        goal_cone of the bearing clamped to +-90 deg (the ring sees nothing behind)."""
+        ring, cfg = self.ring, self.cfg
+        b = max(-0.5 * math.pi, min(0.5 * math.pi, bearing))
+        out = cfg.r_max
+        for k in range(len(r)):
+            if ring.x[k] >= 0.0 and abs(ring.h[k] - b) <= cfg.goal_cone:
+                out = min(out, r[k])
+        return out
+
+    def reset(self) -> None:
+        self.psi: float | None = None  # world heading of the tracked walls (odometry frame)
+        self.psi_age = 0
+
+    def _track(
+        self, wall_l: bool, phi_l: float, wall_r: bool, phi_r: float, theta: float | None
+    ) -> tuple[bool, bool, float]:
+        """Wall tracker (PROPOSAL): both sides must agree on the wall direction, and a side
+        that disagrees with the recently tracked direction (its echoes hit another surface,
+        e.g. an obstacle face) is dropped. Returns (wall_l, wall_r, path angle, robot frame)."""
+        tol = self.cfg.wall_agree
+        if wall_l and wall_r and abs(phi_l - phi_r) > tol:
+            if self.psi is None or theta is None:
+                wall_l = wall_r = False
+            elif abs(_wrap(theta - phi_l - self.psi)) <= abs(_wrap(theta - phi_r - self.psi)):
+                wall_r = False
+            else:
+                wall_l = False
+        if theta is not None and self.psi is not None and self.psi_age <= self.cfg.wall_memory:
+            if wall_l and abs(_wrap(theta - phi_l - self.psi)) > tol:
+                wall_l = False
+            if wall_r and abs(_wrap(theta - phi_r - self.psi)) > tol:
+                wall_r = False
+        if wall_l or wall_r:
+            pa = 0.5 * (phi_l + phi_r) if wall_l and wall_r else (phi_l if wall_l else phi_r)
+            if theta is not None:
+                self.psi, self.psi_age = _wrap(theta - pa), 0
+            return wall_l, wall_r, pa
+        self.psi_age += 1
+        if theta is not None and self.psi is not None and self.psi_age <= self.cfg.wall_memory:
+            return False, False, _wrap(theta - self.psi)
+        return False, False, 0.0
 
     def _wall(self, r: list[float], lat: tuple[int, ...], left: bool) -> tuple[bool, float, float]:
         """Wall line through the echo points of the front- and rear-most lateral discs.
@@ -134,7 +193,7 @@ class Perception:
             return False, 0.0, dist
         return True, phi, dist
 
-    def features(self, ranges: Sequence[float]) -> Features:
+    def features(self, ranges: Sequence[float], theta: float | None = None) -> Features:
         cfg, ring = self.cfg, self.ring
         rmax = cfg.r_max
         r = [min(float(ranges[i]), rmax) for i in ring.idx]
@@ -145,6 +204,18 @@ class Perception:
         d_r = min(r[k] for k in ring.lat_r)
         wall_l, phi_l, dist_l = self._wall(r, ring.lat_l, True)
         wall_r, phi_r, dist_r = self._wall(r, ring.lat_r, False)
+        wall_l, wall_r, path_angle = self._track(wall_l, phi_l, wall_r, phi_r, theta)
+        if not cfg.path_frame:
+            path_angle = 0.0
+        cp, sp = math.cos(path_angle), math.sin(path_angle)
+        d_path = rmax
+        ph = cfg.path_half
+        for k in range(len(r)):
+            d = r[k]
+            if d < d_path:
+                px, py = ring.x[k] + d * ring.c[k], ring.y[k] + d * ring.s[k]
+                if px * cp - py * sp > 0.0 and abs(px * sp + py * cp) <= ph:
+                    d_path = d
         if wall_l and wall_r:
             width = dist_l + dist_r
             phi = 0.5 * (phi_l + phi_r)
@@ -153,9 +224,11 @@ class Perception:
             phi = phi_l if wall_l else phi_r
         x_tilde = 0.5 * (dist_r - dist_l)
         corridor = wall_l and wall_r and cfg.corridor_min < width < cfg.corridor_max
-        obstacle = min(d_f, d_fl, d_fr) < cfg.obstacle_range
+        obstacle = d_path < cfg.obstacle_range
         return Features(
             d_f=d_f,
+            d_path=d_path,
+            path_angle=path_angle,
             d_fl=d_fl,
             d_fr=d_fr,
             d_l=d_l,

@@ -31,7 +31,17 @@ def test_trapezoid_and_triangle() -> None:
 
 
 def _x(**kw: float) -> dict[str, float]:
-    base = dict(d_f=3.0, d_fl=3.0, d_fr=3.0, d_l=0.56, d_r=0.56, width=1.4, rho=7.0)
+    base = dict(
+        d_path=3.0,
+        d_fl=3.0,
+        d_fr=3.0,
+        d_l=0.56,
+        d_r=0.56,
+        width=1.4,
+        rho=7.0,
+        d_goal=0.6,
+        alpha=0.8,
+    )
     base.update(kw)
     return base
 
@@ -45,18 +55,23 @@ def test_corridor_rule_fires_cn_low_gs_high() -> None:
 
 
 def test_obstacle_rule_makes_oa_dominant() -> None:
-    r = FuzzyCovariance().evaluate(_x(d_f=0.3))
+    r = FuzzyCovariance().evaluate(_x(d_path=0.3))
     assert r.firing["R1"] == 1.0
     assert r.log_cov["OA"] < -1.5 and r.log_cov["CN"] > 1.0
 
 
 def test_or_and_not_semantics() -> None:
     fz = FuzzyCovariance()
-    mu = fz.memberships(_x(d_f=0.8, d_fl=0.475))  # d_fl NEAR = 0.5
+    mu = fz.memberships(_x(d_path=0.8, d_fl=0.275))  # d_fl NEAR = 0.5
     r2 = next(r for r in PAPER_RULES.rules if r.name == "R2")
     assert fz.fire(r2, mu) == pytest.approx(0.5)  # min(MEDIUM=1, NOT NEAR = 0.5, 1)
     r1 = PAPER_RULES.rules[0]
     assert fz.fire(r1, mu) == pytest.approx(0.5)  # max over the OR clause
+
+
+def test_goal_side_opening_gives_gs_low() -> None:
+    r = FuzzyCovariance().evaluate(_x(d_l=3.0, width=3.8, d_goal=3.0))
+    assert r.firing["R9"] == 1.0 and r.log_cov["GS"] < -1.5
 
 
 def test_weighted_average_defuzzification_and_default() -> None:

@@ -1,0 +1,129 @@
+"""Figures 8-10 of the paper and a Table I printer (matplotlib imported lazily; optional)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from .harness import Episode
+from .metrics import HIGHER_IS_BETTER, PAPER_TABLE_I
+
+_UNITS = {
+    "safety": ("mm", 1000.0),
+    "avg_speed": ("mm/s", 1000.0),
+    "smoothness": ("deg", 1.0),
+    "distance": ("m", 1.0),
+    "time": ("s", 1.0),
+}
+_LABELS = {
+    "safety": "Safety",
+    "avg_speed": "Average Linear Speed",
+    "smoothness": "Smoothness",
+    "distance": "Traveled Distance",
+    "time": "Elapsed time",
+}
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_path(world: Any, episode: Episode, path: str, *, mark_every: float = 5.0) -> None:
+    """Fig. 10: walls, the robot path, a robot disc every ``mark_every`` s, start and goal."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 6))
+    for x1, y1, x2, y2 in world.segments:
+        ax.plot([x1, x2], [y1, y2], "k-", lw=1.5)
+    tr = episode.trace
+    xs = [p[0] for p in tr.true_pose]
+    ys = [p[1] for p in tr.true_pose]
+    ax.plot(xs, ys, "b-", lw=1, label="true path")
+    ax.plot(
+        [p[0] for p in tr.odom_pose], [p[1] for p in tr.odom_pose], "c:", lw=1, label="odometry"
+    )
+    next_t = 0.0
+    for t, (x, y, th) in zip(tr.t, tr.true_pose, strict=True):
+        if t + 1e-9 >= next_t:
+            ax.add_patch(plt.Circle((x, y), 0.25, fill=False, color="tab:blue", lw=0.8))
+            ax.plot([x, x + 0.25 * math.cos(th)], [y, y + 0.25 * math.sin(th)], "b-", lw=0.8)
+            next_t += mark_every
+    g = world.goal
+    if g is not None:
+        ax.add_patch(plt.Circle(g, 0.25, fill=False, color="red", ls="--"))
+        ax.plot(*g, "r*", ms=12)
+    ax.plot(xs[0], ys[0], "go", ms=8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{episode.world_name} seed {episode.seed}: path, robot every {mark_every:g} s")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def plot_energy(episode: Episode, path: str) -> None:
+    """Fig. 8: system energy V (eq. 9) with phase-change needles underneath."""
+    plt = _plt()
+    tr = episode.trace
+    t = tr.t[: len(tr.diag)]
+    fig, (a1, a2) = plt.subplots(
+        2, 1, figsize=(8, 4), sharex=True, gridspec_kw={"height_ratios": [3, 1]}
+    )
+    a1.plot(t, [d.system_energy for d in tr.diag], "k-", lw=1)
+    a1.set_ylabel("V")
+    for ti, d in zip(t, tr.diag, strict=True):
+        if d.phase_change:
+            a2.vlines(ti, 0, 1, color="k", lw=0.8)
+    a2.set_yticks([])
+    a2.set_xlabel("time (s)")
+    a2.set_ylabel("phase")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def plot_states(episode: Episode, path: str) -> None:
+    """Fig. 9: state S_i (1 active, 0 inactive) of every controller over time."""
+    plt = _plt()
+    tr = episode.trace
+    t = tr.t[: len(tr.diag)]
+    names = list(tr.diag[0].controllers) if tr.diag else []
+    fig, axs = plt.subplots(len(names), 1, figsize=(8, 1.1 * len(names) + 0.5), sharex=True)
+    for ax, n in zip(axs, names, strict=True):
+        ax.step(t, [1 if d.controllers[n].active else 0 for d in tr.diag], "k-", where="post")
+        ax.set_ylim(-0.2, 1.2)
+        ax.set_yticks([0, 1])
+        ax.set_ylabel(n, rotation=0, labelpad=20)
+    axs[-1].set_xlabel("time (s)")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def format_table_i(
+    ours: Mapping[str, float], spread: Mapping[str, tuple[float, float]] | None = None
+) -> str:
+    """Table I with our value (and optional (lo, hi) spread) beside the paper's."""
+    rows = [f"{'Index':<22}{'Ours':>22}{'Paper':>12}{'Ideal':>10}  ok"]
+    for k in ("safety", "avg_speed", "smoothness", "distance", "time"):
+        unit, s = _UNITS[k]
+        paper, ideal = PAPER_TABLE_I[k]
+        v = ours[k]
+        ok = v >= paper if HIGHER_IS_BETTER[k] else v <= paper
+        cell = f"{v * s:.2f}"
+        if spread is not None:
+            lo, hi = spread[k]
+            cell += f" [{lo * s:.2f}-{hi * s:.2f}]"
+        rows.append(
+            f"{_LABELS[k]:<22}{cell:>22}{paper * s:>9.2f} {unit:<4}{ideal * s:>7.2f}"
+            f"  {'yes' if ok else 'NO'}"
+        )
+    return "\n".join(rows)
+
+
+def table_rows(values: Sequence[Mapping[str, float]]) -> list[str]:
+    return [str(dict(v)) for v in values]
