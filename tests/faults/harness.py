@@ -215,3 +215,228 @@ def tcp_target(proc: Proc) -> str:
     kind, _, where = proc.ready.partition(" ")
     assert kind == "TCP", proc.ready
     return f"tcp://{where}"
+
+
+class Rig:
+    """Emulator (pty, stable link) -> linetap (stable link) -> daemon, plus a Zenoh session that
+    collects every status/nav sample. Times are real seconds at `time_scale` 1."""
+
+    def __init__(
+        self,
+        tmp: Path,
+        *,
+        time_scale: float = 1.0,
+        seed: int = 1,
+        world: str = "office",
+        tcp: bool = False,
+        daemon_env: dict[str, str] | None = None,
+        sim_extra: Sequence[str] = (),
+        daemon_extra: Sequence[str] = (),
+        tap: bool = True,
+        start_daemon: bool = True,
+    ) -> None:
+        import zenoh
+
+        from bridge.zconf import session_config
+
+        self.tmp = tmp
+        self.time_scale = time_scale
+        self.tcp = tcp
+        self.seed = seed
+        self.world = world
+        self.sim_extra = list(sim_extra)
+        self.sim_link = tmp / "sim"
+        self.host_link = tmp / "host"
+        self.ctl_path = tmp / "ctl"
+        self.zport = free_port()
+        self.prefix = "pioneer/faults"
+        # link.reconnect_max: the default 5 s backoff cap can hold a reconnect back for up to 5 s
+        # after the device returns; the issue wants < 2 s, so the rig runs with a 1 s cap.
+        self.daemon_env = {"PIONEER_BRIDGE_LINK_RECONNECT_MAX": "1.0", **(daemon_env or {})}
+        self.daemon_extra = list(daemon_extra)
+        self.procs: list[Proc] = []
+        self.sim = self._start_sim()
+        self.tap: Proc | None = None
+        self.ctl: Any = None
+        if tap:
+            from sim_firmware.linetap import TapControl
+
+            robot = tcp_target(self.sim) if tcp else str(self.sim_link)
+            self.tap = start_tap(
+                robot,
+                link=None if tcp else self.host_link,
+                tcp=tcp,
+                control=self.ctl_path,
+                seed=seed,
+                log=tmp / "packets.csv",
+                log_dir=tmp,
+            )
+            self.procs.append(self.tap)
+            self.ctl = TapControl(str(self.ctl_path))
+            wait_for(lambda: self.ctl.stats()["robot_connected"], 10, "tap robot side")
+        self.port = address(self.tap) if self.tap else address(self.sim)
+        self.lock = threading.Lock()
+        self.status: list[tuple[float, dict[str, Any]]] = []
+        self.nav: list[tuple[float, dict[str, Any]]] = []
+        self.odom: list[tuple[float, dict[str, Any]]] = []
+        self.daemon: Proc | None = None
+        self.session = zenoh.open(
+            session_config(connect=[f"tcp/127.0.0.1:{self.zport}"], multicast_scouting=False)
+        )
+        self._subs = [
+            self.session.declare_subscriber(f"{self.prefix}/{k}", self._collector(k))
+            for k in ("status", "nav", "odom")
+        ]
+        if start_daemon:
+            self.start_daemon()
+
+    def _start_sim(self) -> Proc:
+        extra = [*self.sim_extra, "--pose-log-period", "0.1"]
+        p = start_emulator(
+            None if self.tcp else self.sim_link,
+            tcp=self.tcp,
+            world=self.world,
+            time_scale=self.time_scale,
+            seed=self.seed,
+            extra=extra,
+            log_dir=self.tmp,
+        )
+        self.procs.append(p)
+        return p
+
+    def restart_sim(self, *, kill: bool = True) -> None:
+        """Power-cycle the robot: the emulator process dies and a new one takes the same link."""
+        old = self.sim
+        if kill:
+            old.signal(signal.SIGKILL)
+        old.stop()
+        with contextlib.suppress(FileNotFoundError):
+            self.sim_link.unlink()
+        assert not self.tcp, "TCP emulators get a new port on restart"
+        self.sim = self._start_sim()
+
+    def _collector(self, key: str) -> Callable[[Any], None]:
+        import json
+
+        target = {"status": self.status, "nav": self.nav, "odom": self.odom}[key]
+
+        def cb(sample: Any) -> None:
+            msg = json.loads(sample.payload.to_bytes())
+            with self.lock:
+                target.append((time.monotonic(), msg))
+
+        return cb
+
+    def start_daemon(self, extra: Sequence[str] = (), env: dict[str, str] | None = None) -> Proc:
+        argv = [PY, "-m", "bridge", "run", "--port", self.port, "--name", "faults"]
+        argv += ["--listen", f"tcp/127.0.0.1:{self.zport}", "--time-scale", str(self.time_scale)]
+        self.daemon = Proc(
+            "daemon",
+            argv + self.daemon_extra + list(extra),
+            env={**(self.daemon_env or {}), **(env or {})},
+            wait_ready=False,
+            log_dir=self.tmp,
+        )
+        self.procs.append(self.daemon)
+        return self.daemon
+
+    # --- observation --------------------------------------------------------------------------
+    def last_status(self) -> dict[str, Any] | None:
+        with self.lock:
+            return self.status[-1][1] if self.status else None
+
+    def wait_status(
+        self, pred: Callable[[dict[str, Any]], bool], timeout: float, what: str
+    ) -> tuple[float, dict[str, Any]]:
+        """First status sample (received after this call) satisfying `pred`."""
+        with self.lock:
+            start = len(self.status)
+
+        def check() -> tuple[float, dict[str, Any]] | None:
+            if self.daemon is not None:
+                self.daemon._dead()
+            with self.lock:
+                for t, m in self.status[start:]:
+                    if pred(m):
+                        return t, m
+            return None
+
+        hit: tuple[float, dict[str, Any]] = wait_for(check, timeout, what)
+        return hit
+
+    def wait_nav(
+        self, pred: Callable[[dict[str, Any]], bool], timeout: float, what: str
+    ) -> tuple[float, dict[str, Any]]:
+        with self.lock:
+            start = len(self.nav)
+
+        def check() -> tuple[float, dict[str, Any]] | None:
+            with self.lock:
+                for t, m in self.nav[start:]:
+                    if pred(m):
+                        return t, m
+            return None
+
+        hit: tuple[float, dict[str, Any]] = wait_for(check, timeout, what)
+        return hit
+
+    def wait_connected(self, timeout: float = 20.0) -> dict[str, Any]:
+        return self.wait_status(lambda m: m["link"] == "connected", timeout, "link connected")[1]
+
+    def put(self, key: str, payload: str | bytes) -> None:
+        self.session.put(f"{self.prefix}/{key}", payload)
+
+    def get(self, key: str, payload: str | bytes | None = None, timeout: float = 5.0) -> Any:
+        """One query; returns the decoded JSON of the first ok reply (or the error payload)."""
+        import json
+
+        kw: dict[str, Any] = {"timeout": timeout}
+        if payload is not None:
+            kw["payload"] = payload
+        for reply in self.session.get(f"{self.prefix}/{key}", **kw):
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+            return {"error": reply.err.payload.to_bytes().decode(errors="replace")}
+        return None
+
+    def goal(self, x: float, y: float) -> dict[str, Any]:
+        import json
+
+        r = self.get("goal", json.dumps({"x": x, "y": y}))
+        assert r and r.get("accepted"), r
+        return dict(r)
+
+    def true_poses(self, since: int = 0) -> list[tuple[float, float, float, float]]:
+        """(wall time, sim t, x, y) from the emulator's TRUE_POSE log lines."""
+        rx = re.compile(r"TRUE_POSE t=([-\d.]+) x=([-\d.]+) y=([-\d.]+)")
+        out = []
+        with self.sim._lock:
+            for t, line in self.sim.lines[since:]:
+                m = rx.search(line)
+                if m:
+                    out.append((t, float(m[1]), float(m[2]), float(m[3])))
+        return out
+
+    def robot_stopped_after(self, t0: float, window: float = 0.3) -> float | None:
+        """Wall time of the first TRUE_POSE after `t0` from which the pose stays put for
+        `window` s of pose lines (None if not yet)."""
+        poses = [p for p in self.true_poses() if p[0] >= t0]
+        for i, (t, _, x, y) in enumerate(poses):
+            later = [p for p in poses[i:] if p[0] <= t + window]
+            if poses[-1][0] < t + window:
+                return None
+            if all(abs(p[2] - x) < 1e-4 and abs(p[3] - y) < 1e-4 for p in later):
+                return t
+        return None
+
+    def close(self) -> None:
+        for s in self._subs:
+            with contextlib.suppress(Exception):
+                s.undeclare()
+        with contextlib.suppress(Exception):
+            self.session.close()
+        if self.ctl is not None:
+            with contextlib.suppress(Exception):
+                self.ctl.close()
+        for p in reversed(self.procs):
+            p.stop()

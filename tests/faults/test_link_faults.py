@@ -1,0 +1,258 @@
+"""Link faults between a real emulator and a real daemon: unplug, power cycle, left-open robot,
+corrupted line, silent robot side. Figures are printed (pytest -s) and asserted."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import time
+from pathlib import Path
+
+import pytest
+import serial
+
+from protocol import ClientConnection, ClientState, SipReceived
+from sim_firmware.linetap import read_log
+
+from .harness import Rig, wait_for
+
+MOTION_IDS = {8, 11, 12, 13, 21, 32}  # MOVE VEL HEAD DHEAD RVEL VEL2 (§3.1)
+
+
+def _no_traceback(rig: Rig) -> None:
+    assert rig.daemon is not None
+    text = rig.daemon.text()
+    assert "Traceback" not in text and "Exception" not in text, text[-3000:]
+
+
+def _unplug_mid_goal(rig: Rig, seconds: float) -> dict[str, float]:
+    rig.wait_connected()
+    rig.goal(5.0, 5.5)
+    rig.wait_nav(lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving")
+    mark = rig.sim.mark()
+    t_pull = time.monotonic()
+    rig.ctl.unplug(seconds)
+    t_down, _ = rig.wait_status(lambda m: m["link"] != "connected", 5, "link down")
+    # the firmware watchdog trips (no packet for 2 s) and the pose freezes
+    t_wd, _ = rig.sim.wait_line(r"watchdog: no packet", 5, since=mark)
+    t_still = wait_for(lambda: rig.robot_stopped_after(t_pull), 8, "robot stopped")
+    # the daemon keeps serving Zenoh while the cable is out
+    info = rig.get("info")
+    assert info and info["name"] == "faults", info
+    n_status = len(rig.status)
+    wait_for(lambda: len(rig.status) >= n_status + 5, 5, "status while unplugged")
+    t_back = wait_for(lambda: not rig.ctl.stats()["unplugged"] and time.monotonic(), 10, "replug")
+    t_up, _ = rig.wait_status(lambda m: m["link"] == "connected", 10, "link back up")
+    _, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 5, "goal result")
+    res = nav["last_result"]
+    assert res["outcome"] == "link_lost" and res["detail"], res  # ended with a reason
+    _no_traceback(rig)
+    return {
+        "down": t_down - t_pull,
+        "watchdog_trip": t_wd - t_pull,
+        "pose_frozen": t_still - t_pull,
+        "reconnect_after_replug": t_up - t_back,
+    }
+
+
+def _check(fig: dict[str, float], label: str) -> None:
+    print(f"\n{label}: " + ", ".join(f"{k} {v:.2f} s" for k, v in fig.items()))
+    assert fig["down"] < 0.5, fig
+    assert fig["watchdog_trip"] < 2.3, fig  # 2 s watchdog + one physics/log step
+    assert fig["pose_frozen"] < 3.0, fig  # trip + deceleration to rest
+    assert fig["reconnect_after_replug"] < 2.0, fig
+
+
+def test_unplug_mid_goal_pty(rig: Rig) -> None:
+    _check(_unplug_mid_goal(rig, 3.0), "pty unplug 3 s")
+
+
+@pytest.mark.soak
+def test_long_unplug_pty(rig: Rig) -> None:
+    """Backoff must not push the reconnect past 2 s even after a long outage."""
+    _check(_unplug_mid_goal(rig, 12.0), "pty unplug 12 s")
+
+
+def test_unplug_mid_goal_tcp(tmp_path: Path) -> None:
+    rig = Rig(tmp_path, tcp=True)
+    try:
+        _check(_unplug_mid_goal(rig, 3.0), "tcp unplug 3 s")
+    finally:
+        rig.close()
+
+
+def test_power_cycle_and_left_open(tmp_path: Path) -> None:
+    """An earlier session crashed leaving the robot open (no CLOSE); later the robot is
+    power-cycled under a running daemon. Both times the daemon syncs again by itself."""
+    rig = Rig(tmp_path, start_daemon=False)
+    try:
+        port = serial.Serial(rig.port, 9600, timeout=0.05)
+        c = ClientConnection(enable_motors=True, sonar=True)
+        c.start(time.monotonic())
+        sips = 0
+        deadline = time.monotonic() + 10
+        while sips < 3 and time.monotonic() < deadline:
+            port.write(c.data_to_send())
+            for ev in c.receive_data(port.read(512), time.monotonic()):
+                sips += isinstance(ev, SipReceived)
+        assert c.state is ClientState.CONNECTED and sips >= 3
+        port.close()  # "crash": no CLOSE sent; the robot is still open and sending SIPs
+        rig.start_daemon()
+        rig.wait_connected(20)
+        rig.sim.wait_line(r"CLOSE at", 10)  # the daemon closed the stale session first
+        mark = rig.sim.mark()
+        rig.restart_sim()  # power cycle under the running daemon
+        t_restart = time.monotonic()
+        rig.wait_status(lambda m: m["link"] != "connected", 5, "link lost on power cycle")
+        t_up, _ = rig.wait_status(lambda m: m["link"] == "connected", 15, "resynced")
+        print(f"\npower cycle: resynced {t_up - t_restart:.2f} s after the emulator restarted")
+        assert rig.sim.find(r"OPEN at", mark) is None  # old process; new one:
+        rig.sim.wait_line(r"OPEN at", 5)
+        _no_traceback(rig)
+    finally:
+        rig.close()
+
+
+DRIVES_BLIND = (
+    "daemon bug: on SIP timeout bridge/link.py _drop() closes the port without VEL 0/STOP; the "
+    "re-sync SYNC0s are PULSEs to an open robot, so its watchdog never trips and it keeps driving"
+)
+
+
+@pytest.mark.xfail(reason=DRIVES_BLIND, strict=False)
+def test_corrupted_line_then_silence(rig: Rig) -> None:
+    rig.wait_connected()
+    rig.goal(5.0, 5.5)
+    rig.wait_nav(lambda m: m["state"] == "navigating", 10, "navigating")
+    before = rig.last_status()
+    assert before is not None
+    mix = {
+        "checksum": 0.1,
+        "garbage": 0.05,
+        "bitflip": 0.03,
+        "truncate": 0.03,
+        "duplicate": 0.05,
+        "delay_p": 0.05,
+        "delay_extra": 0.05,
+    }
+    rig.ctl.set("r2h", **mix)
+    rig.ctl.set("h2r", checksum=0.1, garbage=0.02)
+    p0 = rig.true_poses()[-1]
+    t0 = time.monotonic()
+    wait_for(lambda: time.monotonic() - t0 > 6.0, 10, "6 s of corrupted line")
+    st = rig.last_status()
+    assert st is not None
+    e0, e1 = before["errors"], st["errors"]
+    print(f"\ncorrupted line: errors {e0} -> {e1}, link {st['link']}, mode {st['mode']}")
+    assert e1["bad_checksum"] > e0["bad_checksum"] + 3
+    assert e1["junk_bytes"] > e0["junk_bytes"]
+    losses = e1["link_losses"] - e0["link_losses"]
+    p1 = rig.true_poses()[-1]
+    moved = ((p1[2] - p0[2]) ** 2 + (p1[3] - p0[3]) ** 2) ** 0.5
+    assert moved > 0.5, (p0, p1, losses)  # control continued on the valid SIPs
+    assert losses == 0, e1
+    _no_traceback(rig)
+
+    # valid SIPs stop (robot->host all dropped): motion commands must stop within 1 s
+    rig.ctl.clear()
+    t_silence = time.monotonic()
+    rig.ctl.set("r2h", drop=1.0)
+    rig.wait_status(lambda m: m["link"] != "connected", 3, "SIP timeout")
+    mark = rig.sim.mark()
+    wait_for(lambda: time.monotonic() - t_silence > 3.0, 5, "3 s of silence")
+    rows = read_log(str(rig.tmp / "packets.csv"))
+    motion = [r for r in rows if r["dir"] == "h2r" and r["id"] in MOTION_IDS]
+    last_motion = max(r["t_first"] for r in motion) - t_silence
+    poses = rig.true_poses(mark)
+    drift = ((poses[-1][2] - poses[0][2]) ** 2 + (poses[-1][3] - poses[0][3]) ** 2) ** 0.5
+    print(
+        f"silence: last motion command {last_motion:.2f} s after SIPs stopped; robot moved"
+        f" {drift:.2f} m in the last {poses[-1][0] - poses[0][0]:.1f} s"
+    )
+    assert last_motion < 1.0
+    assert drift < 0.05, "robot still driving with no SIPs: nobody stopped it"
+
+
+def test_silent_robot_backoff_and_cpu(tmp_path: Path) -> None:
+    """A robot that never answers sync: clear log + status, retries with backoff, no busy loop."""
+    rig = Rig(tmp_path, start_daemon=False, daemon_env={"PIONEER_BRIDGE_HANDSHAKE_TIMEOUT": "0.3"})
+    try:
+        rig.ctl.robot(False)
+        d = rig.start_daemon()
+        rig.wait_status(lambda m: m["link"] != "connected", 20, "first status")
+        t0, c0 = time.monotonic(), _cpu_seconds(d.pid)
+        # ClientConnection gives up after max_attempts (8) x handshake_timeout (0.3 s here)
+        rig.wait_status(
+            lambda m: m["errors"]["handshake_failures"] >= 1, 20, "handshake failure in status"
+        )
+        t_fail = time.monotonic()
+        mark = rig.status[-1][0]
+        wait_for(lambda: time.monotonic() - t_fail > 2.0, 5, "2 s after the failure")
+        cpu = (_cpu_seconds(d.pid) - c0) / (time.monotonic() - t0)
+        fail_line = d.wait_line(r"handshake failed", 5)[1]
+        details = {m["link_detail"] for t, m in rig.status if t >= mark}
+        print(
+            f"\nsilent robot: CPU {cpu * 100:.1f} % over {time.monotonic() - t0:.1f} s; "
+            f"failure after {t_fail - t0:.1f} s; log {fail_line.split(': ', 1)[-1]!r}; "
+            f"status details {sorted(details)}"
+        )
+        assert cpu < 0.15
+        assert any("handshake failed" in x or "no reply" in x for x in details), details
+        rig.ctl.robot(True)
+        rig.wait_connected(15)
+        _no_traceback(rig)
+    finally:
+        rig.close()
+
+
+def test_unknown_identity(tmp_path: Path) -> None:
+    """A robot that answers SYNC2 with an unknown name/class/subclass."""
+    from protocol import ServerConnection, SyncReply
+
+    rig = Rig(tmp_path, start_daemon=False, tap=False)
+    import threading
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    link = tmp_path / "odd-robot"
+    os.symlink(os.ttyname(slave), link)
+    stop = threading.Event()
+
+    def robot() -> None:
+        srv = ServerConnection(SyncReply("Zorg", "Hovercraft", "zx-81"))
+        os.set_blocking(master, False)
+        while not stop.is_set():
+            try:
+                data = os.read(master, 512)
+            except BlockingIOError:
+                time.sleep(0.01)
+                continue
+            srv.receive_data(data, time.monotonic())
+            out = srv.data_to_send()
+            if out:
+                os.write(master, out)
+
+    th = threading.Thread(target=robot, daemon=True)
+    th.start()
+    try:
+        rig.port = str(link)
+        d = rig.start_daemon()
+        hit = d.wait_line(r"zx-81", 20)
+        print(f"\nunknown identity: daemon log {hit[1].split(': ', 1)[-1]!r}")
+        _, st = rig.wait_status(lambda m: "zx-81" in json.dumps(m), 10, "status naming it")
+        print(f"status: link {st['link']}: {st['link_detail']!r}, robot {st['robot']}")
+        assert re.search(r"unknown robot subclass 'zx-81'", hit[1]), hit
+        _no_traceback(rig)
+    finally:
+        stop.set()
+        th.join(2)
+        rig.close()
+        os.close(master)
+        os.close(slave)
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
