@@ -303,7 +303,7 @@ class Fleet:
     ) -> tuple[Proc, str]:
         """Start `python -m sim_firmware --pty`; return it and the pty path it printed."""
         argv = [PY, "-m", "sim_firmware", "--world", world, "--pty", "--seed", str(seed)]
-        argv += ["--time-scale", str(time_scale)]
+        argv += ["--time-scale", str(time_scale), "--log-level", "WARNING"]
         if link is not None:
             argv += ["--link", str(link)]
         if baud:
@@ -649,3 +649,19 @@ def wire_periods(rows: Sequence[dict[str, Any]], rate: float, burst: float = 0.0
             starts.append(t)
         last = t
     return [b - a - 1.0 / rate for a, b in itertools.pairwise(starts)]
+
+
+def counter_delta(
+    status: Sequence[tuple[int, dict[str, Any]]], name: str, t0: float, t1: float
+) -> int:
+    """Increase of `status.loop.<name>` over the window."""
+    vals = [int(d.get("loop", {}).get(name, 0)) for t, d in status if t0 <= t / 1e9 <= t1]
+    return vals[-1] - vals[0] if vals else 0
+
+
+def cycle_rate(status: Sequence[tuple[int, dict[str, Any]]], t0: float, t1: float) -> float:
+    """Daemon cycles per second over the window, from `status.loop.cycles`."""
+    pts = [(d["t"], int(d["loop"]["cycles"])) for t, d in status if t0 <= t / 1e9 <= t1]
+    if len(pts) < 2 or pts[-1][0] <= pts[0][0]:
+        return math.nan
+    return (pts[-1][1] - pts[0][1]) / (pts[-1][0] - pts[0][0])
