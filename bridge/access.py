@@ -15,6 +15,11 @@ to merge into the daemon's session config:
   replies and declarations on ``<p>/**``. Anything else (an authenticated name in neither list,
   wildcard queries, the admin space) is denied.
 
+usrpwd is one-way: whoever opens a link proves itself to the side that accepts it. Links the
+daemon opens (``zenoh.connect``) authenticate the daemon (``user`` + ``password_file``) but give
+it no name for the other side, so this ACL denies all traffic on them (measured). Remote tools
+must connect *to* the daemon's ``listen`` endpoint.
+
 The fragment holds the daemon's own password in clear (Zenoh has no password-file key): never log
 the fragment or the resulting ``zenoh.Config`` (its ``str()`` shows the password).
 """
@@ -30,8 +35,7 @@ from typing import Any, Literal
 import zenoh
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-Name = str
-_NAME_HELP = "names must be non-empty and contain no ':' or whitespace"
+_NAME_HELP = "names must be non-empty, one line, without ':' or surrounding whitespace"
 
 # Message kinds accepted by the Zenoh 1.10 ACL (the config parser lists exactly these).
 OPERATOR_IN = ("put", "delete")  # on <p>/cmd/**
@@ -65,10 +69,10 @@ class AccessConfig(BaseModel):
     password_file: Path | None = Field(
         default=None, description="file holding the daemon's own password (usrpwd)"
     )
-    operators: list[Name] = Field(
+    operators: list[str] = Field(
         default_factory=list, description="user names (or certificate CNs) allowed to command"
     )
-    viewers: list[Name] = Field(
+    viewers: list[str] = Field(
         default_factory=list, description="user names (or certificate CNs) allowed to read only"
     )
     tls_root_ca: Path | None = Field(default=None, description="mtls: CA that signs client certs")
@@ -111,7 +115,7 @@ class AccessConfig(BaseModel):
 
 
 def _check_name(name: str) -> None:
-    if not name or ":" in name or any(c.isspace() for c in name):
+    if not name or ":" in name or name != name.strip() or "\n" in name or "\r" in name:
         raise ValueError(f"invalid name {name!r}: {_NAME_HELP}")
 
 
@@ -170,6 +174,12 @@ def read_password(path: Path) -> str:
     if "\n" in text:
         raise ValueError(f"password_file {path} must hold one line (the password)")
     return text
+
+
+def _private(path: Path, what: str) -> str:
+    """Absolute path of a private key after the same checks as a password file."""
+    _read_secret_file(path, what)
+    return str(path.resolve())
 
 
 def _readable(path: Path, what: str) -> str:
@@ -287,7 +297,7 @@ def access_json5(prefix: str, cfg: AccessConfig) -> dict:
                 "tls": {
                     "root_ca_certificate": _readable(cfg.tls_root_ca, "tls_root_ca"),
                     "listen_certificate": _readable(cfg.tls_certificate, "tls_certificate"),
-                    "listen_private_key": _readable(cfg.tls_private_key, "tls_private_key"),
+                    "listen_private_key": _private(cfg.tls_private_key, "tls_private_key"),
                     "enable_mtls": True,
                 }
             }
@@ -315,7 +325,7 @@ def client_tls_json5(root_ca: Path, certificate: Path, private_key: Path) -> dic
                 "tls": {
                     "root_ca_certificate": _readable(root_ca, "tls root CA"),
                     "connect_certificate": _readable(certificate, "tls certificate"),
-                    "connect_private_key": _readable(private_key, "tls private key"),
+                    "connect_private_key": _private(private_key, "tls private key"),
                     "enable_mtls": True,
                 }
             }
@@ -333,8 +343,10 @@ def apply_json5(conf: zenoh.Config, fragment: Mapping[str, Any], _path: str = ""
             conf.insert_json5(path, json.dumps(value))
 
 
-def exposure_warning(listen: Sequence[str], cfg: AccessConfig) -> str | None:
-    """A warning for ``check-config`` when the API is reachable from the network unprotected."""
+def exposure_warning(
+    listen: Sequence[str], cfg: AccessConfig, connect: Sequence[str] = ()
+) -> str | None:
+    """A warning for ``check-config``: API reachable unprotected, or a setting the ACL defeats."""
     loopback = ("127.", "[::1]", "localhost")
     remote = [
         ep
@@ -345,6 +357,12 @@ def exposure_warning(listen: Sequence[str], cfg: AccessConfig) -> str | None:
         return (
             f"listening on {', '.join(remote)} without [zenoh.access]: anyone on the network "
             "can command the robot"
+        )
+    if cfg.enabled and connect:
+        return (
+            f"[zenoh.access] enabled with connect = {list(connect)}: links the daemon opens carry "
+            "no peer identity, so the ACL denies all traffic on them; let tools connect to the "
+            "daemon instead"
         )
     if cfg.enabled and cfg.auth == "mtls":
         plain = [ep for ep in listen if not ep.startswith(("tls/", "quic/"))]
