@@ -98,6 +98,9 @@ _IGNORED = frozenset(
         Command.SIM_LRF_SET_FOV_END,
         Command.SIM_LRF_SET_RES,
         Command.SIM_CTRL,
+        Command.SIM_EXIT,  # MS exits; a test fixture should not be killable by its client
+        Command.RESET,  # MS aborts on 253/255; we stay up
+        Command.MAINTENANCE,
         *range(Command.ROTKP, Command.TICKSMM + 1),
     }
 )
@@ -229,6 +232,7 @@ class Firmware:
         self.encoder_mode = 0
         self.simstat_mode = 0
         self.bumpstall = 0
+        self.battery_override: float | None = None
         self._pending: list[bytes] = []  # replies sent right after the next SIP (capture order)
         self._sonar_new: dict[int, float] = {}
         self._wd_tripped = False
@@ -336,6 +340,8 @@ class Firmware:
             if baud is not None and self.transport == "serial":
                 self.host_baud = baud
                 log.info("HOSTBAUD %d -> %d baud", mag, baud)
+        elif c == Command.BATTEST:  # §3.1: fake battery, tenths of a volt, 0 = real (MS)
+            self.battery_override = mag / 10.0 if mag else None
         elif c == Command.SIM_STAT:
             self.simstat_mode = min(mag, 2)
         elif c == Command.SIM_SET_POSE:
@@ -444,7 +450,7 @@ class Firmware:
             odom=self.odometry(),
             v=r.v,
             w=r.w,
-            battery_v=r.battery_v,
+            battery_v=r.battery_v if self.battery_override is None else self.battery_override,
             stalled=r.stalled,
             bumped=r.bumped,
             motors_enabled=self.motors_enabled,

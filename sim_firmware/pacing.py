@@ -13,12 +13,24 @@ class UartPacer:
     (the transports pass simulated time so a 9600-baud SIP still fits in a 100 ms SIP cycle)."""
 
     baud: int | None = None
+    max_backlog: float = 0.5  # s of line time; beyond it new output is dropped (overrun)
+    dropped: int = 0  # bytes dropped because the line could not keep up
+    granularity: float = 0.004  # s: release in bursts this long (a USB-serial latency timer),
+    # so the select loop wakes ~250 times/s, not once per byte
     _buf: bytearray = field(default_factory=bytearray)
     _credit_time: float = 0.0  # time at which the line becomes idle
 
     def push(self, data: bytes, now: float) -> None:
+        """Queue `data` (whole packets). If the line is slower than the output (e.g. 16 sonar
+        per SIP at 2400 baud) a packet that would exceed `max_backlog` is dropped, like a
+        controller whose transmit buffer is full; it never queues without bound."""
         if not self._buf:
             self._credit_time = max(self._credit_time, now)
+        if self.baud and (len(self._buf) + len(data)) * BITS_PER_BYTE / self.baud > max(
+            self.max_backlog, len(data) * BITS_PER_BYTE / self.baud
+        ):
+            self.dropped += len(data)
+            return
         self._buf += data
 
     def pending(self) -> int:
@@ -51,7 +63,7 @@ class UartPacer:
             return None
         if not self.baud:
             return self._credit_time
-        return self._credit_time + BITS_PER_BYTE / self.baud
+        return self._credit_time + max(BITS_PER_BYTE / self.baud, self.granularity)
 
     def backlog_seconds(self) -> float:
         return len(self._buf) * BITS_PER_BYTE / self.baud if self.baud else 0.0

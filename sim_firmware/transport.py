@@ -298,12 +298,13 @@ class Runner:
             signal.set_wakeup_fd(-1)
             s = fw.stats
             log.info(
-                "exit: sessions=%d sips=%d commands=%d unknown=%d watchdog_trips=%d",
+                "exit: sessions=%d sips=%d commands=%d unknown=%d watchdog_trips=%d dropped=%d",
                 s.sessions,
                 s.sips_sent,
                 s.commands,
                 s.unknown_commands,
                 s.watchdog_trips,
+                self.pacer.dropped,
             )
         return 0
 

@@ -276,3 +276,24 @@ def test_hostbaud_switches_rate_and_close_restores() -> None:
     assert b.fw.host_baud == 38400 and b.fw.stats.host_baud == 38400
     b.send(encode_command(2, 1))
     assert b.fw.host_baud == 9600
+
+
+def test_uart_pacer_drops_on_overrun_and_bursts() -> None:
+    p = UartPacer(2400)  # 240 bytes/s, 0.5 s backlog = 120 bytes
+    p.push(b"a" * 100, 0.0)
+    p.push(b"b" * 100, 0.0)  # would need 0.83 s of line time: dropped whole
+    assert p.pending() == 100 and p.dropped == 100
+    nxt = p.next_release()
+    assert nxt == pytest.approx(10 / 2400)  # one byte time (> the 4 ms burst granularity)
+    assert p.pop(0.25) == b"a" * 60
+
+
+def test_battest_overrides_battery() -> None:
+    b = Bench()
+    b.open()
+    b.send(encode_command(250, 105))
+    b.run(0.2)
+    assert b.last_sip().battery == 105 and b.last_sip().battery_x10 == 105
+    b.send(encode_command(250, 0))
+    b.run(0.2)
+    assert b.last_sip().battery == 130

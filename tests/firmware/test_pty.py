@@ -251,3 +251,20 @@ def test_link_symlink_and_sigusr1_unplug(sim_factory: SimFactory, tmp_path: Path
     c2.link.close()
     assert sim.stop() == 0
     assert not link_path.exists()
+
+
+def test_baud_pacing_limits_wire_rate(sim_factory: SimFactory) -> None:
+    """--baud 4800: 480 bytes/s at most, below the ~850 bytes/s of 10 full SIPs (§2.6)."""
+    sim = sim_factory("--world", "empty", "--pty", "--baud", "4800")
+    link = Link(sim.where)
+    handshake_raw(link, encode_command(1, 1))
+    link.expect(0x32)
+    total, t0 = 0, time.monotonic()
+    while time.monotonic() - t0 < 1.5:
+        total += len(link.read(0.05))
+        link.write(SYNC[0])
+    rate = total / (time.monotonic() - t0)
+    assert 300 < rate <= 480 * 1.1
+    link.close()
+    sim.stop()
+    assert "dropped=0" not in sim.stderr()  # the firmware outran the line: SIPs dropped
