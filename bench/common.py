@@ -97,7 +97,7 @@ class Figure:
 
 def _scalar(v: float | None, unit: str) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "n/a"
+        return "-"
     return f"{v:.4g} {unit}".rstrip()
 
 
