@@ -108,10 +108,16 @@ class WallFollower:
 
 @dataclass(frozen=True, slots=True)
 class GoalGains:
-    """Sec. III-C in saturated form (control-notes §1.4): u = u_max tanh(k_rho rho) cos(alpha)."""
+    """Sec. III-C in saturated form (control-notes §1.4): u = u_max tanh(k_rho rho) c(alpha).
+
+    c = cos(alpha) (paper) or (1 + cos(alpha))/2: alpha' = -alpha holds for any u >= 0 and
+    V' = -rho u cos(alpha) - alpha^2 stays negative while rho < alpha^2 / (u |cos| (1+cos)/2),
+    i.e. for rho < 66 m at u_max = 0.3 m/s; it keeps moving forward while turning to the goal.
+    """
 
     u_max: float = 0.3  # m/s
-    k_rho: float = 1.0  # 1/m ; k_u = u_max * k_rho near the goal
+    k_rho: float = 3.0  # 1/m ; k_u = u_max * k_rho near the goal (README: 1 -> 3)
+    half_cos: bool = True  # u ~ (1 + cos a)/2 instead of cos a (README; V' < 0 for rho < 66 m)
     k_alpha: float = 1.0  # 1/s (the paper's alpha gain is exactly 1)
     w_max: float = 1.0  # rad/s
     forward_only: bool = True  # no reversing: the sonars look forward
@@ -139,7 +145,7 @@ class GoalSeeker:
         rho, a = goal_polar(pose, goal)
         th = math.tanh(g.k_rho * rho)
         ca, sa = math.cos(a), math.sin(a)
-        u = g.u_max * th * ca
+        u = g.u_max * th * (0.5 * (1.0 + ca) if g.half_cos else ca)
         gain = g.u_max * th / rho if rho > 1e-9 else g.u_max * g.k_rho
         w = g.k_alpha * a + gain * sa * ca
         if g.forward_only and u < 0.0:
@@ -157,6 +163,7 @@ class ImpedanceGains:
     d_min: float = 0.3  # m, force saturates
     path_half: float = 0.25  # m, echo points this close to the motion line push fully
     path_fade: float = 0.45  # m, ... and not at all beyond this
+    brake_half: float = 0.3  # m, only echoes this close to the motion line brake (F_t)
     behind: float = -0.05  # m, echo points behind this x are ignored
     f_max: float = 1.0
     quadratic: bool = False
@@ -231,7 +238,8 @@ class ImpedanceAvoider:
             lon = px * cp - py * sp
             yl = px * sp + py * cp
             n = math.hypot(lon, yl)
-            ft -= m * lon / n
+            if lat < g.brake_half:  # only echoes on a collision course brake
+                ft -= m * lon / n
             if not g.sideways:
                 fr -= m * yl / n
             elif abs(yl) < g.centre_band:  # (nearly) head-on: towards the freer side

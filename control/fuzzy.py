@@ -110,7 +110,7 @@ PAPER_RULES = RuleBase(
         ),
         Rule(
             "R3",
-            ((A("d_path", "FAR"),), (A("width", "CORRIDOR"),)),
+            ((A("d_path", "FAR"),), (A("width", "CORRIDOR"),), (NOT("d_goal", "FAR"),)),
             (("CN", "LOW"), ("WF_L", "MED"), ("WF_R", "MED"), ("GS", "HIGH"), ("OA", "HIGH")),
         ),
         Rule(
@@ -137,8 +137,8 @@ PAPER_RULES = RuleBase(
         # the robot through it (Sec. V narrative; PROPOSAL)
         Rule(
             "R9",
-            ((A("d_path", "FAR"),), (A("d_goal", "FAR"),)),
-            (("GS", "LOW"), ("CN", "MED"), ("WF_L", "HIGH"), ("WF_R", "HIGH")),
+            ((A("d_goal", "FAR"),),),
+            (("GS", "LOW"), ("CN", "HIGH"), ("WF_L", "HIGH"), ("WF_R", "HIGH")),
         ),
         Rule(
             "R6",
