@@ -440,3 +440,34 @@ class Rig:
                 self.ctl.close()
         for p in reversed(self.procs):
             p.stop()
+
+
+SENDER = r"""
+import sys, time, zenoh
+from bridge.zconf import session_config
+endpoint, key, payload, rate, count = sys.argv[1:6]
+s = zenoh.open(session_config(connect=[endpoint]))
+pub = s.declare_publisher(key)
+time.sleep(0.3)  # let the route to the daemon settle before the first put
+print("SENDING", flush=True)
+n, period = 0, 1.0 / float(rate)
+while int(count) < 0 or n < int(count):
+    pub.put(payload)
+    n += 1
+    print(f"PUT {time.monotonic():.6f}", file=sys.stderr, flush=True)
+    time.sleep(period)
+pub.undeclare()
+s.close()
+"""
+
+
+def start_sender(rig: Rig, key: str, payload: str, rate: float, count: int = -1) -> Proc:
+    """A separate process (a remote operator) putting `payload` on `key` at `rate` Hz."""
+    argv = [PY, "-c", SENDER, f"tcp/127.0.0.1:{rig.zport}", f"{rig.prefix}/{key}", payload]
+    return Proc("sender", [*argv, str(rate), str(count)], log_dir=rig.tmp)
+
+
+def last_put(sender: Proc) -> float:
+    with sender._lock:
+        ts = [float(line.split()[1]) for _, line in sender.lines if line.startswith("PUT ")]
+    return ts[-1]
