@@ -76,7 +76,7 @@ def test_bumper_contact_stops_and_reports(rig: Rig) -> None:
     rig.wait_connected()
     sender = start_sender(rig, "cmd/vel", json.dumps({"v": -0.3, "w": 0.0}), 10.0)
     try:
-        t_hit, st = rig.wait_status(
+        t_hit, _ = rig.wait_status(
             lambda m: (
                 m["stall_left"] or m["stall_right"] or m["bumpers_rear"] or m["bumpers_front"]
             ),
