@@ -87,3 +87,27 @@ def test_one_client_at_a_time(sim_factory: SimFactory) -> None:
     assert waiting.recv(100)[:6] == encode_command(0)  # served next: SYNC0 echoed
     waiting.close()
     assert sim.stop(signal.SIGTERM) == 0
+
+
+def test_sigusr1_unplug_drops_client_and_refuses_then_recovers(sim_factory: SimFactory) -> None:
+    sim = tcp_sim(sim_factory, "--unplug-seconds", "1.5")
+    c = connect(sim.where)
+    c.until(is_a(SipReceived))
+    sim.send_signal(signal.SIGUSR1)
+    end = time.monotonic() + TIMEOUT
+    while not c.link.eof and time.monotonic() < end:
+        c.link.poll()
+    assert c.link.eof
+    c.link.close()
+    host, port = sim.where.split(":")
+    wait_for(lambda: "UNPLUG" in sim.stderr())
+    try:
+        socket.create_connection((host, int(port)), timeout=1.0).close()
+        refused = False
+    except ConnectionRefusedError:
+        refused = True
+    assert refused  # no listener while the cable is out
+    wait_for(lambda: "REPLUG" in sim.stderr())
+    c2 = connect(sim.where)
+    c2.until(is_a(SipReceived))
+    c2.link.close()
