@@ -343,7 +343,10 @@ def pki(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for cn in ("robot", "operator", "viewer"):
         _openssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", f"{cn}.key", "-out",
                  f"{cn}.csr", "-subj", f"/CN={cn}", cwd=d)  # fmt: skip
-        (d / f"{cn}.ext").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n")
+        # X.509 v3 needed (a v1 client cert, i.e. no -extfile, was refused); the server needs a
+        # SAN for the address it is reached at, a client cert only needs the CN.
+        ext = "subjectAltName=IP:127.0.0.1" if cn == "robot" else "extendedKeyUsage=clientAuth"
+        (d / f"{cn}.ext").write_text(ext + "\n")
         _openssl("x509", "-req", "-in", f"{cn}.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
                  "-CAcreateserial", "-out", f"{cn}.pem", "-days", "1", "-extfile", f"{cn}.ext",
                  cwd=d)  # fmt: skip
