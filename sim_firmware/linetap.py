@@ -13,7 +13,7 @@ goes away (emulator restarted) the tap reopens it by path/address and carries on
 Faults are changed at run time through a unix control socket (one JSON object per line, one JSON
 reply per line; see `TapControl`), e.g.
     {"cmd": "set", "dir": "both", "faults": {"checksum": 0.1, "garbage": 0.05}}
-    {"cmd": "unplug", "seconds": 3.0}       {"cmd": "stats"}       {"cmd": "clear"}
+    {"cmd": "unplug", "seconds": 3.0}   {"cmd": "plug"}   {"cmd": "stats"}   {"cmd": "clear"}
     {"cmd": "robot", "connected": false}    (drop the robot side until told otherwise)
 
 With `--log FILE` every packet is logged, one CSV line per packet:
@@ -372,6 +372,12 @@ class LineTap:
         self._unplugged_until = until
         self._at(until, self._maybe_replug)
 
+    def plug(self) -> None:
+        """End an unplug now (the cable goes back in early)."""
+        if self._unplugged_until is not None:
+            self._unplugged_until = time.monotonic()
+            self._maybe_replug()
+
     def _maybe_replug(self) -> None:
         if self._unplugged_until is None:
             return
@@ -595,6 +601,8 @@ class LineTap:
                 if not 0 <= seconds < 3600:
                     raise ValueError("seconds must be in [0, 3600)")
                 self.unplug(seconds)
+            elif cmd == "plug":
+                self.plug()
             elif cmd == "robot":
                 self.set_robot_connected(bool(msg.get("connected", True)))
             elif cmd != "stats":
@@ -714,6 +722,9 @@ class TapControl:
 
     def unplug(self, seconds: float) -> dict[str, Any]:
         return self.command(cmd="unplug", seconds=seconds)
+
+    def plug(self) -> dict[str, Any]:
+        return self.command(cmd="plug")
 
     def robot(self, connected: bool) -> dict[str, Any]:
         return self.command(cmd="robot", connected=connected)
