@@ -19,8 +19,9 @@ def notify(state: str, environ: Mapping[str, str] | None = None) -> bool:
     try:
         with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC) as s:
             s.connect(addr)
-            s.sendall(state.encode())
-    except OSError:
+            # never block the control loop: a reader that stops reading fills the queue
+            s.send(state.encode(), socket.MSG_DONTWAIT)
+    except OSError:  # includes BlockingIOError (queue full) and a vanished socket
         return False
     return True
 

@@ -88,7 +88,9 @@ def test_telemetry_rate_info_and_sd_notify(rig_factory, tmp_path: Path) -> None:
     srv.bind(sock_path)
     srv.settimeout(10)
     env = {"NOTIFY_SOCKET": sock_path, "WATCHDOG_USEC": "400000"}  # ping every 0.2 s wall
-    rig: Rig = rig_factory("pty", env=env)
+    # firmware-style sonar (a few readings per SIP) and UART pacing at 9600 baud
+    extra = ("--sonar-schedule", "firmware", "--baud", "9600")
+    rig: Rig = rig_factory("pty", env=env, sim_extra=extra)
     w = rig.w
     msgs = []
     while not any(m.startswith(b"READY=1") for m in msgs) or b"WATCHDOG=1" not in msgs:
@@ -109,9 +111,12 @@ def test_telemetry_rate_info_and_sd_notify(rig_factory, tmp_path: Path) -> None:
     assert st.battery_v is not None and 10.0 < st.battery_v < 15.0
     assert 8.0 <= st.loop.rate_hz <= 12.0 and st.loop.target_hz == 10.0
     assert st.errors.bad_checksum == 0 and st.errors.link_losses == 0
+    assert st.baud == 38400  # CONFIGpac AUTOBAUD == 2 on a serial link: switched up (§2.6)
     sonar = w.latest["sonar"]
-    assert len(sonar.ranges) == len(sonar.poses) == 16
+    assert len(sonar.ranges) == len(sonar.poses) == len(sonar.stamps) == 16
     assert all(0.0 < r <= sonar.max_range for r in sonar.ranges)
+    assert all(s >= 0.0 for s in sonar.stamps)  # the ring got every sonar from partial SIPs
+    assert len(set(sonar.stamps)) > 1  # ... and they really came a few at a time
     from bridge.messages import Info
 
     replies = list(w.session.get("pioneer/t1/info", timeout=5.0))
@@ -147,6 +152,8 @@ def test_teleop_deadman_and_estop(rig_factory, mode: str) -> None:  # type: igno
     assert rep.accepted and rep.id
     w.put("cmd/stop")
     w.wait_for(lambda w: w.status.mode == "stopped", 5, "stopped")
+    assert w.status.baud == (38400 if mode == "pty" else None)
+    assert "watchdog:" not in rig.sim.text()  # keep-alive: the firmware watchdog never fired
     w.wait_for(
         lambda w: w.nav.last_result is not None and w.nav.last_result.id == rep.id,
         5,
@@ -281,3 +288,24 @@ def test_goal_and_monitor_cli(rig_factory) -> None:  # type: ignore[no-untyped-d
         timeout=30,
     )
     assert r.returncode == 3
+
+
+def test_restart_after_kill_meets_open_robot(rig_factory) -> None:  # type: ignore[no-untyped-def]
+    """SIGKILL leaves the robot open (no CLOSE); the next daemon must still connect (§2.2)."""
+    rig: Rig = rig_factory("pty")
+    url = rig.daemon.text().split(" on ", 1)[1].split(",", 1)[0]
+    rig.daemon.stop(sig=9)
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    d2 = start_daemon(rig.tmp, port=url, endpoint=ep, scale=rig.scale, name="t2")
+    try:
+        from .procs import watcher as _watcher
+
+        with _watcher(ep, "pioneer/t2") as w2:
+            w2.wait_for(
+                lambda w: w.status.link == "connected" and "odom" in w.latest,
+                20,
+                "second daemon connected",
+            )
+            assert w2.goal(0.5, 0.0).accepted
+    finally:
+        assert d2.stop() == 0
