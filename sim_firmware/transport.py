@@ -347,7 +347,7 @@ class Runner:
         ep = self.endpoint
         if self._unplug_req:
             self._unplug_req = False
-            if ep.connected or (isinstance(ep, PtyEndpoint) and ep.master is not None):
+            if self._replug_at is None:  # a second SIGUSR1 while out just extends the outage
                 log.warning("UNPLUG for %.1f s (SIGUSR1)", self.unplug_seconds)
                 if isinstance(ep, TcpEndpoint) and ep.client is not None:
                     self.firmware.link_lost(self.clock.now())

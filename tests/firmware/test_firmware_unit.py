@@ -297,3 +297,20 @@ def test_battest_overrides_battery() -> None:
     b.send(encode_command(250, 0))
     b.run(0.2)
     assert b.last_sip().battery == 130
+
+
+def test_p2dx_conversion_factors_and_15_bit_wrap(tmp_path: Path) -> None:
+    p = params_for("p2dx")  # DistConv 0.84 mm/unit, RangeConv 0.268 mm/unit (§6.1)
+    robot = SimRobot(load_world(wall_world(tmp_path, 2.0)), p, seed=1, noise=False)
+    fw = Firmware(robot, p, SyncReply("pioneer-sim", "Pioneer", "p2dx"), pose_log_period=0)
+    dec = StreamDecoder()
+    for c in (*(encode_command(i) for i in range(3)), encode_command(1, 1)):
+        fw.receive_data(c, 0.0)
+    fw.advance(0.2)
+    sip = [Sip.decode(q) for q in dec.feed(fw.data_to_send()) if q.id in (0x32, 0x33)][-1]
+    r3 = next(r.range for r in sip.sonar if r.number == 3)
+    assert r3 * 0.268 == pytest.approx((2000 - 166) / math.cos(math.radians(2.5)), abs=2)
+    robot.reset_odometry((-0.0084, 0.0, 0.0))  # -10 units: the counter wraps to 32758
+    fw.advance(0.4)
+    sip = [Sip.decode(q) for q in dec.feed(fw.data_to_send()) if q.id in (0x32, 0x33)][-1]
+    assert sip.x == 32768 - 10
