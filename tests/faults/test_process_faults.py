@@ -8,6 +8,7 @@ import signal
 import socket
 import subprocess
 import time
+from functools import partial
 from pathlib import Path
 
 import pytest
@@ -59,7 +60,7 @@ def test_sigterm_sigint_exit_fast_and_close(tmp_path: Path, state: str) -> None:
             extra = ""
             if state == "driving":
                 t_close, _ = rig.sim.wait_line(r"CLOSE at", 5, since=mark)
-                t_rest = wait_for(lambda t=t_sig: rig.robot_stopped_after(t), 8, "robot at rest")
+                t_rest = wait_for(partial(rig.robot_stopped_after, t_sig), 8, "robot at rest")
                 extra = f", CLOSE after {t_close - t_sig:.2f} s, at rest {t_rest - t_sig:.2f} s"
                 assert rig.sim.find(r"watchdog: no packet", mark) is None  # stopped by us
             if state == "reconnecting":
