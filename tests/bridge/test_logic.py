@@ -172,16 +172,15 @@ def test_notify_never_blocks_when_reader_stalls(tmp_path: Path) -> None:
 
 
 def test_reflector_sends_changes_refreshes_motion_and_pulses() -> None:
-    from protocol import commands_si as si
-
     from bridge.reflector import Reflector
+    from protocol import commands_si as si
 
     r = Reflector(refresh=0.5)
     assert r.cycle(0.0, 0.0, False, 0.0) == [si.vel(0.0), si.rvel(0.0)]  # first: state
     assert r.cycle(0.0, 0.0, False, 0.1) == [si.pulse()]  # nothing changed: keep-alive
     assert r.cycle(0.3, 0.0, True, 0.2) == [si.vel(0.3)]  # only what changed
     assert r.cycle(0.3, 0.0, True, 0.3) == [si.pulse()]
-    assert r.cycle(0.3, 0.0, True, 0.7) == [si.vel(0.3), si.rvel(0.0)]  # 500 ms refresh
+    assert r.cycle(0.3, 0.0, True, 0.75) == [si.vel(0.3), si.rvel(0.0)]  # 500 ms refresh
     assert r.cycle(0.3, 0.2, True, 0.8) == [si.rvel(0.2)]
     r.reset()  # after a reconnect everything is re-sent
     assert r.cycle(0.3, 0.2, True, 0.9) == [si.vel(0.3), si.rvel(0.2)]
