@@ -10,8 +10,9 @@ out-of-sequence packet as ARCOS is specified to, §2.1 notes):
 * a late duplicate of the previous step's reply is ignored; ID 255/254 (controller reset)
   drops buffered input and restarts; any other ID restarts at SYNC0;
 * no reply: SYNC0 is resent, SYNC1/SYNC2 restart at SYNC0 (a robot that lost our reply has
-  already reset itself); after 3 misses in a row OPEN (int 1) is sent once to dislodge a robot
-  that is synced but not open (ARIA);
+  already reset itself); at the 2nd miss in a row CLOSE (int 1) is sent first (ARIA sends it at
+  several bauds; a robot still open but unheard stops instead of treating SYNC0 as PULSE);
+  after 3 misses OPEN (int 1) is sent once to dislodge a robot synced but not open (ARIA);
 * every SYNC0 sent is one attempt; when `max_attempts` are used up -> HandshakeFailed.
 Then OPEN (int 1), ENABLE 1 (if enable_motors), SONAR 1/0 and CONFIG (int 1), the CONFIG
 request repeated every 200 ms for up to 1 s until a CONFIGpac arrives (§2.2 step 4).
@@ -242,6 +243,10 @@ class ClientConnection:
             return
         n = _N_BY_STATE[st]
         self._misses += 1
+        if self._misses == 2:
+            # ARIA (§2.2) sends CLOSE at the 2nd miss: stops a robot that is still open but
+            # whose SIPs do not reach us (our SYNC0s would otherwise act as PULSE keep-alives)
+            self._out += si.close()
         if self._misses > 3 and not self._dislodged:
             self._dislodged = True
             self._out += si.open_()  # ARIA: dislodge a robot that is synced but not open

@@ -131,7 +131,10 @@ def test_timeout_failure_is_bounded_and_dislodges_once() -> None:
     assert len(events) == 1 and isinstance(events[0], HandshakeFailed)
     assert "6 attempts" in events[0].reason and "no reply to SYNC0" in events[0].reason
     assert c.failure == events[0].reason
-    assert commands(sent) == [(0, None)] * 4 + [(1, 1)] + [(0, None)] * 2  # OPEN after 3 misses
+    # CLOSE at the 2nd miss, OPEN (dislodge) after the 3rd (§2.2)
+    assert (
+        commands(sent) == [(0, None)] * 2 + [(2, 1)] + [(0, None)] * 2 + [(1, 1)] + [(0, None)] * 2
+    )
     assert c.tick(10.0) == [] and c.receive_data(SYNC[0], 10.0) == []
     with pytest.raises(ProtocolError):
         c.send(commands_si.pulse())
@@ -263,3 +266,23 @@ def test_against_server_connection_including_still_open() -> None:
     assert RobotWasOpen() in cev and Connected(IDENT) in cev
     assert any(isinstance(e, Closed) for e in sev)
     assert c2.attempts == 2
+
+
+def test_unheard_open_robot_is_closed_at_second_miss() -> None:
+    # robot->host direction dead: the robot never hears back, SYNC0 = PULSE keeps it alive
+    s = ServerConnection(identity=IDENT)
+    first = ClientConnection()
+    first.start(0.0)
+    for i in range(1, 10):
+        _pump(first, s, i * 0.1, sip=True)
+    assert s.state is ServerState.OPEN
+    c = ClientConnection(reply_timeout=1.0)
+    c.start(1.0)
+    sev: list[object] = []
+    t = 1.0
+    while t < 3.6:
+        t = round(t + 0.1, 1)
+        c.tick(t)
+        sev += s.receive_data(c.data_to_send(), t)
+        s.data_to_send()  # lost
+    assert any(isinstance(e, Closed) for e in sev) and s.state is not ServerState.OPEN
