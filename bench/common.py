@@ -114,7 +114,9 @@ def parse_figures(text: str) -> list[Figure]:
         if not line.startswith(JSON_TAG):
             continue
         d = json.loads(line[len(JSON_TAG) :])
-        st = d.pop("stats")
+        if "key" not in d:
+            continue  # the machine line
+        st = d.pop("stats", None)
         out.append(Figure(stats=Stats(**st) if st else None, **d))
     return out
 
