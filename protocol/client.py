@@ -13,6 +13,8 @@ out-of-sequence packet as ARCOS is specified to, §2.1 notes):
   already reset itself); at the 2nd miss in a row CLOSE (int 1) is sent first (ARIA sends it at
   several bauds; a robot still open but unheard stops instead of treating SYNC0 as PULSE);
   after 3 misses OPEN (int 1) is sent once to dislodge a robot synced but not open (ARIA);
+* on a reply timeout the decoder first gives up on any pending candidate (`drop_partial`), so a
+  reply hidden behind a garbage count byte is still found;
 * every SYNC0 sent is one attempt; when `max_attempts` are used up -> HandshakeFailed.
 Then OPEN (int 1), ENABLE 1 (if enable_motors), SONAR 1/0 and CONFIG (int 1), the CONFIG
 request repeated every 200 ms for up to 1 s until a CONFIGpac arrives (§2.2 step 4).
@@ -241,6 +243,13 @@ class ClientConnection:
             return
         if now < self._deadline:
             return
+        # Handshake replies are tiny: a garbage count byte could make the decoder wait for a
+        # whole "packet" made of many replies. Give up on it and look inside first (§1.7).
+        for p in self.decoder.drop_partial():
+            if self.state in _N_BY_STATE:
+                self._on_sync_packet(p, now, events)
+        if self.state is not st or now < self._deadline or self._closing_until is not None:
+            return  # a reply was hiding behind the garbage
         n = _N_BY_STATE[st]
         self._misses += 1
         if self._misses == 2:

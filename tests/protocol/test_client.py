@@ -286,3 +286,14 @@ def test_unheard_open_robot_is_closed_at_second_miss() -> None:
         sev += s.receive_data(c.data_to_send(), t)
         s.data_to_send()  # lost
     assert any(isinstance(e, Closed) for e in sev) and s.state is not ServerState.OPEN
+
+
+def test_reply_hidden_behind_garbage_header_recovered_on_timeout() -> None:
+    c = ClientConnection(reply_timeout=1.0)
+    c.start(0.0)
+    c.data_to_send()
+    assert c.receive_data(b"\xfa\xfb\xf0" + Packet(0).to_bytes(), 0.1) == []  # count 240
+    assert c.data_to_send() == b""
+    c.tick(1.0)  # timeout: the echo is found inside the abandoned candidate
+    assert c.state is ClientState.SYNC1 and c.data_to_send() == SYNC[1]
+    assert c.attempts == 1 and c.decoder.stats.abandoned == 1
