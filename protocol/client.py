@@ -103,7 +103,6 @@ class ClientConnection:
         self._closing_until: float | None = None  # still-open recovery window
         self._config_next: float | None = None
         self._config_until = 0.0
-        self._last_reason = "no reply"
 
     # -- public API ------------------------------------------------------------------------
     @property
@@ -162,7 +161,6 @@ class ClientConnection:
     # -- handshake ---------------------------------------------------------------------------
     def _send_sync0(self, now: float, reason: str) -> bool:
         """Start (another) attempt; False (and FAILED) when attempts are exhausted."""
-        self._last_reason = reason
         if self.attempts >= self.max_attempts:
             self.state = ClientState.FAILED
             self.failure = f"handshake failed after {self.attempts} attempts: {reason}"
