@@ -15,6 +15,7 @@ from protocol import (
     decode_sim_set_pose,
     encode_command,
     encode_sim_set_pose,
+    frame,
     params_for,
     split_two_bytes,
     split_vel2,
@@ -107,6 +108,7 @@ def test_golden_command_vectors(name: str, got: bytes, want: str) -> None:
 
 def test_p2os_seto_form_decodes() -> None:
     raw = h("FA FB 04 07 3B 07 3B")
+    assert frame(h("07 3B")) == raw  # §8.2 "SETO as p2os sends it"
     c = decode_command(Packet.from_bytes(raw))
     assert (c.command, c.value, c.data, c.name) == (7, None, None, "SETO")
 

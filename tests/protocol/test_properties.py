@@ -64,7 +64,13 @@ def sips(draw: st.DrawFn) -> Sip:
 def test_sip_roundtrip(s: Sip) -> None:
     raw = s.to_bytes()
     assert Sip.decode(Packet.from_bytes(raw)) == s
-    assert raw[2] == 3 + 19 + 3 * len(s.sonar) + len(s.to_packet().payload) - 19 - 3 * len(s.sonar)
+    # §4.1 count: 27 + 3n for the classic layout, + the sizes of the tail groups after DIGOUT
+    tail = {0: 0, 5: 0, 6: 2, 7: 3, 8: 5, 9: 7, 10: 9, 11: 10, 12: 11, 13: 15, 14: 19}
+    n_tail = len(s.tail_fields)
+    if n_tail >= 5:
+        assert raw[2] == 27 + 3 * len(s.sonar) + tail[n_tail] + len(s.extra)
+    else:
+        assert raw[2] == 22 + 3 * len(s.sonar)
 
 
 @st.composite
