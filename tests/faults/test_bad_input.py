@@ -130,7 +130,7 @@ def flood(rig: Rig, rate: float, seconds: float) -> int:
     return n
 
 
-def measure_flood(rig: Rig, rate: float, seconds: float) -> dict[str, float]:
+def measure_flood(rig: Rig, rate: float, seconds: float) -> dict[str, Any]:
     rig.wait_connected()
     rig.goal(5.0, 5.5)
     rig.wait_nav(lambda m: m["state"] == "navigating", 10, "navigating")
