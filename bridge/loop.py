@@ -75,6 +75,7 @@ class LoopCounters:
     cycles: int = 0
     late_sips: int = 0
     rate_hz: float = 0.0
+    sip_age: float = 0.0  # s, mean age of the newest SIP when the cycle runs
 
 
 class Daemon:
@@ -189,6 +190,11 @@ class Daemon:
     # --- the cycle ----------------------------------------------------------------------------
 
     def cycle(self, now: float, dt: float) -> None:
+        if self._fresh_sip:  # sensor-to-command latency of this cycle (EMA)
+            age = now - self._sip_t
+            c = self.counters
+            c.sip_age = age if c.sip_age == 0.0 else 0.9 * c.sip_age + 0.1 * age
+            self._fresh_sip = False
         if self.api is not None:
             for req in self.api.drain():
                 self._handle(req, now)
@@ -267,6 +273,7 @@ class Daemon:
                 cycles=self.counters.cycles,
                 overruns=self.schedule.overruns,
                 late_sips=self.counters.late_sips,
+                sip_age_ms=1000.0 * self.counters.sip_age,
             ),
             errors=ErrorCounters(
                 bad_checksum=c.bad_checksum,

@@ -64,6 +64,7 @@ class LoopStats(_Msg):
     cycles: int
     overruns: int
     late_sips: int
+    sip_age_ms: float = 0.0  # mean age of the newest SIP when a cycle runs (simulated ms)
 
 
 class ErrorCounters(_Msg):

@@ -63,7 +63,8 @@ def render(prefix: str, snap: dict[str, Any], rates: dict[str, float]) -> str:
             f"stall    L {int(st.stall_left)} R {int(st.stall_right)}   bumpers "
             f"front {st.bumpers_front:#04x} rear {st.bumpers_rear:#04x}",
             f"loop     {st.loop.rate_hz:5.1f} / {st.loop.target_hz:g} Hz   overruns "
-            f"{st.loop.overruns}   late SIPs {st.loop.late_sips}   cycles {st.loop.cycles}",
+            f"{st.loop.overruns}   late SIPs {st.loop.late_sips}"
+            f"   SIP age {st.loop.sip_age_ms:.1f} ms",
             f"errors   checksum {st.errors.bad_checksum}  length {st.errors.bad_length}  junk "
             f"{st.errors.junk_bytes}  link losses {st.errors.link_losses}  bad commands "
             f"{st.errors.bad_commands}",

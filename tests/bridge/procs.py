@@ -135,6 +135,7 @@ class Watcher:
     q: dict[str, queue.SimpleQueue[bytes]] = field(default_factory=dict)
     latest: dict[str, Any] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)
+    history: dict[str, list[Any]] = field(default_factory=dict)
     _subs: list[Any] = field(default_factory=list)
 
     MODELS: Any = None
@@ -167,7 +168,9 @@ class Watcher:
                     raw = q.get_nowait()
                 except queue.Empty:
                     break
-                self.latest[key] = self.MODELS[key].model_validate_json(raw)
+                msg = self.MODELS[key].model_validate_json(raw)
+                self.latest[key] = msg
+                self.history.setdefault(key, []).append(msg)
                 self.counts[key] += 1
 
     def wait_for(self, pred: Callable[[Watcher], bool], timeout: float, what: str = "") -> None:

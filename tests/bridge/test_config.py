@@ -99,3 +99,44 @@ def test_check_config_cli(tmp_path: Path) -> None:
     assert r.returncode == 2
     assert "loop.rate" in r.stderr and "link.sip_timeout" in r.stderr
     assert "allowed range" in r.stderr
+
+
+def test_schema_command_lists_every_message() -> None:
+    import json
+
+    r = subprocess.run(
+        [sys.executable, "-m", "bridge", "schema"], capture_output=True, text=True, timeout=30
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["schema_version"] == "1.0"
+    models = set(doc["models"])
+    assert {
+        "Odom",
+        "Sonar",
+        "Status",
+        "Nav",
+        "GoalCmd",
+        "GoalReply",
+        "VelCmd",
+        "EstopCmd",
+        "Info",
+    } <= models
+    assert doc["keys"]["goal"]["role"].startswith("query")
+    assert doc["models"]["Odom"]["required"] == ["t", "x", "y", "theta", "v", "w"]
+
+
+def test_journald_logging_has_no_timestamps(monkeypatch: pytest.MonkeyPatch) -> None:
+    import logging
+
+    from bridge.logsetup import setup_logging
+
+    rec = logging.LogRecord("bridge.x", logging.WARNING, __file__, 1, "hello", None, None)
+    monkeypatch.setenv("JOURNAL_STREAM", "8:1234")
+    setup_logging("INFO")
+    text = logging.getLogger().handlers[0].format(rec)
+    assert text == "<4>bridge.x: hello"
+    monkeypatch.delenv("JOURNAL_STREAM")
+    setup_logging("INFO")
+    text = logging.getLogger().handlers[0].format(rec)
+    assert text.endswith("WARNING bridge.x: hello") and text[:4].isdigit()

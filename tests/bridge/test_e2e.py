@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -111,6 +112,7 @@ def test_telemetry_rate_info_and_sd_notify(rig_factory, tmp_path: Path) -> None:
     assert st.battery_v is not None and 10.0 < st.battery_v < 15.0
     assert 8.0 <= st.loop.rate_hz <= 12.0 and st.loop.target_hz == 10.0
     assert st.errors.bad_checksum == 0 and st.errors.link_losses == 0
+    assert st.loop.sip_age_ms < 50.0  # ticks follow the newest SIP closely
     assert st.baud == 38400  # CONFIGpac AUTOBAUD == 2 on a serial link: switched up (§2.6)
     sonar = w.latest["sonar"]
     assert len(sonar.ranges) == len(sonar.poses) == len(sonar.stamps) == 16
@@ -179,14 +181,18 @@ def test_goal_reached_in_office(rig_factory, mode: str) -> None:  # type: ignore
     assert w.status.loop.overruns <= 2 and w.status.errors.link_losses == 0
 
 
-@pytest.mark.parametrize("mode", ["pty", "tcp"])
-def test_sigterm_stops_and_closes(rig_factory, mode: str) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize(
+    ("mode", "sig"), [("pty", signal.SIGTERM), ("tcp", signal.SIGTERM), ("pty", signal.SIGINT)]
+)
+def test_signal_stops_and_closes(rig_factory, mode: str, sig: int) -> None:  # type: ignore[no-untyped-def]
     rig: Rig = rig_factory(mode)
     w = rig.w
-    _drive(rig, 0.4, 0.2, 2.0)
-    w.wait_for(lambda w: w.odom.v > 0.2, 5, "moving")
+    _drive(rig, 3.0, 0.0, 2.0)  # asks far above limits.max_v = 0.5 m/s
+    w.wait_for(lambda w: w.odom.v > 0.3, 5, "moving")
+    vmax = max(o.v for o in w.history["odom"])
+    assert 0.3 < vmax <= 0.5 + 0.02  # speed limit applied last, whatever the source
     t0 = time.monotonic()
-    rc = rig.daemon.stop(timeout=5)
+    rc = rig.daemon.stop(sig, timeout=5)
     elapsed = time.monotonic() - t0
     assert rc == 0, rig.daemon.text()
     assert elapsed < 1.0, elapsed
@@ -208,7 +214,7 @@ def test_sigterm_stops_and_closes(rig_factory, mode: str) -> None:  # type: igno
 def test_link_loss_reconnects(rig_factory) -> None:  # type: ignore[no-untyped-def]
     rig: Rig = rig_factory("pty", sim_extra=("--unplug-seconds", "1"))
     w = rig.w
-    os.kill(rig.sim.popen.pid, __import__("signal").SIGUSR1)
+    os.kill(rig.sim.popen.pid, signal.SIGUSR1)
     w.wait_for(lambda w: w.status.link != "connected", 10, "link lost")
     w.wait_for(
         lambda w: w.status.link == "connected" and w.status.errors.link_losses >= 1,
