@@ -110,14 +110,15 @@ class WallFollower:
 class GoalGains:
     """Sec. III-C in saturated form (control-notes §1.4): u = u_max tanh(k_rho rho) c(alpha).
 
-    c = cos(alpha) (paper) or (1 + cos(alpha))/2: alpha' = -alpha holds for any u >= 0 and
-    V' = -rho u cos(alpha) - alpha^2 stays negative while rho < alpha^2 / (u |cos| (1+cos)/2),
-    i.e. for rho < 66 m at u_max = 0.3 m/s; it keeps moving forward while turning to the goal.
+    c = cos(alpha) (paper), (1 + cos(alpha))/2 or 1: with w = k_a alpha + u sin(alpha)/rho,
+    alpha' = -k_a alpha holds for any u >= 0, and V' = -rho u cos(alpha) - k_a alpha^2 < 0
+    while rho < k_a alpha^2 / (u |cos alpha|): rho < 66 m ("half"), 25 m ("const") at
+    u = 0.3 m/s. The robot keeps moving forward while turning to the goal.
     """
 
     u_max: float = 0.3  # m/s
     k_rho: float = 3.0  # 1/m ; k_u = u_max * k_rho near the goal (README: 1 -> 3)
-    half_cos: bool = True  # u ~ (1 + cos a)/2 instead of cos a (README; V' < 0 for rho < 66 m)
+    speed_law: str = "half"  # "cos" (paper), "half" = (1 + cos a)/2, "const" (README)
     k_alpha: float = 1.0  # 1/s (the paper's alpha gain is exactly 1)
     w_max: float = 1.0  # rad/s
     forward_only: bool = True  # no reversing: the sonars look forward
@@ -145,11 +146,17 @@ class GoalSeeker:
         rho, a = goal_polar(pose, goal)
         th = math.tanh(g.k_rho * rho)
         ca, sa = math.cos(a), math.sin(a)
-        u = g.u_max * th * (0.5 * (1.0 + ca) if g.half_cos else ca)
-        gain = g.u_max * th / rho if rho > 1e-9 else g.u_max * g.k_rho
-        w = g.k_alpha * a + gain * sa * ca
+        if g.speed_law == "cos":
+            c = ca
+        elif g.speed_law == "half":
+            c = 0.5 * (1.0 + ca)
+        else:  # "const"
+            c = 1.0
+        u = g.u_max * th * c
         if g.forward_only and u < 0.0:
             u = 0.0
+        # w = k_a alpha + u sin(alpha)/rho  =>  alpha' = -k_a alpha (Sec. III-C)
+        w = g.k_alpha * a + (u * sa / rho if rho > 1e-9 else 0.0)
         return ControlOutput(u, sat(w, g.w_max), 0.5 * (rho * rho + a * a))  # eq. 7
 
 
@@ -163,13 +170,14 @@ class ImpedanceGains:
     d_min: float = 0.3  # m, force saturates
     path_half: float = 0.25  # m, echo points this close to the motion line push fully
     path_fade: float = 0.45  # m, ... and not at all beyond this
+    cos_slow: bool = True  # u ~ cos(alpha) while steering (control-notes §1.2 step 4)
     brake_half: float = 0.3  # m, only echoes this close to the motion line brake (F_t)
     behind: float = -0.05  # m, echo points behind this x are ignored
     f_max: float = 1.0
     quadratic: bool = False
     use_max: bool = False  # Balch: max magnitude instead of sum
-    k_t: float = 4.0  # stiffness along motion
-    k_r: float = 2.0  # stiffness normal to motion
+    k_t: float = 16.0  # stiffness along motion (README: 1 -> 16, braking mostly via cos)
+    k_r: float = 1.5  # stiffness normal to motion (README: 0.8 -> 1.5)
     tau: float = 0.3  # s, B/K of the dynamic impedance (0 = static)
     x_min: float = 0.2  # m, local goal never behind the robot
     k_alpha: float = 1.0
@@ -193,7 +201,6 @@ class ImpedanceAvoider:
         self.sx = self.sy = 0.0
         self.side = 0.0  # +1 left, -1 right, 0 undecided
         self.side_age = math.inf
-        self._side_now = 0.0
 
     def _free_side(self, r: list[float]) -> float:
         """+1 if the left half of the ring is freer than the right, else -1 (held)."""
@@ -274,6 +281,8 @@ class ImpedanceAvoider:
         px = max(g.l0 + self.sx, g.x_min)
         py = self.sy
         alpha = math.atan2(py, px)
-        u = g.u_max * math.cos(alpha) * min(math.hypot(px, py) / g.l0, 1.0)
+        u = g.u_max * min(math.hypot(px, py) / g.l0, 1.0)
+        if g.cos_slow:
+            u *= math.cos(alpha)
         w = sat(g.k_alpha * alpha, g.w_max)
         return ControlOutput(max(u, 0.0), w, 0.5 * alpha * alpha)  # eq. 8

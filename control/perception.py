@@ -129,7 +129,7 @@ class Perception:
 
     def clearance_toward(self, r: list[float], bearing: float) -> float:
         """Free range toward a bearing (robot frame): min over the front-ring discs within
-        goal_cone of the bearing clamped to +-90 deg (the ring sees nothing behind)."""
+        goal_cone of the bearing clamped to +-90 deg (the used ring sees nothing behind)."""
         ring, cfg = self.ring, self.cfg
         b = max(-0.5 * math.pi, min(0.5 * math.pi, bearing))
         out = cfg.r_max
