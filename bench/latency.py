@@ -13,7 +13,9 @@ same SIP moment to the receipt of the odom sample it produced by a Zenoh subscri
 from __future__ import annotations
 
 import bisect
+import json
 import time
+from typing import Any
 
 from .common import (
     OFFICE_GOAL,
@@ -23,6 +25,8 @@ from .common import (
     TelemetryTap,
     base_parser,
     emit,
+    endpoint,
+    free_port,
     in_window,
     print_header,
     send_goal,
@@ -32,6 +36,7 @@ from .common import (
     wait_connected,
     zenoh_session,
 )
+from .zenoh_floor import KEY
 
 WARMUP = 2.0
 
@@ -67,7 +72,16 @@ def main(argv: list[str] | None = None) -> int:
         flog = fleet.dir / "tap-floor.csv"
         ftap, fport = fleet.linetap("tap-floor", fpty, fleet.dir / "robot-floor", flog)
         floor, _ = fleet.module("echo", "bench.echo_floor", [fport], "ECHO ready")
-        with zenoh_session([st.endpoint]) as z:
+        zep = endpoint(free_port())
+        _zpub, _ = fleet.module("zfloor", "bench.zenoh_floor", ["--listen", zep], "ZFLOOR ready")
+        zrecv: list[float] = []
+
+        def on_zfloor(sample: Any) -> None:
+            t = time.monotonic()
+            zrecv.append(t - json.loads(sample.payload.to_bytes())["t_mono"])
+
+        with zenoh_session([st.endpoint, zep]) as z:
+            zsub = z.declare_subscriber(KEY, on_zfloor)
             tel = TelemetryTap(st.prefix).attach(z)
             wait_connected([st], [tel], 30.0)
             send_goal(z, st.prefix, *OFFICE_GOAL)
@@ -76,7 +90,9 @@ def main(argv: list[str] | None = None) -> int:
             time.sleep(duration)
             t1 = time.monotonic()
             tel.detach()
+            zsub.undeclare()
             odom = list(tel.odom)
+            zfloor = list(zrecv[int(WARMUP * 10) :])
         for proc in (st.daemon, floor, st.tap, ftap):
             if proc is not None:
                 proc.stop()
@@ -116,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
             value=d.median - f.median,
         )
     )
+    zs = Stats.of(zfloor).scaled(1e3)
     emit(
         Figure(
             "latency.telemetry",
@@ -124,6 +141,15 @@ def main(argv: list[str] | None = None) -> int:
             t,
             target="p50 <= 1 ms",
             met=t.median <= 1.0,
+            note=f"zenoh floor median {zs.median:.3g} ms",
+        )
+    )
+    emit(
+        Figure(
+            "latency.zenoh_floor",
+            "zenoh floor: put (stamped) -> subscriber callback, other process, loopback",
+            "ms",
+            zs,
         )
     )
     return 0
