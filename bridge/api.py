@@ -8,7 +8,9 @@ drops the query object so the reply is finalised at once (§0.8).
 from __future__ import annotations
 
 import logging
+import math
 import queue
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -23,6 +25,7 @@ from .zconf import session_config
 log = logging.getLogger(__name__)
 
 TELEMETRY = ("odom", "sonar", "status", "nav")
+LOG_EVERY = 1.0  # s (wall), rate limit for "rejected ..." log lines under a flood
 
 
 @dataclass
@@ -77,6 +80,7 @@ class ZenohApi:
         self.prefix = prefix
         self.requests: queue.SimpleQueue[Request] = queue.SimpleQueue()
         self.bad_commands = 0
+        self._bad_log: dict[str, tuple[float, int]] = {}  # key -> (last logged, suppressed)
         self._info = info
         conf = session_config(
             mode=cfg.mode,
@@ -118,8 +122,16 @@ class ZenohApi:
     # --- callbacks (Zenoh threads: parse, enqueue, return) ---------------------------------
 
     def _bad(self, key: str, err: ValidationError | ValueError) -> None:
+        """Count every bad command; log at most one line per key per LOG_EVERY seconds."""
         self.bad_commands += 1
-        log.warning("rejected %s: %s", key, _short(err))
+        now = time.monotonic()
+        last, suppressed = self._bad_log.get(key, (-math.inf, 0))
+        if now - last < LOG_EVERY:
+            self._bad_log[key] = (last, suppressed + 1)
+            return
+        self._bad_log[key] = (now, 0)
+        more = f" (+{suppressed} similar suppressed)" if suppressed else ""
+        log.warning("rejected %s: %s%s", key, _short(err), more)
 
     def _on_goal_put(self, sample: zenoh.Sample) -> None:
         try:
