@@ -80,6 +80,9 @@ class NavSection(_Section):
     goal_timeout: float = Field(
         default=180.0, gt=0.0, le=3600.0, description="unreachable after (s)"
     )
+    geofence: float = Field(
+        default=100.0, gt=0.0, le=10000.0, description="reject goals farther from (0, 0) (m)"
+    )
 
 
 class ZenohSection(_Section):

@@ -95,6 +95,7 @@ class Daemon:
             default_tolerance=cfg.nav.tolerance,
             goal_timeout=cfg.nav.goal_timeout,
             deadman=cfg.teleop.deadman,
+            geofence=cfg.nav.geofence,
         )
         self.period = 1.0 / cfg.loop.rate
         self.schedule = Schedule(self.period, lead=SIP_LEAD)

@@ -74,6 +74,7 @@ class ModeMachine:
     default_tolerance: float
     goal_timeout: float
     deadman: float
+    geofence: float = math.inf  # m, radius around the odometry origin
     mode: Mode = "idle"
     goal: Goal | None = None
     last_result: Result | None = None
@@ -93,6 +94,10 @@ class ModeMachine:
             return Decision(False, reason="e-stop engaged; clear it first")
         if not link_ok:
             return Decision(False, reason="robot link is down")
+        if math.hypot(x, y) > self.geofence:
+            return Decision(
+                False, reason=f"outside the geofence ({self.geofence:g} m around the origin)"
+            )
         if self.goal is not None:
             self._end_goal("preempted", now, "replaced by a new goal")
         gid = f"g{next(self._ids)}"

@@ -58,6 +58,8 @@ def test_goal_reached_and_timeout() -> None:
 def test_goal_rejections_and_preemption() -> None:
     m = machine()
     assert m.request_goal(1, 1, None, 0.0, link_ok=False).reason == "robot link is down"
+    m.geofence = 50.0
+    assert "geofence" in (m.request_goal(1e6, 0.0, None, 0.0, link_ok=True).reason or "")
     m.request_goal(1, 1, None, 0.0, link_ok=True)
     m.request_goal(2, 2, None, 0.1, link_ok=True)
     assert m.last_result is not None and m.last_result.outcome == "preempted"
