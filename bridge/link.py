@@ -192,8 +192,13 @@ class RobotLink:
         self._backoff = min(self._backoff * 2.0, self.s.reconnect_max)
 
     def _drop(self, reason: str, *, count: bool = True) -> None:
-        """Close the port; the next ``service`` retries after the backoff."""
+        """Best-effort STOP + CLOSE (the robot may still hear us even if we cannot hear it,
+        and our SYNC0 retries would be PULSEs feeding its watchdog), then close the port;
+        the next ``service`` retries after the backoff."""
         was = self.state
+        if self._port is not None and reason != "shutdown":
+            with contextlib.suppress(serial.SerialException, OSError):
+                self._port.write(commands_si.stop() + commands_si.close())
         self._update_decoder_stats()
         self._base = {
             n: getattr(self.counters, n) for n in ("bad_checksum", "bad_length", "junk_bytes")

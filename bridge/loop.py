@@ -98,6 +98,8 @@ class Daemon:
             geofence=cfg.nav.geofence,
         )
         self.period = 1.0 / cfg.loop.rate
+        # stop commanding motion once the newest SIP is this old (§2.4); loss at sip_timeout
+        self._stale_after = min(0.5, cfg.link.sip_timeout / 2)
         self.schedule = Schedule(self.period, lead=SIP_LEAD)
         self.counters = LoopCounters()
         self.robot: RobotState | None = None
@@ -200,8 +202,12 @@ class Daemon:
             for req in self.api.drain():
                 self._handle(req, now)
         m = self.machine
-        if self.link.connected and self.robot is not None and self.ring is not None:
+        fresh = now - self.link.last_sip <= self._stale_after
+        if self.link.connected and self.robot is not None and self.ring is not None and fresh:
             st = self.robot
+            m.sense_contact(
+                st.bumpers_front != 0, st.bumpers_rear != 0, st.stall_left or st.stall_right, now
+            )
             out = m.step(now, dt, (st.x, st.y, st.theta), self.ring.ranges)
             if out.motion:
                 v, w = self.limiter.apply(out.v, out.w, dt)  # limits applied last
@@ -219,6 +225,11 @@ class Daemon:
                     break
             self._last_out = out
         else:
+            # no link, or SIPs stale (loss not yet declared): hold zero, keep-alive only
+            self.limiter.reset()
+            if self.link.connected:
+                for cmd in self.reflector.cycle(0.0, 0.0, False, now):
+                    self.link.send(cmd)
             self._last_out = Output(0.0, 0.0, motion=False)
         self._publish(now)
 
@@ -268,6 +279,7 @@ class Daemon:
             robot_estop=bool(st and st.estop),
             estop=self.machine.mode == "estop",
             mode=self.machine.mode,
+            mode_detail=self.machine.detail,
             loop=LoopStats(
                 target_hz=self.cfg.loop.rate,
                 rate_hz=self.counters.rate_hz,

@@ -15,7 +15,9 @@ SCHEMA_VERSION = "1.0"
 
 LinkState = Literal["disconnected", "connecting", "connected"]
 Mode = Literal["idle", "navigating", "teleop", "stopped", "estop"]
-GoalOutcome = Literal["reached", "unreachable", "cancelled", "preempted", "estop", "link_lost"]
+GoalOutcome = Literal[
+    "reached", "unreachable", "cancelled", "preempted", "estop", "link_lost", "blocked"
+]
 
 
 class _Msg(BaseModel):
@@ -97,6 +99,7 @@ class Status(_Msg):
     robot_estop: bool = False  # the robot's own e-stop button (flags bit 5)
     estop: bool = False  # the daemon's latched e-stop
     mode: Mode
+    mode_detail: str = ""  # why the mode was entered (e.g. "rear bumper pressed")
     loop: LoopStats
     errors: ErrorCounters
     baud: int | None = None

@@ -1,7 +1,9 @@
 """Operating modes and goal bookkeeping (pure logic; time passed in, simulated seconds).
 
-idle -> navigating (goal) | teleop (vel) ; any -> stopped (stop) ; any -> estop (latched until
-clear). The output is a velocity *target*; limits are applied afterwards by the loop.
+idle -> navigating (goal) | teleop (vel) ; any -> stopped (stop, or bumper/stall contact) ;
+any -> estop (latched until clear). The output is a velocity *target*; limits are applied
+afterwards by the loop. While a bumper is pressed only motion away from it is accepted; while the
+motors report a stall no motion is accepted (§4.1 stall/bumper flags).
 """
 
 from __future__ import annotations
@@ -76,6 +78,7 @@ class ModeMachine:
     deadman: float
     geofence: float = math.inf  # m, radius around the odometry origin
     mode: Mode = "idle"
+    detail: str = ""  # why the current mode was entered
     goal: Goal | None = None
     last_result: Result | None = None
     goal_distance: float | None = None
@@ -83,6 +86,7 @@ class ModeMachine:
     _teleop_t: float = -math.inf
     _pending_stop: bool = False
     _pending_estop: bool = False
+    _contact: tuple[bool, bool, bool] = (False, False, False)  # front, rear, stall
     _ids: itertools.count[int] = field(default_factory=lambda: itertools.count(1))
 
     # --- commands -------------------------------------------------------------------------
@@ -98,47 +102,80 @@ class ModeMachine:
             return Decision(
                 False, reason=f"outside the geofence ({self.geofence:g} m around the origin)"
             )
+        blocked = self._blocked(1.0)
+        if blocked:
+            return Decision(False, reason=blocked)
         if self.goal is not None:
             self._end_goal("preempted", now, "replaced by a new goal")
         gid = f"g{next(self._ids)}"
         self.goal = Goal(gid, x, y, tolerance or self.default_tolerance, now)
         self.goal_distance = None
         self.navigator.reset()
-        self.mode = "navigating"
+        self._set("navigating", f"goal {gid}")
         return Decision(True, id=gid)
 
     def request_vel(self, v: float, w: float, now: float) -> Decision:
         if self.mode == "estop":
             return Decision(False, reason="e-stop engaged")
+        blocked = self._blocked(v)
+        if blocked:
+            return Decision(False, reason=blocked)
         if self.goal is not None:
             self._end_goal("cancelled", now, "teleop took over")
         self._teleop, self._teleop_t = (v, w), now
-        self.mode = "teleop"
+        self._set("teleop", "")
         return Decision(True)
 
     def request_stop(self, now: float) -> None:
         if self.goal is not None:
             self._end_goal("cancelled", now, "stop requested")
         if self.mode != "estop":
-            self.mode = "stopped"
+            self._set("stopped", "stop requested")
         self._pending_stop = True
 
     def engage_estop(self, now: float) -> None:
         if self.goal is not None:
             self._end_goal("estop", now, "e-stop engaged")
-        self.mode = "estop"
+        self._set("estop", "e-stop engaged")
         self._pending_estop = True
 
     def clear_estop(self) -> None:
         if self.mode == "estop":
-            self.mode = "idle"
+            self._set("idle", "e-stop cleared")
+
+    def sense_contact(self, front: bool, rear: bool, stall: bool, now: float) -> None:
+        """Stop motion that pushes into a pressed bumper or stalls the motors."""
+        self._contact = (front, rear, stall)
+        if self.mode == "teleop":
+            why = self._blocked(self._teleop[0])
+            if why:
+                self._set("stopped", why)
+                self._pending_stop = True
+        elif self.mode == "navigating" and (front or stall):  # the navigator only drives ahead
+            why = self._blocked(1.0) or "contact"
+            self._end_goal("blocked", now, why)
+            self._set("stopped", why)
+            self._pending_stop = True
+
+    def _blocked(self, v: float) -> str | None:
+        front, rear, stall = self._contact
+        if stall:
+            return "motor stall"
+        if front and v > 0:
+            return "front bumper pressed"
+        if rear and v < 0:
+            return "rear bumper pressed"
+        return None
+
+    def _set(self, mode: Mode, detail: str) -> None:
+        self.mode, self.detail = mode, detail
 
     def link_lost(self, now: float) -> None:
         """Stop commanding; a goal in progress cannot survive the odometry reset of a reconnect."""
         if self.goal is not None:
             self._end_goal("link_lost", now, "robot link lost")
         if self.mode in ("navigating", "teleop"):
-            self.mode = "idle"
+            self._set("idle", "robot link lost")
 
     # --- per cycle --------------------------------------------------------------------------
 
@@ -150,7 +187,7 @@ class ModeMachine:
         out.send_estop, self._pending_estop = self._pending_estop, False
         if self.mode == "teleop":
             if now - self._teleop_t > self.deadman:
-                self.mode = "idle"  # dead-man: no fresh command
+                self._set("idle", "teleop dead-man")  # no fresh command
             else:
                 out.v, out.w = self._teleop
                 out.motion = True
@@ -160,10 +197,10 @@ class ModeMachine:
             self.goal_distance = dist
             if dist <= g.tolerance:
                 self._end_goal("reached", now)
-                self.mode = "idle"
+                self._set("idle", f"goal {g.id} reached")
             elif now - g.started > self.goal_timeout:
                 self._end_goal("unreachable", now, f"not reached within {self.goal_timeout:g} s")
-                self.mode = "idle"
+                self._set("idle", f"goal {g.id} unreachable")
             else:
                 u, w, diag = self.navigator.step(ranges.tolist(), pose, (g.x, g.y), dt)
                 out.v, out.w, out.motion = float(u), float(w), True

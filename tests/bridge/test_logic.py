@@ -186,3 +186,21 @@ def test_reflector_sends_changes_refreshes_motion_and_pulses() -> None:
     assert r.cycle(0.3, 0.2, True, 0.8) == [si.rvel(0.2)]
     r.reset()  # after a reconnect everything is re-sent
     assert r.cycle(0.3, 0.2, True, 0.9) == [si.vel(0.3), si.rvel(0.2)]
+
+
+def test_contact_stops_teleop_and_goals_but_allows_backing_away() -> None:
+    m = machine()
+    m.request_vel(-0.3, 0.0, 0.0)
+    m.sense_contact(front=False, rear=True, stall=False, now=0.1)
+    assert m.mode == "stopped" and m.detail == "rear bumper pressed"
+    assert m.step(0.1, 0.1, (0, 0, 0), R).send_stop
+    d = m.request_vel(-0.3, 0.0, 0.2)
+    assert not d.accepted and d.reason == "rear bumper pressed" and m.mode == "stopped"
+    assert m.request_vel(0.2, 0.0, 0.3).accepted and m.mode == "teleop"  # away from it
+    m.sense_contact(front=False, rear=False, stall=False, now=0.4)
+    m.request_goal(3.0, 0.0, None, 0.5, link_ok=True)
+    m.sense_contact(front=True, rear=False, stall=False, now=0.6)
+    assert m.last_result is not None and m.last_result.outcome == "blocked"
+    assert not m.request_goal(3.0, 0.0, None, 0.7, link_ok=True).accepted
+    m.sense_contact(front=False, rear=False, stall=True, now=0.8)
+    assert m.request_vel(0.1, 0.0, 0.9).reason == "motor stall"
