@@ -10,10 +10,12 @@ byte of each cycle on the wire (linetap); overruns = the daemon's counter over t
 
 from __future__ import annotations
 
+import itertools
 import time
 
 from .common import (
     OFFICE_GOAL,
+    SIP_IDS,
     Figure,
     Fleet,
     GoalPinger,
@@ -32,6 +34,7 @@ from .common import (
 )
 
 RATES = (10.0, 50.0)
+SIP_PERIOD = 0.1
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,7 +63,11 @@ def main(argv: list[str] | None = None) -> int:
         for rate, s, tap in zip(RATES, stacks, taps, strict=True):
             errs, gaps, overruns = period_errors(tap.status, rate, t0, t1)
             assert s.tap_log is not None
-            wire = wire_periods(in_window(tap_log(s.tap_log), t0, t1), rate)
+            rows = in_window(tap_log(s.tap_log), t0, t1)
+            wire = wire_periods(rows, rate)
+            sips = sorted(r["t_out"] for r in rows if r["dir"] == "r2h" and r["id"] in SIP_IDS
+                          and r["t_out"] is not None)  # fmt: skip
+            sip_err = Stats.of([abs(b - a - SIP_PERIOD) for a, b in itertools.pairwise(sips)])
             st = Stats.of([abs(e) for e in errs]).scaled(1e3)
             emit(
                 Figure(
@@ -80,6 +87,15 @@ def main(argv: list[str] | None = None) -> int:
                     f"loop period |error| at {rate:g} Hz (first command byte on the wire)",
                     "ms",
                     ws,
+                )
+            )
+            emit(
+                Figure(
+                    f"loop.{int(rate)}hz.sip",
+                    f"emulator SIP period |error| beside the {rate:g} Hz daemon (input jitter)",
+                    "ms",
+                    sip_err.scaled(1e3),
+                    note="the daemon phase-locks its ticks to SIP arrival",
                 )
             )
     return 0
