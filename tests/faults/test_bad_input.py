@@ -7,8 +7,6 @@ import statistics
 import time
 from typing import Any
 
-import pytest
-
 from sim_firmware.linetap import read_log
 
 from .harness import Rig, wait_for
@@ -75,14 +73,12 @@ def test_bad_payloads_rejected_with_reason(rig: Rig) -> None:
     assert "Traceback" not in rig.daemon.text()
 
 
-@pytest.mark.xfail(
-    reason="daemon lacks a geofence: no config key, any finite goal accepted", strict=False
-)
 def test_goal_outside_geofence_rejected(rig: Rig) -> None:
     rig.wait_connected()
     for x, y in ((1e6, 0.0), (-1e300, 1e300), (500.0, -500.0)):
         r = rig.get("goal", json.dumps({"x": x, "y": y}))
         assert r is not None and r["accepted"] is False and "fence" in (r["reason"] or ""), r
+    rig.goal(5.0, 5.5)  # inside nav.geofence (default 100 m)
 
 
 def _loop_rate(samples: list[tuple[float, dict[str, Any]]]) -> float:
@@ -92,7 +88,8 @@ def _loop_rate(samples: list[tuple[float, dict[str, Any]]]) -> float:
 
 def sip_to_command_latency(rows: list[dict[str, Any]], t0: float, t1: float) -> list[float]:
     """For each robot->host SIP in [t0, t1], delay until the next host->robot packet starts
-    (the loop ticks right after each SIP and sends its motion command; §2.5 SIP cycle)."""
+    (the loop ticks right after each SIP and sends its motion command; §2.5 SIP cycle).
+    SIPs followed by no command within 80 ms (a cycle that sent nothing) are left out."""
     sips = [r["t_last"] for r in rows if r["dir"] == "r2h" and r["id"] in (0x32, 0x33)]
     cmds = sorted(r["t_first"] for r in rows if r["dir"] == "h2r")
     out: list[float] = []
@@ -102,7 +99,7 @@ def sip_to_command_latency(rows: list[dict[str, Any]], t0: float, t1: float) -> 
             continue
         while j < len(cmds) and cmds[j] < t:
             j += 1
-        if j < len(cmds) and cmds[j] - t < 0.1:
+        if j < len(cmds) and cmds[j] - t < 0.08:
             out.append(cmds[j] - t)
     return out
 
@@ -177,8 +174,4 @@ def test_flood_keeps_loop_rate(rig: Rig) -> None:
     assert f["loop_hz_flood"] > 0.9 * f["loop_hz_base"], f
     assert f["lat_p99_flood_ms"] < 50, f
     assert rig.daemon is not None and "Traceback" not in rig.daemon.text()
-    if f["reject_log_lines"] > 0.2 * f["sent"]:
-        pytest.xfail(
-            f"daemon bug: rejections are not rate-limited in the log "
-            f"({f['reject_log_lines']} lines for {f['sent']} bad messages; bridge/api.py _bad)"
-        )
+    assert f["reject_log_lines"] <= 0.05 * f["sent"], f  # rate-limited log

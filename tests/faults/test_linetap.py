@@ -150,6 +150,7 @@ def test_faults_are_applied_and_counted(tmp_path: Path, fake_robot: FakeRobot, t
         for i in range(n):
             fake_robot.write(_pkt(i))
         last = _pkt(n)
+        wait_for(lambda: c.stats()["stats"]["r2h"]["packets"] >= n, 10, "tap to read them all")
         c.clear("r2h")
         fake_robot.write(last)  # a clean sentinel
         dec = StreamDecoder()

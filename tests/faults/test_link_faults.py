@@ -114,13 +114,6 @@ def test_power_cycle_and_left_open(tmp_path: Path) -> None:
         rig.close()
 
 
-DRIVES_BLIND = (
-    "daemon bug: on SIP timeout bridge/link.py _drop() closes the port without VEL 0/STOP; the "
-    "re-sync SYNC0s are PULSEs to an open robot, so its watchdog never trips and it keeps driving"
-)
-
-
-@pytest.mark.xfail(reason=DRIVES_BLIND, strict=False)
 def test_corrupted_line_then_silence(rig: Rig) -> None:
     rig.wait_connected()
     rig.goal(5.0, 5.5)
@@ -159,19 +152,20 @@ def test_corrupted_line_then_silence(rig: Rig) -> None:
     t_silence = time.monotonic()
     rig.ctl.set("r2h", drop=1.0)
     rig.wait_status(lambda m: m["link"] != "connected", 3, "SIP timeout")
-    mark = rig.sim.mark()
-    wait_for(lambda: time.monotonic() - t_silence > 3.0, 5, "3 s of silence")
+    t_rest = wait_for(lambda: rig.robot_stopped_after(t_silence), 10, "robot at rest")
     rows = read_log(str(rig.tmp / "packets.csv"))
     motion = [r for r in rows if r["dir"] == "h2r" and r["id"] in MOTION_IDS]
     last_motion = max(r["t_first"] for r in motion) - t_silence
-    poses = rig.true_poses(mark)
-    drift = ((poses[-1][2] - poses[0][2]) ** 2 + (poses[-1][3] - poses[0][3]) ** 2) ** 0.5
+    wd = rig.sim.find(r"watchdog: no packet")
     print(
-        f"silence: last motion command {last_motion:.2f} s after SIPs stopped; robot moved"
-        f" {drift:.2f} m in the last {poses[-1][0] - poses[0][0]:.1f} s"
+        f"silence: last motion command {last_motion:.2f} s after SIPs stopped; robot at rest "
+        f"{t_rest - t_silence:.2f} s after; firmware watchdog tripped: {wd is not None}; "
+        f"closed: {rig.sim.find(r'CLOSE at') is not None}"
     )
     assert last_motion < 1.0
-    assert drift < 0.05, "robot still driving with no SIPs: nobody stopped it"
+    # never drives blind: stopped no later than the firmware watchdog would have (2 s + decel).
+    # (Before bridge 7917396 the re-sync SYNC0s, PULSEs to an open robot, fed its watchdog.)
+    assert t_rest - t_silence < 2.5
 
 
 def test_silent_robot_backoff_and_cpu(tmp_path: Path) -> None:

@@ -6,8 +6,6 @@ import json
 import signal
 import time
 
-import pytest
-
 from .harness import Rig, last_put, start_sender, wait_for
 
 DEADMAN = 0.5  # teleop.deadman default (s)
@@ -90,13 +88,10 @@ def test_bumper_contact_stops_and_reports(rig: Rig) -> None:
         print(
             f"\ncontact: status stall {st['stall_left']}/{st['stall_right']} bumpers rear "
             f"{st['bumpers_rear']:#x}, robot at rest {t_rest - t_hit:.2f} s after the report, "
-            f"daemon mode {st['mode']}"
+            f"daemon mode {st['mode']} ({st.get('mode_detail')!r})"
         )
         assert rig.robot_stopped_after(t_hit) is not None
-        if st["mode"] == "teleop":
-            pytest.xfail(
-                "daemon keeps commanding teleop motion into the obstacle after stall/bumper "
-                "contact (bridge/modes.py ModeMachine.step ignores stall/bumpers)"
-            )
+        assert st["mode"] == "stopped", st  # the daemon stopped commanding into the wall
+        assert "bumper" in st.get("mode_detail", "") or "stall" in st.get("mode_detail", ""), st
     finally:
         sender.stop()
