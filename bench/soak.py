@@ -35,6 +35,10 @@ POSE_RX = re.compile(
     r"TRUE_POSE t=\S+ x=(\S+) y=(\S+) th=(\S+) odom_x=(\S+) odom_y=(\S+) odom_th=(\S+)"
 )
 WORLD_EVERY = 600.0  # sim s per generated world (each change is an emulator power cycle)
+FAULT_KINDS = (
+    "unplug", "checksum10", "garbage", "dup_delay", "sip_silence",
+    "bad_input", "teleop_deadman", "estop", "robot_silent", "power_cycle",
+)  # fmt: skip
 
 
 def make_worlds(n: int, seed: int, out: Path) -> list[tuple[str, World]]:
@@ -79,6 +83,9 @@ class Soak:
     goal_sent_at: float = -math.inf
     estop: bool = False
     pending: list[tuple[float, Callable[[], None]]] = field(default_factory=list)
+    kinds: list[str] = field(default_factory=lambda: list(FAULT_KINDS))
+    rss: list[tuple[float, float]] = field(default_factory=list)  # (sim s, MB)
+    backoffs: int = 0  # contact recoveries (operator teleop away from a wall)
 
     def wall(self, sim_s: float) -> float:
         return sim_s / self.k
@@ -125,7 +132,18 @@ class Soak:
             r = rig.get("goal", json.dumps({"x": g[0], "y": g[1]}))
             self.goal_sent_at = time.monotonic()
             if not (r and r.get("accepted")):
-                self.results["refused:" + str(r and r.get("reason"))[:40]] += 1
+                reason = str(r and r.get("reason"))
+                self.results["refused:" + reason[:40]] += 1
+                self.back_off(reason)
+
+    def back_off(self, reason: str) -> None:
+        """What an operator does when goals are refused on contact: teleop away from it."""
+        if "bumper" not in reason and "stall" not in reason:
+            return
+        v = 0.15 if "rear" in reason else -0.15
+        self.backoffs += 1
+        for i in range(4):
+            self.later(0.3 * i, lambda: self.rig.put("cmd/vel", json.dumps({"v": v, "w": 0.0})))
 
     # --- faults -------------------------------------------------------------------------------
     def later(self, sim_s: float, fn: Callable[[], None]) -> None:
@@ -173,14 +191,12 @@ class Soak:
             raise ValueError(name)
 
     def run(self) -> None:
-        kinds = [
-            "unplug", "checksum10", "garbage", "dup_delay", "sip_silence",
-            "bad_input", "teleop_deadman", "estop", "robot_silent",
-        ]  # fmt: skip
-        rotation = itertools.cycle(kinds)
+        rot_kinds = [k for k in self.kinds if k != "power_cycle"]  # power_cycle: on world change
+        rotation = itertools.cycle(rot_kinds) if rot_kinds else None
         t0 = time.monotonic()
         next_fault = self.fault_every
-        next_world = WORLD_EVERY
+        next_world = WORLD_EVERY if "power_cycle" in self.kinds else math.inf
+        next_rss = 0.0
         current: tuple[str, float] | None = None  # fault awaiting recovery, deadline
         while True:
             sim = (time.monotonic() - t0) * self.k
@@ -205,18 +221,26 @@ class Soak:
                 elif now > deadline:
                     self.failed.append(f"{name} at sim {sim:.0f} s: {st and st['link_detail']}")
                     current = None
+            if sim >= next_rss and self.rig.daemon is not None:
+                self.rss.append((sim, rss_mb(self.rig.daemon.pid)))
+                next_rss += 60.0
             if sim >= next_fault:
-                name = "power_cycle" if sim >= next_world else next(rotation)
-                if name == "power_cycle":
-                    next_world += WORLD_EVERY
                 next_fault += self.fault_every
+                if sim >= next_world:
+                    name = "power_cycle"
+                    next_world += WORLD_EVERY
+                elif rotation is not None:
+                    name = next(rotation)
+                else:
+                    continue
                 if current is not None:
                     self.failed.append(f"{current[0]}: not recovered before the next fault")
                 self.fault(name)
                 # recovered = connected and not e-stopped within 20 sim s (or 10 wall s)
                 current = (name, time.monotonic() + max(self.wall(20.0), 10.0))
             self.manage_goals()
-            self.rig.daemon._dead() if self.rig.daemon else None
+            if self.rig.daemon is not None:
+                self.rig.daemon._dead()
             time.sleep(0.02)
 
 
@@ -260,6 +284,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--flood-seconds", type=float, default=10.0, help="0 = skip the flood")
     ap.add_argument("--flood-rate", type=float, default=1000.0)
     ap.add_argument("--keep", action="store_true", help="keep the logs folder")
+    ap.add_argument(
+        "--faults",
+        default=",".join(FAULT_KINDS),
+        help="comma-separated fault kinds to rotate through ('' = none); power_cycle also "
+        f"changes the world every {WORLD_EVERY:g} sim s",
+    )
     a = ap.parse_args(argv)
 
     tmp = Path(tempfile.mkdtemp(prefix="soak-"))
@@ -278,7 +308,11 @@ def main(argv: list[str] | None = None) -> int:
         assert rig.daemon is not None
         wait_for(lambda: len(rig.status) > 20, 20, "warm-up")
         rss0 = rss_mb(rig.daemon.pid)
-        soak = Soak(rig, worlds, a.time_scale, a.fault_every, a.sim_seconds)
+        kinds = [k for k in a.faults.split(",") if k]
+        unknown = set(kinds) - set(FAULT_KINDS)
+        if unknown:
+            ap.error(f"unknown fault kinds {sorted(unknown)}; known: {', '.join(FAULT_KINDS)}")
+        soak = Soak(rig, worlds, a.time_scale, a.fault_every, a.sim_seconds, kinds=kinds)
         t_start = time.monotonic()
         try:
             soak.run()
@@ -295,6 +329,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wall time            {wall:.0f} s for {a.sim_seconds:.0f} sim s")
         print(f"goals                {dict(soak.results)}")
         print(f"goals reached        {soak.results['reached']}")
+        print(f"contact back-offs    {soak.backoffs} (goal refused on bumper/stall: teleop away)")
         print(f"faults injected      {n_faults} {dict(soak.faults)}")
         print(f"faults survived      {soak.survived}/{n_faults}")
         for f in soak.failed:
@@ -306,6 +341,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"daemon alive         {alive}")
         print(f"daemon RSS           start {rss0:.1f} MB, end {rss1:.1f} MB, "
               f"growth {rss1 - rss0:+.1f} MB")  # fmt: skip
+        warm = next((m for t, m in soak.rss if t >= 300.0), math.nan)
+        print(
+            f"daemon RSS after the first 5 sim min (every fault kind seen once) {warm:.1f} MB, "
+            f"growth from there {rss1 - warm:+.1f} MB"
+        )
+        print("daemon RSS every 5 sim min " + " ".join(f"{m:.0f}" for _, m in soak.rss[::5]))
         print(f"loop rate (sim Hz)   p50 {p50:.2f}, p1 {p1:.2f}; cycle period p99 {p99_ms:.0f} ms")
         print(f"daemon counters      {last.get('errors')}")
     finally:
