@@ -171,6 +171,12 @@ class ImpedanceGains:
     path_half: float = 0.25  # m, echo points this close to the motion line push fully
     path_fade: float = 0.45  # m, ... and not at all beyond this
     cos_slow: bool = True  # u ~ cos(alpha) while steering (control-notes §1.2 step 4)
+    radius: float = 0.25  # m, robot disc
+    ahead: float = 0.1  # m, echoes beyond this x count for the speed cap
+    stop_range: float = 0.04  # m, body clearance of the closest echo ahead: stop ...
+    slow_range: float = 0.12  # m, ... full speed beyond this
+    stop_band: float = 0.0  # m, range of the closest in-path echo: stop ... (0 = off;
+    slow_band: float = 0.0  # m, ... full speed beyond this   README: suite vs office trade)
     brake_half: float = 0.3  # m, only echoes this close to the motion line brake (F_t)
     behind: float = -0.05  # m, echo points behind this x are ignored
     f_max: float = 1.0
@@ -199,6 +205,7 @@ class ImpedanceAvoider:
 
     def reset(self) -> None:
         self.sx = self.sy = 0.0
+        self.closest = self.in_band = math.inf
         self.side = 0.0  # +1 left, -1 right, 0 undecided
         self.side_age = math.inf
 
@@ -225,12 +232,15 @@ class ImpedanceAvoider:
         span = g.d_max - g.d_min
         fade = g.path_fade - g.path_half
         cp, sp = math.cos(path_angle), math.sin(path_angle)
+        closest = in_band = math.inf
         for k in range(len(ring.idx)):
             d = r[k]
             if d >= g.d_max:
                 continue
             px = ring.x[k] + d * ring.c[k]
             py = ring.y[k] + d * ring.s[k]
+            if px > g.ahead:  # body clearance of echoes ahead of the lateral discs
+                closest = min(closest, math.hypot(px, py) - g.radius)
             if px * cp - py * sp < g.behind:
                 continue
             lat = abs(px * sp + py * cp)  # offset from the path line (path frame)
@@ -247,6 +257,7 @@ class ImpedanceAvoider:
             n = math.hypot(lon, yl)
             if lat < g.brake_half:  # only echoes on a collision course brake
                 ft -= m * lon / n
+                in_band = min(in_band, d)
             if not g.sideways:
                 fr -= m * yl / n
             elif abs(yl) < g.centre_band:  # (nearly) head-on: towards the freer side
@@ -254,6 +265,8 @@ class ImpedanceAvoider:
             else:
                 fr -= m * (1.0 if yl > 0.0 else -1.0)
             mx = max(mx, m)
+        self.closest = closest
+        self.in_band = in_band
         if g.use_max:
             n = math.hypot(ft, fr)
             if n > 1e-9:
@@ -284,5 +297,9 @@ class ImpedanceAvoider:
         u = g.u_max * min(math.hypot(px, py) / g.l0, 1.0)
         if g.cos_slow:
             u *= math.cos(alpha)
+        # speed cap from the smallest body clearance of an echo ahead (PROPOSAL, README)
+        u *= min(max((self.closest - g.stop_range) / (g.slow_range - g.stop_range), 0.0), 1.0)
+        if g.slow_band > g.stop_band:  # ... and from the closest in-path echo range
+            u *= min(max((self.in_band - g.stop_band) / (g.slow_band - g.stop_band), 0.0), 1.0)
         w = sat(g.k_alpha * alpha, g.w_max)
         return ControlOutput(max(u, 0.0), w, 0.5 * alpha * alpha)  # eq. 8

@@ -47,7 +47,7 @@ class NavigatorConfig:
     w_max: float = 1.0
     heading_fix: HeadingFixConfig = field(default_factory=HeadingFixConfig)
     goal_hold_rate: float = 1.0  # m/s, release rate of the goal-direction clearance hold
-    goal_tolerance: float = 0.0  # m, stop (0, 0) inside this radius; 0 = never stop
+    goal_tolerance: float = 0.1  # m, stop (0, 0) inside this radius; 0 = never stop
     controllers: tuple[str, ...] = NAMES
 
 

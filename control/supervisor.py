@@ -29,6 +29,8 @@ class SupervisorConfig:
     debounce: int = 3  # samples a context flag must hold before it counts as changed
     holdoff: float = 1.0  # s without deactivation after a phase change
     always_on: tuple[str, ...] = ("OA",)
+    refractory: float = 0.0  # s: a controller deactivated for growth is not reactivated by a
+    # phase change for this long (0 = paper behaviour; PROPOSAL ablation, README)
 
 
 @dataclass(slots=True)
@@ -57,9 +59,12 @@ class Supervisor:
         self.prev_v: dict[str, float | None] = dict.fromkeys(self.names, None)
         self.holdoff_until = 0.0
         self.started = False
+        self.off_at = dict.fromkeys(self.names, -float("inf"))
 
     def _phase_change(self) -> None:
         for k in self.names:
+            if self.t - self.off_at[k] < self.cfg.refractory:
+                continue
             self.state[k] = True
             self.grow_count[k] = 0
             self.avg[k].clear()
@@ -118,8 +123,9 @@ class Supervisor:
             growing[k] = self.grow_count[k] >= cfg.sustain
         if self.t >= self.holdoff_until and sys_growth > cfg.eps_sys:
             for k in self.names:
-                if growing[k] and k not in cfg.always_on:
+                if growing[k] and k not in cfg.always_on and self.state[k]:
                     self.state[k] = False
+                    self.off_at[k] = self.t
         active = {k: (self.state[k] and in_context[k]) or k in cfg.always_on for k in self.names}
         v = sum(energies[k] for k in self.names if active[k])  # eq. 9
         return SupervisorOutput(active, dict(self.state), v, phase)
