@@ -23,7 +23,7 @@ from .conftest import free_port
 from .procs import Proc, Watcher, start_daemon, start_sim, true_poses, watcher
 
 K = 5.0  # time scale for most tests
-K_GOAL = 10.0
+K_GOAL = 5.0  # higher scales amplify scheduler jitter of a loaded CI box
 
 
 @dataclass
@@ -164,9 +164,9 @@ def test_teleop_deadman_and_estop(rig_factory, mode: str) -> None:  # type: igno
     assert w.nav.last_result.outcome == "cancelled"  # type: ignore[union-attr]
 
 
-@pytest.mark.parametrize("mode", ["pty", "tcp"])
-def test_goal_reached_in_office(rig_factory, mode: str) -> None:  # type: ignore[no-untyped-def]
-    rig: Rig = rig_factory(mode, scale=K_GOAL)
+def test_goal_reached_in_office_tcp(rig_factory) -> None:  # type: ignore[no-untyped-def]
+    """The paper's goal over the emulator's TCP mode (the pty variant is the demo test)."""
+    rig: Rig = rig_factory("tcp", scale=K_GOAL)
     w = rig.w
     rep = w.goal(5.0, 5.5)
     assert rep.accepted and rep.id
@@ -315,3 +315,18 @@ def test_restart_after_kill_meets_open_robot(rig_factory) -> None:  # type: igno
             assert w2.goal(0.5, 0.0).accepted
     finally:
         assert d2.stop() == 0
+
+
+def test_demo_reaches_goal_and_writes_table(tmp_path: Path) -> None:
+    """`pioneer-bridge demo`: emulator on a pty + daemon subprocess + goal over Zenoh."""
+    out = tmp_path / "demo-output"
+    r = subprocess.run(
+        [sys.executable, "-m", "bridge", "demo", "--out", str(out), "--time-scale", str(K_GOAL)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "goal g1: reached" in r.stdout and "Traveled Distance" in r.stdout
+    for name in ("fig8_energy.png", "fig9_states.png", "fig10_path.png", "table_i.txt"):
+        assert (out / name).stat().st_size > 0, name
