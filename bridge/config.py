@@ -83,6 +83,9 @@ class NavSection(_Section):
     geofence: float = Field(
         default=100.0, gt=0.0, le=10000.0, description="reject goals farther from (0, 0) (m)"
     )
+    contact_timeout: float = Field(
+        default=2.0, ge=0.0, le=60.0, description="bumper/stall contact ends a goal after (s)"
+    )
 
 
 class ZenohSection(_Section):

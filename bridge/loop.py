@@ -96,6 +96,7 @@ class Daemon:
             goal_timeout=cfg.nav.goal_timeout,
             deadman=cfg.teleop.deadman,
             geofence=cfg.nav.geofence,
+            contact_timeout=cfg.nav.contact_timeout,
         )
         self.period = 1.0 / cfg.loop.rate
         # stop commanding motion once the newest SIP is this old (§2.4); loss at sip_timeout

@@ -77,6 +77,7 @@ class ModeMachine:
     goal_timeout: float
     deadman: float
     geofence: float = math.inf  # m, radius around the odometry origin
+    contact_timeout: float = 2.0  # s of front bumper/stall contact before a goal is "blocked"
     mode: Mode = "idle"
     detail: str = ""  # why the current mode was entered
     goal: Goal | None = None
@@ -87,6 +88,7 @@ class ModeMachine:
     _pending_stop: bool = False
     _pending_estop: bool = False
     _contact: tuple[bool, bool, bool] = (False, False, False)  # front, rear, stall
+    _contact_since: float | None = None
     _ids: itertools.count[int] = field(default_factory=lambda: itertools.count(1))
 
     # --- commands -------------------------------------------------------------------------
@@ -111,6 +113,7 @@ class ModeMachine:
         self.goal = Goal(gid, x, y, tolerance or self.default_tolerance, now)
         self.goal_distance = None
         self.navigator.reset()
+        self._contact_since = None
         self._set("navigating", f"goal {gid}")
         return Decision(True, id=gid)
 
@@ -151,11 +154,17 @@ class ModeMachine:
             if why:
                 self._set("stopped", why)
                 self._pending_stop = True
-        elif self.mode == "navigating" and (front or stall):  # the navigator only drives ahead
-            why = self._blocked(1.0) or "contact"
-            self._end_goal("blocked", now, why)
-            self._set("stopped", why)
-            self._pending_stop = True
+        elif self.mode == "navigating":
+            # forward motion is suppressed in step(); the navigator may turn away for a while
+            if not (front or stall):
+                self._contact_since = None
+            elif self._contact_since is None:
+                self._contact_since = now
+            elif now - self._contact_since > self.contact_timeout:
+                why = self._blocked(1.0) or "contact"
+                self._end_goal("blocked", now, f"{why} for {self.contact_timeout:g} s")
+                self._set("stopped", why)
+                self._pending_stop = True
 
     def _blocked(self, v: float) -> str | None:
         front, rear, stall = self._contact
@@ -203,6 +212,8 @@ class ModeMachine:
                 self._set("idle", f"goal {g.id} unreachable")
             else:
                 u, w, diag = self.navigator.step(ranges.tolist(), pose, (g.x, g.y), dt)
+                if self._blocked(float(u)):
+                    u = 0.0  # never push into a pressed front bumper / against a stall
                 out.v, out.w, out.motion = float(u), float(w), True
                 out.nav_diag, out.nav_u, out.nav_w = diag, float(u), float(w)
         return out

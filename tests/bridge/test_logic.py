@@ -200,7 +200,11 @@ def test_contact_stops_teleop_and_goals_but_allows_backing_away() -> None:
     m.sense_contact(front=False, rear=False, stall=False, now=0.4)
     m.request_goal(3.0, 0.0, None, 0.5, link_ok=True)
     m.sense_contact(front=True, rear=False, stall=False, now=0.6)
+    out = m.step(0.6, 0.1, (0, 0, 0), R)
+    assert m.mode == "navigating" and out.v == 0.0 and out.w == 0.1  # may turn, not push
+    m.sense_contact(front=True, rear=False, stall=False, now=2.7)  # > contact_timeout (2 s)
     assert m.last_result is not None and m.last_result.outcome == "blocked"
-    assert not m.request_goal(3.0, 0.0, None, 0.7, link_ok=True).accepted
-    m.sense_contact(front=False, rear=False, stall=True, now=0.8)
-    assert m.request_vel(0.1, 0.0, 0.9).reason == "motor stall"
+    assert m.mode == "stopped"
+    assert not m.request_goal(3.0, 0.0, None, 2.8, link_ok=True).accepted
+    m.sense_contact(front=False, rear=False, stall=True, now=2.9)
+    assert m.request_vel(0.1, 0.0, 3.0).reason == "motor stall"
