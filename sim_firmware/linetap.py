@@ -425,7 +425,11 @@ class LineTap:
             self._drop_robot()
 
     # --- relaying --------------------------------------------------------------------------
+    # A handler earlier in the same select() batch may have closed the other fd (e.g. a control
+    # command dropped the robot side): every handler checks that its endpoint is still there.
     def _on_robot_readable(self) -> None:
+        if not self.robot.connected:
+            return
         data = self.robot.read()
         if data is None:
             self._drop_robot()
@@ -434,6 +438,8 @@ class LineTap:
             self._relay("r2h", data)
 
     def _on_host_readable(self) -> None:
+        if not self.host.connected:
+            return
         data = self.host.read()
         if data is None:
             if self.cfg.host_tcp is not None:
@@ -555,6 +561,8 @@ class LineTap:
         self.sel.register(conn, selectors.EVENT_READ, lambda: self._on_ctl(fd))
 
     def _on_ctl(self, fd: int) -> None:
+        if fd not in self._ctl_clients:
+            return
         conn, buf = self._ctl_clients[fd]
         try:
             data = conn.recv(65536)
@@ -661,7 +669,10 @@ class LineTap:
             if self.robot.out or self.host.out:
                 timeout = min(timeout, 0.005)
             for key, _ in self.sel.select(timeout):
-                key.data()
+                try:
+                    key.data()
+                except OSError as e:  # one endpoint's trouble must not end the relay
+                    log.warning("I/O error in %s: %s", getattr(key.data, "__name__", "?"), e)
         self.close()
 
     def close(self) -> None:

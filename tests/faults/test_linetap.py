@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import time
@@ -290,3 +291,32 @@ def test_tcp_both_sides(tmp_path: Path) -> None:
     finally:
         tap.stop()
         sim.stop()
+
+
+def test_toggling_sides_under_traffic(tmp_path: Path, fake_robot: FakeRobot, tap: Proc) -> None:
+    """Control commands that close an fd while its data is pending in the same select batch."""
+    import threading
+
+    stop = threading.Event()
+
+    def chatter() -> None:
+        while not stop.is_set():
+            with contextlib.suppress(OSError):
+                fake_robot.write(_pkt(1) * 10)
+            time.sleep(0.001)
+
+    th = threading.Thread(target=chatter, daemon=True)
+    th.start()
+    try:
+        with TapControl(str(tmp_path / "ctl")) as c:
+            for _ in range(30):
+                c.robot(False)
+                c.robot(True)
+                c.unplug(0.01)
+                c.plug()
+            wait_for(lambda: c.stats()["robot_connected"], 5, "robot side back")
+    finally:
+        stop.set()
+        th.join(2)
+    assert tap.p.poll() is None, tap.text()[-2000:]
+    assert "Traceback" not in tap.text()
