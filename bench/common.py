@@ -101,8 +101,20 @@ def _scalar(v: float | None, unit: str) -> str:
     return f"{v:.4g} {unit}".rstrip()
 
 
+_VARIANT: list[str] = []  # (key suffix, name suffix) of this run, set by set_variant()
+
+
+def set_variant(nice: int) -> None:
+    """Tag every figure of this run (e.g. robot processes at a different niceness)."""
+    _VARIANT[:] = [f".nice{nice}", f" [nice {nice}]"] if nice else []
+
+
 def emit(fig: Figure) -> None:
     """Print the human line and the JSON line run_all collects."""
+    if _VARIANT:
+        fig = Figure(**{**asdict(fig), "stats": fig.stats})
+        fig.key += _VARIANT[0]
+        fig.name += _VARIANT[1]
     print(fig.line(), flush=True)
     d = asdict(fig)
     print(JSON_TAG + json.dumps(d, allow_nan=True), flush=True)
@@ -169,7 +181,19 @@ def print_header(title: str) -> None:
 def base_parser(doc: str | None) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=(doc or "").strip().splitlines()[0] if doc else None)
     p.add_argument("--quick", action="store_true", help="short smoke run (seconds, not minutes)")
+    p.add_argument(
+        "--nice",
+        type=int,
+        default=0,
+        help="niceness of the emulator, linetap and daemon processes (e.g. -10: an onboard "
+        "computer where they have priority over other load; negative needs root)",
+    )
     return p
+
+
+def nice_note(nice: int) -> str:
+    set_variant(nice)
+    return f", robot processes at nice {nice}" if nice else ""
 
 
 # --- /proc sampling ----------------------------------------------------------------------------
@@ -254,7 +278,8 @@ class Proc:
 class Fleet:
     """Owns every subprocess a bench starts; stops them all (newest first) on exit."""
 
-    def __init__(self, workdir: Path | None = None) -> None:
+    def __init__(self, workdir: Path | None = None, nice: int = 0) -> None:
+        self.nice = nice  # niceness of every process started (negative needs CAP_SYS_NICE)
         self.tmp = tempfile.TemporaryDirectory(prefix="pioneer-bench-")
         self.dir = workdir or Path(self.tmp.name)
         self.procs: list[Proc] = []
@@ -278,6 +303,7 @@ class Fleet:
         log = self.dir / f"{name}.log"
         full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
         full_env.pop("NOTIFY_SOCKET", None)
+        nice = self.nice
         with open(log, "wb") as fh:
             popen = subprocess.Popen(
                 list(argv),
@@ -286,6 +312,7 @@ class Fleet:
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
                 stderr=fh,
+                preexec_fn=(lambda: os.nice(nice) and None) if nice else None,
             )
         proc = Proc(name, popen, log)
         self.procs.append(proc)

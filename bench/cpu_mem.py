@@ -22,6 +22,7 @@ from .common import (
     TelemetryTap,
     base_parser,
     emit,
+    nice_note,
     print_header,
     rss_mb,
     start_stack,
@@ -44,8 +45,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=None, help="measured seconds (default 60)")
     a = p.parse_args(argv)
     duration = a.duration or (8.0 if a.quick else 60.0)
-    print_header(f"CPU and memory at 10 and 50 Hz, {duration:g} s, all telemetry subscribed")
-    with Fleet() as fleet:
+    print_header(
+        f"CPU and memory at 10 and 50 Hz, {duration:g} s, all telemetry subscribed"
+        + nice_note(a.nice)
+    )
+    with Fleet(nice=a.nice) as fleet:
         stacks = [start_stack(fleet, f"cpu{int(r)}", rate=r, tap=False, seed=1 + i)
                   for i, r in enumerate(RATES)]  # fmt: skip
         counts: dict[str, int] = {}

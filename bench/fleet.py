@@ -30,6 +30,7 @@ from .common import (
     cycle_rate,
     emit,
     in_window,
+    nice_note,
     period_errors,
     print_header,
     sip_to_command,
@@ -58,8 +59,8 @@ def check_namespacing(z: Any, taps: list[TelemetryTap]) -> tuple[bool, str]:
     return ok0 and not leaked, detail
 
 
-def run_size(n: int, duration: float) -> dict[str, Any]:
-    with Fleet() as fleet:
+def run_size(n: int, duration: float, nice: int = 0) -> dict[str, Any]:
+    with Fleet(nice=nice) as fleet:
         stacks: list[Stack] = []
         for i in range(n):
             stacks.append(
@@ -127,10 +128,10 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     duration = a.duration or (5.0 if a.quick else 60.0)
     sizes = [int(x) for x in (a.sizes or ("1,2" if a.quick else "1,4,8,16")).split(",")]
-    print_header(f"fleet sizes {sizes}, {duration:g} s each, {RATE:g} Hz")
+    print_header(f"fleet sizes {sizes}, {duration:g} s each, {RATE:g} Hz" + nice_note(a.nice))
     base: float | None = None
     for n in sizes:
-        r = run_size(n, duration)
+        r = run_size(n, duration, a.nice)
         if base is None:
             base = r["daemon_cpu"]
         ratio = r["daemon_cpu"] / base if base else float("nan")

@@ -28,6 +28,7 @@ from .common import (
     endpoint,
     free_port,
     in_window,
+    nice_note,
     print_header,
     send_goal,
     sip_to_command,
@@ -60,13 +61,33 @@ def telemetry_latency(
     return out
 
 
+def stamped_latency(odom: list[tuple[int, dict[str, object]]], t0: float, t1: float) -> list[float]:
+    """If the daemon attaches its CLOCK_MONOTONIC SIP-arrival stamp to odom (attachment
+    ``t_sip=<s>`` or JSON ``{"t_sip": s}``), receipt minus that stamp."""
+    out: list[float] = []
+    for t_ns, d in odom:
+        att = d.get("_attachment")
+        if not isinstance(att, str) or not t0 <= t_ns / 1e9 <= t1:
+            continue
+        try:
+            stamp = (
+                float(json.loads(att)["t_sip"])
+                if att.startswith("{")
+                else float(att.split("t_sip=", 1)[1].split(";", 1)[0])
+            )
+        except (ValueError, KeyError, IndexError, TypeError):
+            continue
+        out.append(t_ns / 1e9 - stamp)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = base_parser(__doc__)
     p.add_argument("--duration", type=float, default=None, help="measured seconds (default 60)")
     a = p.parse_args(argv)
     duration = a.duration or (8.0 if a.quick else 60.0)
-    print_header(f"latency at 10 Hz, {duration:g} s, daemon beside echo floor")
-    with Fleet() as fleet:
+    print_header(f"latency at 10 Hz, {duration:g} s, daemon beside echo floor" + nice_note(a.nice))
+    with Fleet(nice=a.nice) as fleet:
         st = start_stack(fleet, "lat", rate=10.0, seed=1)
         _fsim, fpty = fleet.emulator("sim-floor", seed=2)
         flog = fleet.dir / "tap-floor.csv"
@@ -133,6 +154,19 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     zs = Stats.of(zfloor).scaled(1e3)
+    own = stamped_latency(odom, t0, t1)
+    if own:
+        os_ = Stats.of(own).scaled(1e3)
+        emit(
+            Figure(
+                "latency.telemetry.stamped",
+                "telemetry latency, daemon's own SIP-arrival stamp -> subscriber",
+                "ms",
+                os_,
+                target="p50 <= 1 ms",
+                met=os_.median <= 1.0,
+            )
+        )
     emit(
         Figure(
             "latency.telemetry",

@@ -24,6 +24,7 @@ from .common import (
     base_parser,
     emit,
     in_window,
+    nice_note,
     period_errors,
     print_header,
     start_stack,
@@ -42,8 +43,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=None, help="measured seconds (default 300)")
     a = p.parse_args(argv)
     duration = a.duration or (10.0 if a.quick else 300.0)
-    print_header(f"loop timing at {' and '.join(f'{r:g}' for r in RATES)} Hz, {duration:g} s")
-    with Fleet() as fleet:
+    print_header(
+        f"loop timing at {' and '.join(f'{r:g}' for r in RATES)} Hz, {duration:g} s"
+        + nice_note(a.nice)
+    )
+    with Fleet(nice=a.nice) as fleet:
         stacks = [start_stack(fleet, f"loop{int(r)}", rate=r, seed=1 + i) for i, r in
                   enumerate(RATES)]  # fmt: skip
         with zenoh_session([s.endpoint for s in stacks]) as z:

@@ -39,6 +39,7 @@ from .common import (
     cycle_rate,
     emit,
     in_window,
+    nice_note,
     period_errors,
     print_header,
     start_stack,
@@ -123,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=None, help="measured seconds (default 60)")
     a = p.parse_args(argv)
     duration = a.duration or (8.0 if a.quick else 60.0)
-    print_header(f"wire budget, {duration:g} s per schedule, 10 Hz")
+    print_header(f"wire budget, {duration:g} s per schedule, 10 Hz" + nice_note(a.nice))
     sizes = encoded_sizes()
     print("encoded sizes (bytes, framing included): "
           + ", ".join(f"{k} {v}" for k, v in sizes.items()))  # fmt: skip
@@ -135,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         "firmware": ["--sonar-schedule", "firmware"],
         "mobilesim-9600": ["--identity-name", "MobileSim", "--sonar-schedule", "all"],
     }
-    with Fleet() as fleet:
+    with Fleet(nice=a.nice) as fleet:
         stacks = [
             start_stack(fleet, f"wire-{k}", rate=10.0, seed=1 + i, sim_extra=extra,
                         baud=9600 if k.endswith("9600") else None)
