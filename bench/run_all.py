@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import statistics
 import subprocess
 import sys
@@ -24,7 +25,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .common import JSON_TAG, PY, ROOT, Figure, machine_info, machine_line, parse_figures
+from .common import (
+    JSON_TAG,
+    PY,
+    ROOT,
+    Figure,
+    Stats,
+    machine_info,
+    machine_line,
+    parse_figures,
+)
 
 # (module, accepts --duration, default timeout s). Others' scripts run only if present.
 SCRIPTS: list[tuple[str, bool, float]] = [
@@ -37,6 +47,47 @@ SCRIPTS: list[tuple[str, bool, float]] = [
     ("bench_sonar", False, 900),
     ("bench_protocol", False, 900),
 ]
+# Flags a script accepts are read from its source, so others' scripts get only what they parse.
+QUICK_ARGS = {"bench_control": ["--steps", "2000"]}  # used when a script has no --quick
+
+
+def _control_figures(text: str) -> list[Figure]:
+    """bench_control prints prose; turn its two lines into table rows."""
+    out: list[Figure] = []
+    m = re.search(r"FusedNavigator\.step: median ([\d.]+) us, p99 ([\d.]+) us", text)
+    if m:
+        med, p99 = float(m.group(1)), float(m.group(2))
+        out.append(
+            Figure(
+                "control.step",
+                "control step (perception + fuzzy + two DIFs + supervisor)",
+                "us",
+                Stats(0, math.nan, med, p99, math.nan),
+                target="median <= 100 us, p99 <= 300 us",
+                met=med <= 100.0 and p99 <= 300.0,
+                note="FusedNavigator.step on recorded office sweeps (bench_control)",
+            )
+        )
+    m = re.search(
+        r"([\d.]+) simulated s in ([\d.]+) s wall = ([\d.]+) simulated s per wall s", text
+    )
+    if m:
+        ratio = float(m.group(3))
+        out.append(
+            Figure(
+                "control.harness",
+                "fast harness: simulated s per wall s, office run",
+                "x",
+                value=ratio,
+                target=">= 100x",
+                met=ratio >= 100.0,
+                note=f"{m.group(1)} simulated s in {m.group(2)} s wall (bench_control)",
+            )
+        )
+    return out
+
+
+ADAPTERS = {"bench_control": _control_figures}
 START = "<!-- bench-table:start -->"
 END = "<!-- bench-table:end -->"
 
@@ -63,6 +114,8 @@ def run_script(module: str, argv: list[str], timeout: float) -> Run:
         rc, out, err = -9, _text(e.stdout), _text(e.stderr) + f"\n(timeout after {timeout} s)"
     dt = time.monotonic() - t0
     figs = parse_figures(out)
+    if not figs and module in ADAPTERS:
+        figs = ADAPTERS[module](out)
     machine: dict[str, Any] = {}
     for line in out.splitlines():
         if line.startswith(JSON_TAG) and '"machine"' in line[:40]:
@@ -171,7 +224,10 @@ def main(argv: list[str] | None = None) -> int:
         if not (here / f"{mod}.py").exists():
             print(f"(bench.{mod} not present, skipped)")
             continue
-        args = ["--quick"] if a.quick else []
+        src = (here / f"{mod}.py").read_text()
+        args: list[str] = []
+        if a.quick:
+            args = ["--quick"] if "--quick" in src else QUICK_ARGS.get(mod, [])
         dur = {"loop_timing": a.loop_duration, "fleet": a.fleet_duration}.get(mod, a.duration)
         if has_duration and dur is not None:
             args += ["--duration", f"{dur:g}"]
@@ -202,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     if failed:
         header += [f"Failed scripts: {', '.join(failed)} (see their output).", ""]
     block = "\n".join(header) + table(runs)
-    verbatim = [r for r in runs if not r.figures and r.rc == 0]
+    verbatim = [r for r in runs if (not r.figures or r.module in ADAPTERS) and r.rc == 0]
     if verbatim:
         seen: set[str] = set()
         block += "\n\nScripts with their own output format (last run):\n"
