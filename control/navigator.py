@@ -26,6 +26,7 @@ from .controllers import (
 from .dif import InformationFilter
 from .fuzzy import PAPER_RULES, FuzzyCovariance, RuleBase
 from .localization import HeadingCorrector, HeadingFixConfig
+from .memory import DeadEndMemory, MemoryConfig
 from .perception import Features, Perception, PerceptionConfig, SonarPoseLike
 from .supervisor import Supervisor, SupervisorConfig
 
@@ -46,6 +47,7 @@ class NavigatorConfig:
     u_max: float = 0.3
     w_max: float = 1.0
     heading_fix: HeadingFixConfig = field(default_factory=HeadingFixConfig)
+    memory: MemoryConfig = field(default_factory=MemoryConfig)
     goal_hold_rate: float = 1.0  # m/s, release rate of the goal-direction clearance hold
     goal_tolerance: float = 0.1  # m, stop (0, 0) inside this radius; 0 = never stop
     controllers: tuple[str, ...] = NAMES
@@ -96,11 +98,13 @@ class FusedNavigator:
         self._fuzzy_inputs = tuple(cfg.rules.inputs)
         self.supervisor = Supervisor(self.names, cfg.supervisor)
         self.localizer = HeadingCorrector(cfg.heading_fix)
+        self.memory = DeadEndMemory(cfg.memory)
         self.dif_u = InformationFilter(len(self.names), cfg.q_u)
         self.dif_w = InformationFilter(len(self.names), cfg.q_w)
         self.t = 0.0
         self._d_goal = 0.0
         self.localizer.reset()
+        self.memory.reset()
 
     def reset(self) -> None:
         self.perception.reset()
@@ -112,6 +116,7 @@ class FusedNavigator:
         self.t = 0.0
         self._d_goal = 0.0
         self.localizer.reset()
+        self.memory.reset()
 
     def step(
         self, ranges: Sequence[float], pose: Pose, goal: Point, dt: float
@@ -129,6 +134,9 @@ class FusedNavigator:
         # clearance toward the goal with peak hold (released at goal_hold_rate m/s), so an
         # opening on the goal side stays "seen" while the robot turns into it (PROPOSAL)
         dg = self.perception.clearance_toward(f.r, alpha)
+        self.memory.update(pose, f.d_path, dt)
+        if self.memory.points and self.memory.blocks(pose, alpha):
+            dg = self._d_goal = 0.0  # the goal side leads into a known dead end
         self._d_goal = max(dg, self._d_goal - cfg.goal_hold_rate * dt)
         f.d_goal = self._d_goal
         outs: dict[str, ControlOutput] = {

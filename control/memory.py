@@ -1,0 +1,80 @@
+"""Dead-end memory (extension, not in the paper; README).
+
+A purely reactive architecture loops between a dead end that points at the goal and the
+junction in front of it: at every phase change the goal seeker is reactivated and the
+goal-side opening pulls the robot back in. This remembers where U-turns happened (heading
+reversed by more than ``turn`` within ``window`` s, less than ``travel`` m travelled, front
+blocked at some point) and reports whether the goal direction points at a remembered one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class MemoryConfig:
+    enabled: bool = False  # off by default: office 16/20, suite 41/50 when on (README)
+    window: float = 8.0  # s
+    turn: float = math.radians(150.0)
+    travel: float = 3.0  # m
+    blocked: float = 0.7  # m, path clearance that counts as "front blocked"
+    radius: float = 1.2  # m, a remembered dead end blocks bearings passing this close
+    reach: float = 5.0  # m, ... up to this distance
+    cone: float = math.radians(45.0)
+
+
+class DeadEndMemory:
+    def __init__(self, config: MemoryConfig | None = None) -> None:
+        self.cfg = config or MemoryConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self.hist: deque[tuple[float, float, float, float]] = deque()
+        self.t = 0.0
+        self.points: list[tuple[float, float]] = []
+
+    def update(self, pose: Pose, d_path: float, dt: float) -> bool:
+        """Record one sample; True when a new dead end was recognised."""
+        cfg = self.cfg
+        if not cfg.enabled:
+            return False
+        self.t += dt
+        x, y, th = pose
+        self.hist.append((self.t, x, y, th, d_path))  # type: ignore[arg-type]
+        while self.hist and self.t - self.hist[0][0] > cfg.window:
+            self.hist.popleft()
+        h = self.hist
+        if len(h) < 10:
+            return False
+        th0 = h[0][3]
+        if abs(math.atan2(math.sin(th - th0), math.cos(th - th0))) < cfg.turn:
+            return False
+        dist = sum(math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in zip(h, list(h)[1:]))
+        kmin = min(range(len(h)), key=lambda i: h[i][4])  # type: ignore[misc]
+        if dist > cfg.travel or h[kmin][4] > cfg.blocked:
+            return False
+        self.points.append((h[kmin][1], h[kmin][2]))
+        h.clear()
+        return True
+
+    def blocks(self, pose: Pose, bearing: float) -> bool:
+        """Does the direction ``bearing`` (robot frame) lead towards a remembered dead end?"""
+        cfg = self.cfg
+        x, y, th = pose
+        for px, py in self.points:
+            dx, dy = px - x, py - y
+            d = math.hypot(dx, dy)
+            if d > cfg.reach:
+                continue
+            if d < cfg.radius:
+                return True
+            b = math.atan2(dy, dx) - th - bearing
+            b = math.atan2(math.sin(b), math.cos(b))
+            if abs(b) < cfg.cone + math.asin(min(cfg.radius / d, 1.0)):
+                return True
+        return False
