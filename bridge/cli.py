@@ -50,6 +50,8 @@ def _add_run_flags(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    import zenoh
+
     from .loop import Daemon  # heavy imports (zenoh, control) only when running
 
     cfg = load_config(args.config, cli=_cli_overrides(args))
@@ -72,7 +74,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         cfg.loop.rate,
         cfg.loop.time_scale,
     )
-    daemon.run()
+    try:
+        daemon.run()
+    except zenoh.ZError as e:  # endpoint in use, router unreachable in client mode, ...
+        log.error("zenoh: %s", e)
+        return 1
     log.info("stopped")
     return 0
 

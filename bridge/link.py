@@ -91,6 +91,7 @@ class RobotLink:
         self.state: LinkState = "disconnected"
         self.detail = "not connected yet"
         self.identity: SyncReply | None = None
+        self.robot_config: ConfigPacket | None = None  # CONFIGpac of this connection
         self.params: RobotParams | None = None
         self.baud: int | None = None
         self.counters = LinkCounters()
@@ -280,6 +281,7 @@ class RobotLink:
             elif isinstance(ev, Connected):
                 self._connected(ev.identity, now)
             elif isinstance(ev, ConfigReceived):
+                self.robot_config = ev.cfg
                 self._maybe_switch_baud(ev.cfg, now)
             elif isinstance(ev, HandshakeFailed):
                 self.counters.handshake_failures += 1
@@ -292,6 +294,7 @@ class RobotLink:
             log.warning("%s; using p3dx-sh geometry", e)
             params = params_for("p3dx-sh")
         self.identity, self.params = identity, params
+        self.robot_config = None
         self._interp = SipInterpreter(params)
         self.last_sip = now  # the first SIP must come within sip_timeout
         self._backoff = self.s.reconnect_min

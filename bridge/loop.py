@@ -108,6 +108,8 @@ class Daemon:
         self._sip_t = -math.inf
         self._fresh_sip = False
         self._nav_geometry: str | None = None
+        self._gaps: deque[float] = deque(maxlen=30)  # recent SIP intervals
+        self._scale_warned = False
         r, lk = cfg.robot, cfg.link
         self.link = RobotLink(
             LinkSettings(
@@ -130,9 +132,19 @@ class Daemon:
 
     # --- link callbacks ---------------------------------------------------------------------
 
+    def _sip_period(self) -> float:
+        cfg = self.link.robot_config
+        if cfg is not None and cfg.sip_cycle and cfg.sip_cycle >= 20:  # ms; MS may report 10
+            return cfg.sip_cycle / 1000.0
+        return SIP_PERIOD
+
     def _on_sip(self, state: RobotState, t: float) -> None:
-        if self._sip_t > -math.inf and t - self._sip_t > 1.5 * SIP_PERIOD:
-            self.counters.late_sips += 1
+        period = self._sip_period()
+        if self._sip_t > -math.inf:
+            gap = t - self._sip_t
+            if gap > 1.5 * period:
+                self.counters.late_sips += 1
+            self._check_time_scale(gap, period)
         self._sip_t = t
         self.robot = state
         if self.ring is not None:
@@ -155,11 +167,29 @@ class Daemon:
             self.limiter.reset()
             self.robot = None
             self._sip_t = -math.inf
+            self._gaps.clear()
         elif state == "disconnected":
             self.machine.link_lost(now)
             self.limiter.reset()
             self.robot = None
         self.notifier.status(f"link {state}: {detail}")
+
+    def _check_time_scale(self, gap: float, period: float) -> None:
+        """Warn once if SIPs arrive at a steadily wrong rate: daemon and robot/emulator
+        probably run with different --time-scale values."""
+        self._gaps.append(gap)
+        if self._scale_warned or len(self._gaps) < self._gaps.maxlen:  # type: ignore[operator]
+            return
+        ratio = sorted(self._gaps)[len(self._gaps) // 2] / period
+        if not 0.7 < ratio < 1.4:
+            self._scale_warned = True
+            log.warning(
+                "SIPs arrive every %.3f s (daemon time) instead of %.3f s: does --time-scale %g "
+                "match the robot/emulator?",
+                ratio * period,
+                period,
+                self.clock.scale,
+            )
 
     # --- requests -----------------------------------------------------------------------------
 

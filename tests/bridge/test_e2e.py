@@ -48,10 +48,14 @@ def rig_factory(tmp_path: Path) -> Iterator[object]:
         scale: float = K,
         env: dict[str, str] | None = None,
         sim_extra: tuple[str, ...] = (),
+        rate: float = 10.0,
+        daemon_scale: float | None = None,
     ) -> Rig:
         sim, url = start_sim(tmp_path, mode=mode, scale=scale, extra=sim_extra)
         ep = f"tcp/127.0.0.1:{free_port()}"
-        d = start_daemon(tmp_path, port=url, endpoint=ep, scale=scale, env=env)
+        d = start_daemon(
+            tmp_path, port=url, endpoint=ep, scale=daemon_scale or scale, env=env, rate=rate
+        )
         cm = watcher(ep, "pioneer/t1")
         w = cm.__enter__()
         made.append((sim, d, cm))
@@ -330,3 +334,24 @@ def test_demo_reaches_goal_and_writes_table(tmp_path: Path) -> None:
     assert "goal g1: reached" in r.stdout and "Traveled Distance" in r.stdout
     for name in ("fig8_energy.png", "fig9_states.png", "fig10_path.png", "table_i.txt"):
         assert (out / name).stat().st_size > 0, name
+
+
+def test_loop_at_50_hz(rig_factory) -> None:  # type: ignore[no-untyped-def]
+    rig: Rig = rig_factory("pty", scale=1.0, rate=50.0)
+    w = rig.w
+    w.pump()
+    start = dict(w.counts)
+    t0 = w.status.t
+    w.wait_for(lambda w: w.status.t - t0 >= 2.0, 10, "2 s")
+    span = w.status.t - t0
+    rates = {k: (w.counts[k] - start[k]) / span for k in w.counts}
+    assert all(44.0 <= r <= 56.0 for r in rates.values()), rates
+    assert w.status.loop.target_hz == 50.0 and w.status.loop.overruns <= 1
+
+
+def test_time_scale_mismatch_is_reported(rig_factory) -> None:  # type: ignore[no-untyped-def]
+    rig: Rig = rig_factory("pty", scale=2.0, daemon_scale=4.0)
+    deadline = time.monotonic() + 15
+    while "does --time-scale" not in rig.daemon.text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert "does --time-scale 4 match" in rig.daemon.text()
