@@ -9,6 +9,7 @@ blocked at some point) and reports whether the goal direction points at a rememb
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -34,7 +35,7 @@ class DeadEndMemory:
         self.reset()
 
     def reset(self) -> None:
-        self.hist: deque[tuple[float, float, float, float]] = deque()
+        self.hist: deque[tuple[float, float, float, float, float]] = deque()
         self.t = 0.0
         self.points: list[tuple[float, float]] = []
 
@@ -45,7 +46,7 @@ class DeadEndMemory:
             return False
         self.t += dt
         x, y, th = pose
-        self.hist.append((self.t, x, y, th, d_path))  # type: ignore[arg-type]
+        self.hist.append((self.t, x, y, th, d_path))
         while self.hist and self.t - self.hist[0][0] > cfg.window:
             self.hist.popleft()
         h = self.hist
@@ -54,8 +55,9 @@ class DeadEndMemory:
         th0 = h[0][3]
         if abs(math.atan2(math.sin(th - th0), math.cos(th - th0))) < cfg.turn:
             return False
-        dist = sum(math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in zip(h, list(h)[1:]))
-        kmin = min(range(len(h)), key=lambda i: h[i][4])  # type: ignore[misc]
+        pts = list(h)
+        dist = sum(math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in itertools.pairwise(pts))
+        kmin = min(range(len(pts)), key=lambda i: pts[i][4])
         if dist > cfg.travel or h[kmin][4] > cfg.blocked:
             return False
         self.points.append((h[kmin][1], h[kmin][2]))
