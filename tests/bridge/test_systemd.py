@@ -51,3 +51,12 @@ def test_udev_rule_makes_dev_pioneer() -> None:
     active = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     assert any('SYMLINK+="pioneer"' in ln for ln in active)
     assert any('GROUP="dialout"' in ln for ln in active)
+
+
+def test_shipped_config_is_valid_and_complete() -> None:
+    from bridge.config import BridgeConfig, example_toml, load_config
+
+    path = ROOT / "systemd" / "bridge.toml"
+    assert load_config(path, environ={}) == BridgeConfig()
+    body = example_toml().split("\n", 1)[1]  # same keys and comments as the generator
+    assert path.read_text().endswith(body)
