@@ -10,9 +10,12 @@ exponential backoff until the robot is back.
 from __future__ import annotations
 
 import contextlib
+import io
 import logging
 import math
+import select
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
@@ -45,7 +48,8 @@ from .config import BAUD_RATES
 log = logging.getLogger(__name__)
 
 LinkState = Literal["disconnected", "connecting", "connected"]
-READ_SLICE = 0.02  # wall seconds per blocking read, so signals are noticed quickly
+READ_SLICE = 0.02  # wall seconds per blocking wait, so signals are noticed quickly
+READ_CHUNK = 4096
 BAUD_PROBE = 0.9  # §2.6: wait this long for any packet at the new rate, else go back
 
 
@@ -97,6 +101,7 @@ class RobotLink:
         self.counters = LinkCounters()
         self.last_sip = -math.inf
         self._port: serial.SerialBase | None = None
+        self._fd: int | None = None  # for select(); None if the URL handler has none
         self._client: ClientConnection | None = None
         self._interp: SipInterpreter | None = None
         self._next_attempt = -math.inf
@@ -172,6 +177,10 @@ class RobotLink:
             self._schedule_retry(now, f"cannot open {self.s.url}: {e}")
             return
         self._port = port
+        try:
+            self._fd = port.fileno()
+        except (AttributeError, NotImplementedError, io.UnsupportedOperation, OSError):
+            self._fd = None
         self.baud = self.s.baud if self.s.is_serial else None
         self._baud_probe = None
         self._client = ClientConnection(
@@ -207,7 +216,7 @@ class RobotLink:
         if self._port is not None:
             with contextlib.suppress(serial.SerialException, OSError):
                 self._port.close()
-        self._port, self._client, self._interp = None, None, None
+        self._port, self._client, self._interp, self._fd = None, None, None, None
         if count and was == "connected":
             self.counters.losses += 1
         self._set_state("disconnected", reason)
@@ -227,14 +236,23 @@ class RobotLink:
         return True
 
     def _read(self, wall_timeout: float) -> None:
+        """Wait (select on the fd, port timeout stays 0) then take everything available.
+        Setting ``port.timeout`` per read would re-run tcsetattr every time (pyserial)."""
         port = self._port
         assert port is not None
         try:
-            port.timeout = max(wall_timeout, 0.0)
-            data = port.read(max(1, port.in_waiting))
-            if data and port.in_waiting:
-                data += port.read(port.in_waiting)
-        except (serial.SerialException, OSError) as e:
+            if self._fd is not None:
+                if not select.select([self._fd], [], [], max(wall_timeout, 0.0))[0]:
+                    return
+                data = port.read(READ_CHUNK)  # timeout 0: what is there; b"" -> EOF raises
+            else:  # URL handlers without a file descriptor (rfc2217://, loop://)
+                end = time.monotonic() + wall_timeout
+                data = b""
+                while not data and time.monotonic() < end:
+                    data = port.read(max(1, port.in_waiting))
+                    if not data:
+                        time.sleep(0.002)
+        except (serial.SerialException, OSError, ValueError) as e:
             self._drop(f"read failed: {e}")
             return
         if data:
