@@ -44,6 +44,7 @@ SCRIPTS: list[tuple[str, bool, float]] = [
     ("wire_budget", True, 600),
     ("fleet", True, 2400),
     ("bench_control", False, 900),
+    ("control_duty", False, 300),
     ("bench_sonar", False, 900),
     ("bench_protocol", False, 900),
 ]
