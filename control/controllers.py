@@ -175,8 +175,10 @@ class ImpedanceGains:
     ahead: float = 0.1  # m, echoes beyond this x count for the speed cap
     stop_range: float = 0.04  # m, body clearance of the closest echo ahead: stop ...
     slow_range: float = 0.12  # m, ... full speed beyond this
-    stop_band: float = 0.0  # m, range of the closest in-path echo: stop ... (0 = off;
-    slow_band: float = 0.0  # m, ... full speed beyond this   README: suite vs office trade)
+    brake_decel: float = 0.0  # m/s^2: > 0 uses u <= sqrt(2 a c) instead of the ramp (README)
+    cap_half: float = 0.15  # m, echoes this close to the motion line feed the range cap
+    stop_band: float = 0.15  # m, range of the closest in-path echo: stop ...
+    slow_band: float = 0.5  # m, ... full speed beyond this (slow_band <= stop_band: off)
     brake_half: float = 0.3  # m, only echoes this close to the motion line brake (F_t)
     behind: float = -0.05  # m, echo points behind this x are ignored
     f_max: float = 1.0
@@ -257,6 +259,7 @@ class ImpedanceAvoider:
             n = math.hypot(lon, yl)
             if lat < g.brake_half:  # only echoes on a collision course brake
                 ft -= m * lon / n
+            if lat < g.cap_half:
                 in_band = min(in_band, d)
             if not g.sideways:
                 fr -= m * yl / n
@@ -298,7 +301,10 @@ class ImpedanceAvoider:
         if g.cos_slow:
             u *= math.cos(alpha)
         # speed cap from the smallest body clearance of an echo ahead (PROPOSAL, README)
-        u *= min(max((self.closest - g.stop_range) / (g.slow_range - g.stop_range), 0.0), 1.0)
+        if g.brake_decel > 0.0:  # stop within the clearance at brake_decel: u <= sqrt(2 a c)
+            u = min(u, math.sqrt(2.0 * g.brake_decel * max(self.closest - g.stop_range, 0.0)))
+        else:
+            u *= min(max((self.closest - g.stop_range) / (g.slow_range - g.stop_range), 0.0), 1.0)
         if g.slow_band > g.stop_band:  # ... and from the closest in-path echo range
             u *= min(max((self.in_band - g.stop_band) / (g.slow_band - g.stop_band), 0.0), 1.0)
         w = sat(g.k_alpha * alpha, g.w_max)
