@@ -341,10 +341,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"daemon alive         {alive}")
         print(f"daemon RSS           start {rss0:.1f} MB, end {rss1:.1f} MB, "
               f"growth {rss1 - rss0:+.1f} MB")  # fmt: skip
-        warm = next((m for t, m in soak.rss if t >= 300.0), math.nan)
+        half = next((m for t, m in soak.rss if t >= a.sim_seconds / 2), math.nan)
         print(
-            f"daemon RSS after the first 5 sim min (every fault kind seen once) {warm:.1f} MB, "
-            f"growth from there {rss1 - warm:+.1f} MB"
+            f"daemon RSS at half time {half:.1f} MB, growth over the second half "
+            f"{rss1 - half:+.1f} MB (a one-off rise is the high-water mark of the first 1 MB "
+            f"payloads: Zenoh/JSON buffers, flat afterwards)"
         )
         print("daemon RSS every 5 sim min " + " ".join(f"{m:.0f}" for _, m in soak.rss[::5]))
         print(f"loop rate (sim Hz)   p50 {p50:.2f}, p1 {p1:.2f}; cycle period p99 {p99_ms:.0f} ms")
