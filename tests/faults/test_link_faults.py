@@ -74,6 +74,20 @@ def test_long_unplug_pty(rig: Rig) -> None:
     _check(_unplug_mid_goal(rig, 12.0), "pty unplug 12 s")
 
 
+@pytest.mark.soak
+@pytest.mark.xfail(
+    reason="daemon: default link.reconnect_max = 5 s (bridge/config.py) lets the exponential "
+    "backoff hold a reconnect back up to 5 s after the device returns (measured 3.6 s after 8 s)",
+    strict=False,
+)
+def test_long_unplug_default_backoff(tmp_path: Path) -> None:
+    rig = Rig(tmp_path, daemon_env={"PIONEER_BRIDGE_LINK_RECONNECT_MAX": "5.0"})
+    try:
+        _check(_unplug_mid_goal(rig, 8.0), "pty unplug 8 s, default backoff cap")
+    finally:
+        rig.close()
+
+
 def test_unplug_mid_goal_tcp(tmp_path: Path) -> None:
     rig = Rig(tmp_path, tcp=True)
     try:
