@@ -83,6 +83,9 @@ class NavSection(_Section):
     geofence: float = Field(
         default=100.0, gt=0.0, le=10000.0, description="reject goals farther from (0, 0) (m)"
     )
+    odometry_error: float = Field(
+        default=0.02, ge=0.0, le=0.2, description="goal radius grows by this x distance travelled"
+    )
     contact_timeout: float = Field(
         default=2.0, ge=0.0, le=60.0, description="bumper/stall contact ends a goal after (s)"
     )

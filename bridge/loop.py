@@ -97,6 +97,7 @@ class Daemon:
             deadman=cfg.teleop.deadman,
             geofence=cfg.nav.geofence,
             contact_timeout=cfg.nav.contact_timeout,
+            odom_error=cfg.nav.odometry_error,
         )
         self.period = 1.0 / cfg.loop.rate
         # stop commanding motion once the newest SIP is this old (§2.4); loss at sip_timeout
@@ -338,7 +339,11 @@ class Daemon:
         return Nav(
             t=now,
             state="navigating" if g is not None else "idle",
-            goal=GoalMsg(id=g.id, x=g.x, y=g.y, tolerance=g.tolerance) if g else None,
+            goal=GoalMsg(
+                id=g.id, x=g.x, y=g.y, tolerance=g.tolerance, radius=g.radius, travelled=g.travelled
+            )
+            if g
+            else None,
             distance=m.goal_distance if g else None,
             u=out.nav_u,
             w=out.nav_w,

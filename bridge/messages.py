@@ -120,7 +120,9 @@ class GoalMsg(_Msg):
     id: str
     x: float
     y: float
-    tolerance: float
+    tolerance: float  # as requested (or the default)
+    radius: float  # acceptance radius now: tolerance widened with the path travelled
+    travelled: float  # m of odometry path since the goal started
 
 
 class GoalResult(_Msg):

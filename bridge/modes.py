@@ -38,6 +38,16 @@ class Goal:
     y: float
     tolerance: float
     started: float
+    travelled: float = 0.0  # m of odometry path since the goal started
+    last_pose: tuple[float, float] | None = None
+    odom_error: float = 0.0  # fraction of ``travelled``
+
+    @property
+    def radius(self) -> float:
+        """Acceptance radius: the tolerance, widened with the distance travelled to absorb
+        odometric error (paper Sec. V, Fig. 10: "radius defined as a function of the distance
+        traveled")."""
+        return max(self.tolerance, self.odom_error * self.travelled)
 
 
 @dataclass
@@ -78,6 +88,7 @@ class ModeMachine:
     deadman: float
     geofence: float = math.inf  # m, radius around the odometry origin
     contact_timeout: float = 2.0  # s of front bumper/stall contact before a goal is "blocked"
+    odom_error: float = 0.0  # acceptance radius grows by this fraction of the path travelled
     mode: Mode = "idle"
     detail: str = ""  # why the current mode was entered
     goal: Goal | None = None
@@ -110,7 +121,8 @@ class ModeMachine:
         if self.goal is not None:
             self._end_goal("preempted", now, "replaced by a new goal")
         gid = f"g{next(self._ids)}"
-        self.goal = Goal(gid, x, y, tolerance or self.default_tolerance, now)
+        tol = tolerance or self.default_tolerance
+        self.goal = Goal(gid, x, y, tol, now, odom_error=self.odom_error)
         self.goal_distance = None
         self.navigator.reset()
         self._contact_since = None
@@ -202,9 +214,12 @@ class ModeMachine:
                 out.motion = True
         elif self.mode == "navigating" and self.goal is not None:
             g = self.goal
+            if g.last_pose is not None:
+                g.travelled += math.hypot(pose[0] - g.last_pose[0], pose[1] - g.last_pose[1])
+            g.last_pose = (pose[0], pose[1])
             dist = math.hypot(g.x - pose[0], g.y - pose[1])
             self.goal_distance = dist
-            if dist <= g.tolerance:
+            if dist <= g.radius:
                 self._end_goal("reached", now)
                 self._set("idle", f"goal {g.id} reached")
             elif now - g.started > self.goal_timeout:

@@ -208,3 +208,14 @@ def test_contact_stops_teleop_and_goals_but_allows_backing_away() -> None:
     assert not m.request_goal(3.0, 0.0, None, 2.8, link_ok=True).accepted
     m.sense_contact(front=False, rear=False, stall=True, now=2.9)
     assert m.request_vel(0.1, 0.0, 3.0).reason == "motor stall"
+
+
+def test_goal_radius_grows_with_distance_travelled() -> None:
+    m = machine()
+    m.odom_error = 0.02
+    m.request_goal(20.0, 0.0, 0.1, 0.0, link_ok=True)
+    for k in range(196):  # drive 19.5 m along x in 0.1 m steps
+        m.step(0.01 * k, 0.1, (0.1 * k, 0.0, 0.0), R)
+    assert m.mode == "navigating"  # 0.5 m left, radius 0.39 m
+    m.step(2.0, 0.1, (19.65, 0.0, 0.0), R)  # 0.35 m left < 0.02 x 19.65 m
+    assert m.last_result is not None and m.last_result.outcome == "reached"
