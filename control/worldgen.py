@@ -39,7 +39,7 @@ class GenConfig:
     boxes: tuple[int, int] = (0, 2)
     box_size: tuple[float, float] = (0.3, 0.7)
     robot_radius: float = 0.25
-    margin: float = 0.05
+    margin: float = 0.1  # passages >= 0.7 m (the office gap beside the box: 0.75 m)
 
 
 def _c(v: float) -> int:
