@@ -776,7 +776,13 @@ def _parse_hostport(text: str) -> tuple[str, int]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m sim_firmware.linetap", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python -m sim_firmware.linetap",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="fault keys (per packet probability 0..1, or seconds): "
+        + ", ".join(f.name for f in fields(Faults)),
+    )
     p.add_argument("--robot", required=True, help="emulator pty path or tcp://HOST:PORT")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--pty", action="store_true", help="offer a pty to the host (default)")
