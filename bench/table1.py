@@ -84,11 +84,12 @@ def office(seeds: int, max_time: float, plots: str | None) -> bool:
     if plots:
         from control.plots import plot_energy, plot_path, plot_states
 
-        best = eps[0]
+        ok = sorted((e for e in eps if e.metrics.success), key=lambda e: e.metrics.time)
+        best = ok[len(ok) // 2] if ok else eps[0]  # the median-time run
         plot_path(world, best, f"{plots}/fig10_path.png")
         plot_energy(best, f"{plots}/fig8_energy.png")
         plot_states(best, f"{plots}/fig9_states.png")
-        print(f"figures 8-10 (seed 0) written to {plots}/")
+        print(f"figures 8-10 (median-time run, seed {best.seed}) written to {plots}/")
     return met
 
 
