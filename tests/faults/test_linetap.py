@@ -120,6 +120,11 @@ def test_transparent_both_ways_and_unplug(tmp_path: Path, fake_robot: FakeRobot,
     assert _read_serial(port, len(stream)) == stream
     port.write(stream)
     assert fake_robot.read(len(stream)) == stream
+    # the relay's own latency (read of the last byte -> written on), for latency benches
+    rows = [r for r in read_log(str(tmp_path / "packets.csv")) if r["t_out"] is not None]
+    lag = sorted(r["t_out"] - r["t_last"] for r in rows)
+    assert len(rows) == 100 and lag[-1] < 0.01, lag[-5:]
+    print(f"\nlinetap relay latency: p50 {lag[50] * 1e6:.0f} us, max {lag[-1] * 1e6:.0f} us")
 
     with TapControl(str(tmp_path / "ctl")) as c:
         t0 = time.monotonic()
