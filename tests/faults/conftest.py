@@ -17,8 +17,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     if os.environ.get("PIONEER_SOAK") == "1":
         return
     skip = pytest.mark.skip(reason="long scenario: set PIONEER_SOAK=1 (or run bench/soak.py)")
+    here = Path(__file__).parent
     for item in items:
-        if "soak" in item.keywords:
+        if "soak" in item.keywords and here in item.path.parents:
             item.add_marker(skip)
 
 
