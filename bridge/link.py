@@ -152,9 +152,7 @@ class RobotLink:
                 self._client.send(commands_si.vel(0.0))
                 self._client.send(commands_si.rvel(0.0))
             self._client.close()
-            self._flush()
-            with contextlib.suppress(serial.SerialException, OSError):
-                self._port.flush()
+            self._flush()  # write() hands every byte to the kernel; no tcdrain (it could hang)
         self._drop(reason, count=False)
 
     # --- internals --------------------------------------------------------------------------

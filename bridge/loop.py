@@ -51,6 +51,7 @@ log = logging.getLogger(__name__)
 
 SIP_PERIOD = 0.1  # s, ARCOS/MobileSim default SIP cycle (§2.5)
 SIP_LEAD = 0.002  # s, tick this long after the SIP arrives
+GAP_WINDOW = 30  # SIP intervals used to spot a time-scale mismatch
 
 
 def _version(dist: str) -> str:
@@ -109,7 +110,7 @@ class Daemon:
         self._sip_t = -math.inf
         self._fresh_sip = False
         self._nav_geometry: str | None = None
-        self._gaps: deque[float] = deque(maxlen=30)  # recent SIP intervals
+        self._gaps: deque[float] = deque(maxlen=GAP_WINDOW)  # recent SIP intervals
         self._scale_warned = False
         r, lk = cfg.robot, cfg.link
         self.link = RobotLink(
@@ -179,7 +180,7 @@ class Daemon:
         """Warn once if SIPs arrive at a steadily wrong rate: daemon and robot/emulator
         probably run with different --time-scale values."""
         self._gaps.append(gap)
-        if self._scale_warned or len(self._gaps) < self._gaps.maxlen:  # type: ignore[operator]
+        if self._scale_warned or len(self._gaps) < GAP_WINDOW:
             return
         ratio = sorted(self._gaps)[len(self._gaps) // 2] / period
         if not 0.7 < ratio < 1.4:
@@ -198,7 +199,9 @@ class Daemon:
         m = self.machine
         if isinstance(req, GoalRequest):
             c = req.cmd
-            d = m.request_goal(c.x, c.y, c.tolerance, now, self.link.connected and bool(self.robot))
+            d = m.request_goal(
+                c.x, c.y, c.tolerance, now, self.link.connected and self.robot is not None
+            )
             if d.accepted:
                 log.info("goal %s accepted: (%.2f, %.2f)", d.id, c.x, c.y)
             else:
