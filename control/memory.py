@@ -19,7 +19,7 @@ Pose = tuple[float, float, float]
 
 @dataclass(frozen=True, slots=True)
 class MemoryConfig:
-    enabled: bool = False  # off by default: office 16/20, suite 41/50 when on (README)
+    enabled: bool = True
     window: float = 8.0  # s
     turn: float = math.radians(150.0)
     travel: float = 3.0  # m
@@ -74,7 +74,7 @@ class DeadEndMemory:
             if d > cfg.reach:
                 continue
             if d < cfg.radius:
-                return True
+                continue  # still at the dead end: the U-turn is under way
             b = math.atan2(dy, dx) - th - bearing
             b = math.atan2(math.sin(b), math.cos(b))
             if abs(b) < cfg.cone + math.asin(min(cfg.radius / d, 1.0)):
