@@ -348,6 +348,7 @@ class Daemon:
             if g
             else None,
             distance=m.goal_distance if g else None,
+            pose=list(m.nav_pose) if g and m.nav_pose else None,
             u=out.nav_u,
             w=out.nav_w,
             controllers=[

@@ -138,6 +138,7 @@ class Nav(_Msg):
     state: Literal["idle", "navigating"]
     goal: GoalMsg | None = None
     distance: float | None = None
+    pose: list[float] | None = None  # [x, y, theta] the navigator steers by (corrected odometry)
     u: float = 0.0  # fused command before limits
     w: float = 0.0
     controllers: list[ControllerMsg] = Field(default_factory=list)

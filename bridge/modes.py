@@ -94,6 +94,7 @@ class ModeMachine:
     goal: Goal | None = None
     last_result: Result | None = None
     goal_distance: float | None = None
+    nav_pose: tuple[float, float, float] | None = None  # pose the navigator used last
     _teleop: tuple[float, float] = (0.0, 0.0)
     _teleop_t: float = -math.inf
     _pending_stop: bool = False
@@ -217,7 +218,12 @@ class ModeMachine:
             if g.last_pose is not None:
                 g.travelled += math.hypot(pose[0] - g.last_pose[0], pose[1] - g.last_pose[1])
             g.last_pose = (pose[0], pose[1])
-            dist = math.hypot(g.x - pose[0], g.y - pose[1])
+            u, w, diag = self.navigator.step(ranges.tolist(), pose, (g.x, g.y), dt)
+            # judge arrival with the pose the navigator steers by (it may correct the
+            # odometry heading), falling back to raw odometry
+            npose = getattr(diag, "pose", None) or pose
+            self.nav_pose = (float(npose[0]), float(npose[1]), float(npose[2]))
+            dist = math.hypot(g.x - npose[0], g.y - npose[1])
             self.goal_distance = dist
             if dist <= g.radius:
                 self._end_goal("reached", now)
@@ -226,7 +232,6 @@ class ModeMachine:
                 self._end_goal("unreachable", now, f"not reached within {self.goal_timeout:g} s")
                 self._set("idle", f"goal {g.id} unreachable")
             else:
-                u, w, diag = self.navigator.step(ranges.tolist(), pose, (g.x, g.y), dt)
                 if self._blocked(float(u)):
                     u = 0.0  # never push into a pressed front bumper / against a stall
                 out.v, out.w, out.motion = float(u), float(w), True

@@ -81,7 +81,8 @@ def render(prefix: str, snap: dict[str, Any], rates: dict[str, float]) -> str:
         if nav.goal is not None:
             lines.append(
                 f"nav      goal {nav.goal.id} ({nav.goal.x:g}, {nav.goal.y:g})  distance "
-                f"{nav.distance or 0:6.2f} m  t {nav.elapsed or 0:6.1f} s  u {nav.u:5.2f}"
+                f"{nav.distance or 0:6.2f} m (radius {nav.goal.radius:.2f})"
+                f"  t {nav.elapsed or 0:6.1f} s  u {nav.u:5.2f}"
                 f"  w {nav.w:5.2f}  V {nav.system_energy or 0:8.3f}"
                 f"{'  PHASE CHANGE' if nav.phase_change else ''}"
             )
