@@ -10,10 +10,9 @@ def test_u_turn_with_blocked_front_is_remembered() -> None:
     # drive 1 m east, blocked, turn on the spot by 180 deg
     for k in range(10):
         m.update((0.1 * k, 0.0, 0.0), 2.0, 0.1)
-    for k in range(30):
-        assert not m.points
-        m.update((1.0, 0.0, math.pi * k / 29), 0.3, 0.1)
-    assert len(m.points) == 1
+    new = [m.update((1.0, 0.0, math.pi * k / 29), 0.3, 0.1) for k in range(30)]
+    assert sum(new) == 1 and len(m.points) == 1
+    assert new.index(True) >= 24  # only once the heading has reversed by > 150 deg
     # heading back west at (-2, 0): the goal bearing "behind" (east) points at it
     assert m.blocks((-2.0, 0.0, math.pi), math.pi)  # goal bearing behind: towards it
     assert not m.blocks((-2.0, 0.0, math.pi), 0.0)  # straight ahead (west) is free
