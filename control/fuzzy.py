@@ -8,7 +8,7 @@ evaluated generically by a zero-order Sugeno engine.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 INF = math.inf
@@ -217,12 +217,3 @@ class FuzzyCovariance:
             log_cov=log_cov,
             covariance={c: 10.0**v for c, v in log_cov.items()},
         )
-
-
-def inputs_from(features: object, rho: float, names: Sequence[str] = ()) -> dict[str, float]:
-    """Read the rule-base input variables from a Features object (+ goal distance rho)."""
-    out = {"rho": rho}
-    for n in names:
-        if n != "rho":
-            out[n] = float(getattr(features, n))
-    return out

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 from .harness import Episode
@@ -123,7 +123,3 @@ def format_table_i(
             f"  {'yes' if ok else 'NO'}"
         )
     return "\n".join(rows)
-
-
-def table_rows(values: Sequence[Mapping[str, float]]) -> list[str]:
-    return [str(dict(v)) for v in values]
