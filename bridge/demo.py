@@ -88,6 +88,16 @@ def _true_path(sim_log: str) -> list[tuple[float, float, float, float]]:
     return [tuple(map(float, m)) for m in pat.findall(sim_log)]  # type: ignore[misc]
 
 
+def _moving(path: list[tuple[float, float, float, float]]) -> list[tuple[float, ...]]:
+    """The part of the true path from the first to the last motion (the run itself)."""
+    moved = [
+        k
+        for k in range(1, len(path))
+        if abs(path[k][1] - path[k - 1][1]) + abs(path[k][2] - path[k - 1][2]) > 1e-4
+    ]
+    return list(path[moved[0] - 1 : moved[-1] + 1]) if moved else []
+
+
 def _record(rec: Recording, key: str, raw: bytes, safety_sonars: tuple[int, ...]) -> None:
     if key == "odom":
         rec.odom.append(Odom.model_validate_json(raw))
@@ -178,18 +188,27 @@ def run_demo(
     # --- Table I + figures ---------------------------------------------------------------------
     goal_t0 = rec.nav[0].t if rec.nav else rec.odom[0].t
     odo = [o for o in rec.odom if o.t >= goal_t0]
-    times = [o.t - goal_t0 for o in odo]
-    poses = [(o.x, o.y, o.theta) for o in odo]
     mins = [m for t, m in rec.sonar_min if t >= goal_t0]
-    last = poses[-1]
-    metrics = compute_metrics(
-        times,
-        poses,
+    success = outcome == "reached"
+    odo_metrics = compute_metrics(
+        [o.t - goal_t0 for o in odo],
+        [(o.x, o.y, o.theta) for o in odo],
         mins,
-        success=outcome == "reached",
-        final_goal_distance=math.hypot(last[0] - GOAL[0], last[1] - GOAL[1]),
+        success=success,
+        final_goal_distance=math.hypot(odo[-1].x - GOAL[0], odo[-1].y - GOAL[1]),
     )
-    _report(metrics, outcome, rec, sim_log.read_text(errors="replace"), out, goal_t0, seed)
+    sim_text = sim_log.read_text(errors="replace")
+    true = _moving(_true_path(sim_text))
+    truth = odo_metrics
+    if len(true) >= 2:  # ground truth from the emulator's TRUE_POSE log (as control.harness)
+        truth = compute_metrics(
+            [p[0] for p in true],
+            [(x, y, th) for _, x, y, th in true],
+            mins,
+            success=success,
+            final_goal_distance=math.hypot(true[-1][1] - GOAL[0], true[-1][2] - GOAL[1]),
+        )
+    _report(truth, odo_metrics, outcome, rec, true, out, goal_t0, seed)
     return 0 if outcome == "reached" else 1
 
 
@@ -255,9 +274,10 @@ def _drive(
 
 def _report(
     metrics: object,
+    odo_metrics: object,
     outcome: str,
     rec: Recording,
-    sim_log: str,
+    true: list[tuple[float, ...]],
     out: Path,
     goal_t0: float,
     seed: int,
@@ -267,9 +287,18 @@ def _report(
     from sim_firmware.world import load_world
 
     m = metrics.as_dict()  # type: ignore[attr-defined]
+    o = odo_metrics.as_dict()  # type: ignore[attr-defined]
+    table = format_table_i(m)
+    odo_line = (
+        f"as the daemon's odometry saw it: distance {o['distance']:.2f} m, time {o['time']:.2f} s,"
+        f" average speed {1000 * o['avg_speed']:.0f} mm/s, smoothness {o['smoothness']:.2f} deg"
+    )
     print()
-    print("Table I (ours: daemon odometry + sonar over Zenoh; paper: Freire et al. 2004)")
-    print(format_table_i(m))
+    print(
+        "Table I (ours: emulator ground-truth path + sonar over Zenoh; paper: Freire et al. 2004)"
+    )
+    print(table)
+    print(odo_line)
     st = rec.status
     if st is not None:
         print(
@@ -278,7 +307,6 @@ def _report(
             f"{st.errors.link_losses} link losses"
         )
     world = load_world("office")
-    true = _true_path(sim_log)
     nav = [n for n in rec.nav if n.controllers]
     diag = [
         DiagView(
@@ -305,5 +333,5 @@ def _report(
         plot_energy(ep_diag, str(out / "fig8_energy.png"))
         plot_states(ep_diag, str(out / "fig9_states.png"))
         files += ["fig8_energy.png", "fig9_states.png"]
-    (out / "table_i.txt").write_text(format_table_i(m) + f"\noutcome: {outcome}\n")
+    (out / "table_i.txt").write_text(f"{table}\n{odo_line}\noutcome: {outcome}\n")
     print(f"outcome: {outcome}; wrote {', '.join([*files, 'table_i.txt'])} to {out}/")
