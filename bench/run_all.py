@@ -1,6 +1,6 @@
 """Run every bench script and print one table (markdown), with noise across repeats.
 
-    python -m bench.run_all [--quick] [--repeat N] [--only a,b] [--skip a,b]
+    python -m bench.run_all [--quick] [--repeat N] [--only a,b] [--skip a,b] [--once a,b]
                             [--duration S] [--loop-duration S] [--fleet-duration S]
                             [--readme bench/README.md] [--json out.json]
 
@@ -209,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=1)
     p.add_argument("--only", default="", help="comma-separated script names")
     p.add_argument("--skip", default="", help="comma-separated script names")
+    p.add_argument("--once", default="", help="scripts run in the first repeat only (long ones)")
     p.add_argument("--duration", type=float, default=None, help="--duration for latency, cpu, wire")
     p.add_argument("--loop-duration", type=float, default=None, help="--duration for loop_timing")
     p.add_argument("--fleet-duration", type=float, default=None, help="--duration per fleet size")
@@ -217,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     only = {x for x in a.only.split(",") if x}
     skip = {x for x in a.skip.split(",") if x}
+    once = {x for x in a.once.split(",") if x}
     here = Path(__file__).resolve().parent
     plan: list[tuple[str, list[str], float]] = []
     for mod, has_duration, timeout in SCRIPTS:
@@ -241,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
         if a.repeat > 1:
             print(f"--- repeat {rep + 1}/{a.repeat}", flush=True)
         for mod, args, timeout in plan:
+            if rep > 0 and mod in once:
+                continue
             runs.append(run_script(mod, args, timeout))
     end = machine_info()
     total = time.monotonic() - t0
