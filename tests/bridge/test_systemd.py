@@ -60,3 +60,22 @@ def test_shipped_config_is_valid_and_complete() -> None:
     assert load_config(path, environ={}) == BridgeConfig()
     body = example_toml().split("\n", 1)[1]  # same keys and comments as the generator
     assert path.read_text().endswith(body)
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze absent")
+@pytest.mark.parametrize("unit", UNITS)
+def test_unit_hardening_exposure(tmp_path: Path, unit: str) -> None:
+    import re
+
+    venv = Path(sys.executable).parent.parent
+    text = (ROOT / "systemd" / unit).read_text().replace(INSTALL_VENV, str(venv))
+    (tmp_path / unit).write_text(text)
+    r = subprocess.run(
+        ["systemd-analyze", "security", "--offline=true", str(tmp_path / unit)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    m = re.search(r"Overall exposure level for \S+: ([0-9.]+)", r.stdout + r.stderr)
+    assert m is not None, r.stdout + r.stderr
+    assert float(m.group(1)) <= 2.5  # "OK" band; the serial device still allowed
