@@ -211,7 +211,7 @@ class Daemon:
                     req.query, GoalReply(accepted=d.accepted, id=d.id, reason=d.reason)
                 )
         elif isinstance(req, VelRequest):
-            d = m.request_vel(req.cmd.v, req.cmd.w, now)
+            d = m.request_vel(req.cmd.v, req.cmd.w, now, self.link.connected)
             if not d.accepted:
                 log.debug("teleop refused: %s", d.reason)
         elif isinstance(req, StopRequest):

@@ -130,9 +130,11 @@ class ModeMachine:
         self._set("navigating", f"goal {gid}")
         return Decision(True, id=gid)
 
-    def request_vel(self, v: float, w: float, now: float) -> Decision:
+    def request_vel(self, v: float, w: float, now: float, link_ok: bool = True) -> Decision:
         if self.mode == "estop":
             return Decision(False, reason="e-stop engaged")
+        if not link_ok:
+            return Decision(False, reason="robot link is down")
         blocked = self._blocked(v)
         if blocked:
             return Decision(False, reason=blocked)

@@ -77,6 +77,7 @@ def test_goal_rejections_and_preemption() -> None:
 
 def test_teleop_deadman_and_stop() -> None:
     m = machine()
+    assert m.request_vel(0.2, 0.0, 0.0, link_ok=False).reason == "robot link is down"
     m.request_vel(0.2, -0.3, 0.0)
     out = m.step(0.4, 0.1, (0, 0, 0), R)
     assert out.motion and (out.v, out.w) == (0.2, -0.3)
