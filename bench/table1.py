@@ -93,11 +93,13 @@ def office(seeds: int, max_time: float, plots: str | None) -> bool:
     return met
 
 
-def suite(n: int, max_time: float) -> None:
+def suite(n: int, max_time: float, seed: int, label: str) -> None:
     from control.worldgen import generate_suite
 
-    worlds = generate_suite(n, seed=2004)
-    print(f"\n== Generated suite: {n} worlds (control.worldgen, seed 2004), noise on ==")
+    worlds = generate_suite(n, seed=seed)
+    print(
+        f"\n== Generated suite ({label}): {n} worlds (control.worldgen, seed {seed}), noise on =="
+    )
     res: dict[str, list[RunMetrics]] = {}
     for name, make in navigators().items():
         nav = make()
@@ -128,11 +130,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--suite", type=int, default=50)
     ap.add_argument("--max-time", type=float, default=120.0)
+    ap.add_argument("--suite-seed", type=int, default=2004, help="suite used while tuning")
+    ap.add_argument("--holdout-seed", type=int, default=7, help="held-out suite (-1: skip)")
     ap.add_argument("--plots", default=None, help="directory for Figs. 8-10 (needs matplotlib)")
     a = ap.parse_args(argv)
     office(a.seeds, a.max_time, a.plots)
     if a.suite > 0:
-        suite(a.suite, a.max_time * 2)
+        suite(a.suite, a.max_time * 2, a.suite_seed, "tuning")
+        if a.holdout_seed >= 0:
+            suite(a.suite, a.max_time * 2, a.holdout_seed, "held out")
 
 
 if __name__ == "__main__":

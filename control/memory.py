@@ -24,9 +24,9 @@ class MemoryConfig:
     turn: float = math.radians(150.0)
     travel: float = 3.0  # m
     blocked: float = 0.7  # m, path clearance that counts as "front blocked"
-    radius: float = 1.2  # m, a remembered dead end blocks bearings passing this close
+    radius: float = 0.8  # m, a remembered dead end blocks bearings passing this close
     reach: float = 5.0  # m, ... up to this distance
-    cone: float = math.radians(45.0)
+    cone: float = math.radians(30.0)
 
 
 class DeadEndMemory:
