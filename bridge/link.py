@@ -13,6 +13,7 @@ import contextlib
 import io
 import logging
 import math
+import os
 import select
 import threading
 import time
@@ -51,6 +52,8 @@ LinkState = Literal["disconnected", "connecting", "connected"]
 READ_SLICE = 0.02  # wall seconds per blocking wait, so signals are noticed quickly
 READ_CHUNK = 4096
 BAUD_PROBE = 0.9  # §2.6: wait this long for any packet at the new rate, else go back
+DEVICE_POLL = 0.2  # s between stat() calls while the device path is absent (unplugged)
+REFUSED_MAX = 1.0  # s, backoff cap while a socket:// robot refuses connections (cheap to retry)
 
 
 @dataclass
@@ -106,6 +109,7 @@ class RobotLink:
         self._interp: SipInterpreter | None = None
         self._next_attempt = -math.inf
         self._backoff = settings.reconnect_min
+        self._waiting_device = False  # polling an absent device path (see _schedule_retry)
         self._baud_probe: tuple[float, int] | None = None  # (deadline, old baud)
         self._rx_since_switch = False
         self._last_pulse = -math.inf
@@ -122,6 +126,13 @@ class RobotLink:
         while stop is None or not stop.is_set():
             now = self.clock.now()
             if self.state == "disconnected":
+                if self._waiting_device and now >= self._next_attempt:
+                    if self._device_absent():  # one stat(); no open() until it is back
+                        self._next_attempt = now + DEVICE_POLL
+                        continue
+                    self._waiting_device = False
+                    log.info("%s is back", self.s.url)
+                    self._next_attempt = now
                 if now >= self._next_attempt:
                     self._open(now)
                     continue
@@ -172,7 +183,10 @@ class RobotLink:
                 self.s.url, baudrate=self.s.baud, timeout=0, write_timeout=0.5, exclusive=True
             )
         except (serial.SerialException, OSError, ValueError) as e:
-            self._schedule_retry(now, f"cannot open {self.s.url}: {e}")
+            refused = isinstance(e.__context__ or e, ConnectionRefusedError) or (
+                "refused" in str(e).lower()
+            )
+            self._schedule_retry(now, f"cannot open {self.s.url}: {e}", refused=refused)
             return
         self._port = port
         try:
@@ -192,11 +206,28 @@ class RobotLink:
         self._set_state("connecting", f"syncing with {self.s.url}")
         self._flush()
 
-    def _schedule_retry(self, now: float, why: str) -> None:
+    def _device_absent(self) -> bool:
+        """The port is a path that does not exist (cable out, pty gone, dangling symlink)."""
+        return self.s.is_serial and not os.path.exists(self.s.url)
+
+    def _schedule_retry(self, now: float, why: str, *, refused: bool = False) -> None:
+        """Absent device path: stat it every DEVICE_POLL and open as soon as it is back (the
+        outage length does not matter). Otherwise (robot silent, handshake refused, ...):
+        exponential backoff, so a dead robot costs no CPU."""
+        if self._device_absent():
+            self._backoff = self.s.reconnect_min  # an absent device is not a failing robot
+            if self.detail != why:
+                log.warning("%s; waiting for %s to reappear", why, self.s.url)
+            self.detail = why
+            self._waiting_device = True
+            self._next_attempt = now + DEVICE_POLL
+            return
+        self._waiting_device = False
+        delay = min(self._backoff, REFUSED_MAX) if refused else self._backoff
         if self.detail != why:
-            log.warning("%s; retrying in %.2g s", why, self._backoff)
+            log.warning("%s; retrying in %.2g s", why, delay)
         self.detail = why
-        self._next_attempt = now + self._backoff
+        self._next_attempt = now + delay
         self._backoff = min(self._backoff * 2.0, self.s.reconnect_max)
 
     def _drop(self, reason: str, *, count: bool = True) -> None:

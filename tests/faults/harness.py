@@ -250,9 +250,7 @@ class Rig:
         self.ctl_path = tmp / "ctl"
         self.zport = free_port()
         self.prefix = "pioneer/faults"
-        # link.reconnect_max: the default 5 s backoff cap can hold a reconnect back for up to 5 s
-        # after the device returns; the issue wants < 2 s, so the rig runs with a 1 s cap.
-        self.daemon_env = {"PIONEER_BRIDGE_LINK_RECONNECT_MAX": "1.0", **(daemon_env or {})}
+        self.daemon_env = dict(daemon_env or {})  # daemon defaults unless a test overrides
         self.daemon_extra = list(daemon_extra)
         self.procs: list[Proc] = []
         self.sim = self._start_sim()

@@ -74,14 +74,10 @@ def test_long_unplug_pty(rig: Rig) -> None:
     _check(_unplug_mid_goal(rig, 12.0), "pty unplug 12 s")
 
 
-@pytest.mark.soak
-@pytest.mark.xfail(
-    reason="daemon: default link.reconnect_max = 5 s (bridge/config.py) lets the exponential "
-    "backoff hold a reconnect back up to 5 s after the device returns (measured 3.6 s after 8 s)",
-    strict=False,
-)
 def test_long_unplug_default_backoff(tmp_path: Path) -> None:
-    rig = Rig(tmp_path, daemon_env={"PIONEER_BRIDGE_LINK_RECONNECT_MAX": "5.0"})
+    """8 s unplug with the daemon's default backoff: the absent device path is polled (stat
+    every 0.2 s), so the reconnect follows the replug within 2 s whatever the outage length."""
+    rig = Rig(tmp_path)
     try:
         _check(_unplug_mid_goal(rig, 8.0), "pty unplug 8 s, default backoff cap")
     finally:
