@@ -16,6 +16,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from protocol import ROBOT_PARAMS
+
 ENV_PREFIX = "PIONEER_BRIDGE_"
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200)  # HOSTBAUD codes 0..4 (fact sheet §2.6)
 Baud = Literal[9600, 19200, 38400, 57600, 115200]
@@ -39,6 +41,19 @@ class RobotSection(_Section):
     )
     enable_motors: bool = True
     sonar: bool = True
+    model: str = Field(
+        default="auto",
+        description="geometry: auto (from the sync reply; unknown robots are refused) or "
+        + " | ".join(sorted(ROBOT_PARAMS)),
+    )
+
+    @field_validator("model")
+    @classmethod
+    def _model(cls, v: str) -> str:
+        v = v.strip().lower()
+        if v != "auto" and v not in ROBOT_PARAMS:
+            raise ValueError(f"must be 'auto' or one of {', '.join(sorted(ROBOT_PARAMS))}")
+        return v
 
 
 class LinkSection(_Section):

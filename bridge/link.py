@@ -24,6 +24,7 @@ from typing import Literal
 import serial
 
 from protocol import (
+    ROBOT_PARAMS,
     ClientConnection,
     ClientState,
     Command,
@@ -48,7 +49,7 @@ from .config import BAUD_RATES
 
 log = logging.getLogger(__name__)
 
-LinkState = Literal["disconnected", "connecting", "connected"]
+LinkState = Literal["disconnected", "connecting", "connected", "refused"]
 READ_SLICE = 0.02  # wall seconds per blocking wait, so signals are noticed quickly
 READ_CHUNK = 4096
 BAUD_PROBE = 0.9  # §2.6: wait this long for any packet at the new rate, else go back
@@ -67,6 +68,7 @@ class LinkSettings:
     sip_timeout: float = 1.0
     reconnect_min: float = 0.2
     reconnect_max: float = 5.0
+    model: str = "auto"  # "auto" or a protocol.ROBOT_PARAMS name (forced geometry)
 
     @property
     def is_serial(self) -> bool:
@@ -125,7 +127,7 @@ class RobotLink:
         """Do link work (reconnect, handshake, reads) until simulated time ``until``."""
         while stop is None or not stop.is_set():
             now = self.clock.now()
-            if self.state == "disconnected":
+            if self.state in ("disconnected", "refused"):
                 if self._waiting_device and now >= self._next_attempt:
                     if self._device_absent():  # one stat(); no open() until it is back
                         self._next_attempt = now + DEVICE_POLL
@@ -142,7 +144,7 @@ class RobotLink:
                     return
                 continue
             self._housekeeping(now)
-            if self.state == "disconnected":
+            if self.state in ("disconnected", "refused"):
                 continue
             remaining = until - now
             if remaining <= 0:
@@ -172,7 +174,7 @@ class RobotLink:
         changed = state != self.state
         self.state, self.detail = state, detail
         if changed:
-            quiet = state != "disconnected" or detail == "shutdown"
+            quiet = state in ("connecting", "connected") or detail == "shutdown"
             (log.info if quiet else log.warning)("link %s: %s", state, detail)
             if self.on_state is not None:
                 self.on_state(state, detail)
@@ -230,7 +232,7 @@ class RobotLink:
         self._next_attempt = now + delay
         self._backoff = min(self._backoff * 2.0, self.s.reconnect_max)
 
-    def _drop(self, reason: str, *, count: bool = True) -> None:
+    def _drop(self, reason: str, *, count: bool = True, state: LinkState = "disconnected") -> None:
         """Best-effort STOP + CLOSE (the robot may still hear us even if we cannot hear it,
         and our SYNC0 retries would be PULSEs feeding its watchdog), then close the port;
         the next ``service`` retries after the backoff."""
@@ -248,7 +250,7 @@ class RobotLink:
         self._port, self._client, self._interp, self._fd = None, None, None, None
         if count and was == "connected":
             self.counters.losses += 1
-        self._set_state("disconnected", reason)
+        self._set_state(state, reason)
         self._schedule_retry(self.clock.now(), reason)
 
     def _flush(self) -> bool:
@@ -334,12 +336,37 @@ class RobotLink:
                 self.counters.handshake_failures += 1
                 self._drop(f"handshake failed: {ev.reason}", count=False)
 
-    def _connected(self, identity: SyncReply, now: float) -> None:
+    def _select_params(self, identity: SyncReply) -> RobotParams | str:
+        """Geometry for this robot, or the reason to refuse it (§2.2 step 3: SYNC2 carries
+        name, class, subclass). ``robot.model`` forces a geometry (warning on disagreement)."""
+        known = ", ".join(sorted(ROBOT_PARAMS))
+        cls, sub = identity.robot_class.strip(), identity.subclass.strip()
+        if self.s.model != "auto":
+            forced = params_for(self.s.model)
+            if cls.lower() != "pioneer" or sub.lower() != forced.name:
+                log.warning(
+                    "robot says class %r subclass %r; using %s geometry (robot.model)",
+                    cls,
+                    sub,
+                    forced.name,
+                )
+            return forced
+        if cls.lower() != "pioneer":
+            return f"unknown robot class {cls!r} (expected 'Pioneer'); set robot.model to override"
         try:
-            params = params_for(identity.subclass)
-        except ProtocolError as e:
-            log.warning("%s; using p3dx-sh geometry", e)
-            params = params_for("p3dx-sh")
+            return params_for(sub)
+        except ProtocolError:
+            return f"unknown robot subclass {sub!r} (known: {known}); set robot.model to override"
+
+    def _connected(self, identity: SyncReply, now: float) -> None:
+        self.identity = identity
+        choice = self._select_params(identity)
+        if isinstance(choice, str):  # refuse: CLOSE (in _drop), report, retry with backoff
+            self.params = None
+            self.counters.handshake_failures += 1
+            self._drop(f"refused {identity.name!r}: {choice}", count=False, state="refused")
+            return
+        params = choice
         self.identity, self.params = identity, params
         self.robot_config = None
         self._interp = SipInterpreter(params)

@@ -124,6 +124,7 @@ class Daemon:
                 sip_timeout=lk.sip_timeout,
                 reconnect_min=lk.reconnect_min,
                 reconnect_max=lk.reconnect_max,
+                model=r.model,
             ),
             self.clock,
             on_sip=self._on_sip,
@@ -170,7 +171,7 @@ class Daemon:
             self.robot = None
             self._sip_t = -math.inf
             self._gaps.clear()
-        elif state == "disconnected":
+        elif state in ("disconnected", "refused"):
             self.machine.link_lost(now)
             self.limiter.reset()
             self.robot = None

@@ -11,9 +11,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"  # 1.1: link "refused"
 
-LinkState = Literal["disconnected", "connecting", "connected"]
+LinkState = Literal["disconnected", "connecting", "connected", "refused"]
 Mode = Literal["idle", "navigating", "teleop", "stopped", "estop"]
 GoalOutcome = Literal[
     "reached", "unreachable", "cancelled", "preempted", "estop", "link_lost", "blocked"

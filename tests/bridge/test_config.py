@@ -109,7 +109,7 @@ def test_schema_command_lists_every_message() -> None:
     )
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
-    assert doc["schema_version"] == "1.0"
+    assert doc["schema_version"] == "1.1"
     models = set(doc["models"])
     assert {
         "Odom",
@@ -140,3 +140,11 @@ def test_journald_logging_has_no_timestamps(monkeypatch: pytest.MonkeyPatch) -> 
     setup_logging("INFO")
     text = logging.getLogger().handlers[0].format(rec)
     assert text.endswith("WARNING bridge.x: hello") and text[:4].isdigit()
+
+
+def test_robot_model_auto_or_known() -> None:
+    assert load_config(environ={}).robot.model == "auto"
+    cfg = load_config(environ={"PIONEER_BRIDGE_ROBOT_MODEL": "P3DX-SH"})
+    assert cfg.robot.model == "p3dx-sh"
+    with pytest.raises(ConfigError, match=r"robot.model: .*'auto' or one of p2dx"):
+        load_config(environ={"PIONEER_BRIDGE_ROBOT_MODEL": "zx-81"})

@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 import serial
 
-from protocol import ClientConnection, ClientState, SipReceived
+from protocol import ClientConnection, ClientState, ServerConnection, SipReceived, SyncReply
+from protocol.server import Closed, HandshakeReset
 from sim_firmware.linetap import read_log
 
 from .harness import Rig, wait_for
@@ -210,51 +211,100 @@ def test_silent_robot_backoff_and_cpu(tmp_path: Path) -> None:
         rig.close()
 
 
-def test_unknown_identity(tmp_path: Path) -> None:
-    """A robot that answers SYNC2 with an unknown name/class/subclass."""
-    from protocol import ServerConnection, SyncReply
+class _OddRobot:
+    """A robot on a raw pty that answers the sync with `identity` (and nothing else)."""
 
-    rig = Rig(tmp_path, start_daemon=False, tap=False)
-    import threading
-    import tty
+    def __init__(self, tmp_path: Path, identity: SyncReply) -> None:
+        import threading
+        import tty
 
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    link = tmp_path / "odd-robot"
-    os.symlink(os.ttyname(slave), link)
-    stop = threading.Event()
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.link = tmp_path / "odd-robot"
+        os.symlink(os.ttyname(self.slave), self.link)
+        self.stop = threading.Event()
+        self.closes = 0  # CLOSE commands received (one per refused attempt)
+        self.srv = ServerConnection(identity)
+        self.th = threading.Thread(target=self._run, daemon=True)
+        self.th.start()
 
-    def robot() -> None:
-        srv = ServerConnection(SyncReply("Zorg", "Hovercraft", "zx-81"))
-        os.set_blocking(master, False)
-        while not stop.is_set():
+    def _run(self) -> None:
+        os.set_blocking(self.master, False)
+        while not self.stop.is_set():
             try:
-                data = os.read(master, 512)
+                data = os.read(self.master, 512)
             except BlockingIOError:
                 time.sleep(0.01)
                 continue
-            srv.receive_data(data, time.monotonic())
-            out = srv.data_to_send()
+            for ev in self.srv.receive_data(data, time.monotonic()):
+                self.closes += isinstance(ev, Closed | HandshakeReset)
+            out = self.srv.data_to_send()
             if out:
-                os.write(master, out)
+                os.write(self.master, out)
 
-    th = threading.Thread(target=robot, daemon=True)
-    th.start()
+    def close(self) -> None:
+        self.stop.set()
+        self.th.join(2)
+        os.close(self.master)
+        os.close(self.slave)
+
+
+@pytest.mark.parametrize(
+    ("identity", "reason"),
+    [
+        (("Zorg", "Hovercraft", "zx-81"), r"unknown robot class 'Hovercraft'"),
+        (
+            ("Zorg", "Pioneer", "zx-81"),
+            r"unknown robot subclass 'zx-81' \(known: .*p3dx-sh.*\); "
+            r"set robot.model to override",
+        ),
+    ],
+)
+def test_unknown_identity(tmp_path: Path, identity: tuple[str, str, str], reason: str) -> None:
+    """A robot that answers SYNC2 with an unknown class/subclass is refused (CLOSE, status
+    link "refused" with the reason), retried with backoff, no busy loop."""
+    rig = Rig(tmp_path, start_daemon=False, tap=False)
+    robot = _OddRobot(tmp_path, SyncReply(*identity))
     try:
-        rig.port = str(link)
+        rig.port = str(robot.link)
         d = rig.start_daemon()
-        hit = d.wait_line(r"zx-81", 20)
+        hit = d.wait_line(reason, 20)
         print(f"\nunknown identity: daemon log {hit[1].split(': ', 1)[-1]!r}")
-        _, st = rig.wait_status(lambda m: "zx-81" in json.dumps(m), 10, "status naming it")
+        _, st = rig.wait_status(lambda m: m["link"] == "refused", 10, "status refused")
         print(f"status: link {st['link']}: {st['link_detail']!r}, robot {st['robot']}")
-        assert re.search(r"unknown robot subclass 'zx-81'", hit[1]), hit
+        assert re.search(reason, st["link_detail"]), st
+        assert st["robot"]["subclass"] == "zx-81" and st["mode"] == "idle"
+        t0, c0, n0 = time.monotonic(), _cpu_seconds(d.pid), robot.closes
+        assert n0 >= 1  # refused with CLOSE
+        wait_for(lambda: time.monotonic() - t0 > 5.0, 8, "5 s of refusals")
+        cpu = (_cpu_seconds(d.pid) - c0) / (time.monotonic() - t0)
+        attempts = robot.closes - n0
+        print(f"refusals in 5 s: {attempts}, CPU {cpu * 100:.1f} %")
+        assert 1 <= attempts <= 6, attempts  # exponential backoff 0.4, 0.8, 1.6, 3.2 s ...
+        assert cpu < 0.15
+        assert rig.get("goal", json.dumps({"x": 1, "y": 0}))["accepted"] is False
         _no_traceback(rig)
     finally:
-        stop.set()
-        th.join(2)
         rig.close()
-        os.close(master)
-        os.close(slave)
+        robot.close()
+
+
+def test_unknown_identity_forced_model(tmp_path: Path) -> None:
+    """robot.model forces a geometry: the odd robot is accepted, with a warning."""
+    rig = Rig(tmp_path, start_daemon=False, tap=False)
+    robot = _OddRobot(tmp_path, SyncReply("Zorg", "Hovercraft", "zx-81"))
+    try:
+        rig.port = str(robot.link)
+        d = rig.start_daemon(env={"PIONEER_BRIDGE_ROBOT_MODEL": "p3dx-sh"})
+        hit = d.wait_line(r"using p3dx-sh geometry \(robot.model\)", 20)
+        print(f"\nforced model: {hit[1].split(': ', 1)[-1]!r}")
+        assert "WARNING" in hit[1] and "zx-81" in hit[1], hit
+        _, st = rig.wait_status(lambda m: m["link"] == "connected", 10, "connected (forced)")
+        assert st["robot"]["subclass"] == "zx-81"
+        _no_traceback(rig)
+    finally:
+        rig.close()
+        robot.close()
 
 
 def _cpu_seconds(pid: int) -> float:
