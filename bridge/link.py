@@ -33,6 +33,7 @@ from protocol import (
     Connected,
     Event,
     HandshakeFailed,
+    OtherPacket,
     ProtocolError,
     RobotParams,
     RobotState,
@@ -54,6 +55,7 @@ READ_SLICE = 0.02  # wall seconds per blocking wait, so signals are noticed quic
 READ_CHUNK = 4096
 BAUD_PROBE = 0.9  # §2.6: wait this long for any packet at the new rate, else go back
 DEVICE_POLL = 0.2  # s between stat() calls while the device path is absent (unplugged)
+RESET_IDS = (0xFE, 0xFF)  # §2.1: microcontroller reset notice; ARIA drops the connection
 REFUSED_MAX = 1.0  # s, backoff cap while a socket:// robot refuses connections (cheap to retry)
 
 
@@ -335,6 +337,12 @@ class RobotLink:
             elif isinstance(ev, HandshakeFailed):
                 self.counters.handshake_failures += 1
                 self._drop(f"handshake failed: {ev.reason}", count=False)
+            elif (
+                isinstance(ev, OtherPacket)
+                and ev.packet.id in RESET_IDS
+                and self.state == "connected"
+            ):  # the robot rebooted under us: link loss, resync (§2.1)
+                self._drop(f"robot controller reset (packet {ev.packet.id:#04x})")
 
     def _select_params(self, identity: SyncReply) -> RobotParams | str:
         """Geometry for this robot, or the reason to refuse it (§2.2 step 3: SYNC2 carries
