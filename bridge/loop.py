@@ -428,7 +428,9 @@ class Daemon:
         self.schedule.origin = now
         last_tick = now
         ready = False
-        recent: deque[float] = deque(maxlen=max(2, round(self.cfg.loop.rate)))  # ~1 s of ticks
+        # rate over ~2 s of ticks: SIP-aligned ticks jitter with the SIP arrival, a 1 s window
+        # read up to +-5 % at 10 Hz
+        recent: deque[float] = deque(maxlen=max(3, round(2 * self.cfg.loop.rate) + 1))
         while not self.stop_event.is_set():
             target = self.schedule.next_tick()
             self.link.service(target, self.stop_event)

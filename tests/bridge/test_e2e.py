@@ -355,3 +355,21 @@ def test_time_scale_mismatch_is_reported(rig_factory) -> None:  # type: ignore[n
     while "does --time-scale" not in rig.daemon.text() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert "does --time-scale 4 match" in rig.daemon.text()
+
+
+@pytest.mark.parametrize("rate", [10.0, 50.0])
+def test_status_loop_rate_matches_target(rig_factory, rate: float) -> None:  # type: ignore[no-untyped-def]
+    """status.loop.rate_hz (the daemon's own measurement) within +-10 % of loop.rate, every
+    sample over 3 s, and it agrees with the rate status samples really arrive at."""
+    rig: Rig = rig_factory("pty", scale=1.0, rate=rate)
+    w = rig.w
+    w.wait_for(lambda w: w.status.loop.cycles > 2 * rate, 10, "1 s of cycles")
+    w.pump()
+    n0, t0 = len(w.history["status"]), w.status.t
+    w.wait_for(lambda w: w.status.t - t0 >= 3.0, 10, "3 s")
+    window = w.history["status"][n0:]
+    readings = [s.loop.rate_hz for s in window]
+    arrived = len(window) / (window[-1].t - t0)
+    print(f"\n{rate:g} Hz: rate_hz {min(readings):.2f}..{max(readings):.2f}, arrived {arrived:.2f}")
+    assert all(0.9 * rate <= r <= 1.1 * rate for r in readings), (min(readings), max(readings))
+    assert 0.9 * rate <= arrived <= 1.1 * rate
