@@ -104,6 +104,19 @@ class NavSection(_Section):
     contact_timeout: float = Field(
         default=2.0, ge=0.0, le=60.0, description="bumper/stall contact ends a goal after (s)"
     )
+    on_link_loss: Literal["end", "resume"] = Field(
+        default="resume",
+        description="a goal when the link drops: end (link_lost) or pause and resume on reconnect",
+    )
+    resume_within: float = Field(
+        default=30.0, gt=0.0, le=3600.0, description="paused goal ends (link_lost) after (s)"
+    )
+    resume_max_jump: float = Field(
+        default=2.0,
+        gt=0.0,
+        le=100.0,
+        description="odometry jump across a reconnect that means it was reset (m)",
+    )
 
 
 class ZenohSection(_Section):

@@ -114,6 +114,7 @@ class RobotLink:
         self._next_attempt = -math.inf
         self._backoff = settings.reconnect_min
         self._waiting_device = False  # polling an absent device path (see _schedule_retry)
+        self.reset_notice = False  # the last loss was a controller reset notice (§2.1)
         self._baud_probe: tuple[float, int] | None = None  # (deadline, old baud)
         self._rx_since_switch = False
         self._last_pulse = -math.inf
@@ -342,6 +343,7 @@ class RobotLink:
                 and ev.packet.id in RESET_IDS
                 and self.state == "connected"
             ):  # the robot rebooted under us: link loss, resync (§2.1)
+                self.reset_notice = True
                 self._drop(f"robot controller reset (packet {ev.packet.id:#04x})")
 
     def _select_params(self, identity: SyncReply) -> RobotParams | str:
@@ -375,6 +377,7 @@ class RobotLink:
             self._drop(f"refused {identity.name!r}: {choice}", count=False, state="refused")
             return
         params = choice
+        self.reset_notice = False
         self.identity, self.params = identity, params
         self.robot_config = None
         self._interp = SipInterpreter(params)

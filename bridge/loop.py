@@ -99,6 +99,8 @@ class Daemon:
             geofence=cfg.nav.geofence,
             contact_timeout=cfg.nav.contact_timeout,
             odom_error=cfg.nav.odometry_error,
+            on_link_loss=cfg.nav.on_link_loss,
+            resume_within=cfg.nav.resume_within,
         )
         self.period = 1.0 / cfg.loop.rate
         # stop commanding motion once the newest SIP is this old (§2.4); loss at sip_timeout
@@ -112,6 +114,10 @@ class Daemon:
         self._nav_geometry: str | None = None
         self._gaps: deque[float] = deque(maxlen=GAP_WINDOW)  # recent SIP intervals
         self._scale_warned = False
+        # odometry continuity across a reconnect (a paused goal resumes only if it holds)
+        self._last_pose: tuple[float, float, float] | None = None
+        self._before_loss: tuple[tuple[float, float, float] | None, str, bool] | None = None
+        self._await_restore = False
         r, lk = cfg.robot, cfg.link
         self.link = RobotLink(
             LinkSettings(
@@ -150,6 +156,7 @@ class Daemon:
             self._check_time_scale(gap, period)
         self._sip_t = t
         self.robot = state
+        self._last_pose = (state.x, state.y, state.theta)
         if self.ring is not None:
             self.ring.update(state.sonar, t)
         self.schedule.align(t)
@@ -171,11 +178,37 @@ class Daemon:
             self.robot = None
             self._sip_t = -math.inf
             self._gaps.clear()
+            self._await_restore = self._before_loss is not None
         elif state in ("disconnected", "refused"):
-            self.machine.link_lost(now)
+            if self._before_loss is None or self.link.reset_notice:
+                ident = self.link.identity
+                who = f"{ident.name}/{ident.robot_class}/{ident.subclass}" if ident else ""
+                self._before_loss = (self._last_pose, who, self.link.reset_notice)
+            self.machine.link_lost(now, f"robot link lost ({detail})")
             self.limiter.reset()
             self.robot = None
         self.notifier.status(f"link {state}: {detail}")
+
+    def _odometry_reset(self, st: RobotState) -> str | None:
+        """Why the odometry of the first SIP after a reconnect is not the one a paused goal was
+        set in (None: continuous). A power-on reset restarts odometry at (0, 0, 0)."""
+        assert self._before_loss is not None
+        pose, who, reset = self._before_loss
+        ident = self.link.identity
+        now_who = f"{ident.name}/{ident.robot_class}/{ident.subclass}" if ident else ""
+        if reset:
+            return "robot controller reset while the link was down (§2.1)"
+        if who and now_who != who:
+            return f"a different robot answered ({who} -> {now_who})"
+        if pose is None:
+            return None
+        jump = math.hypot(st.x - pose[0], st.y - pose[1])
+        at_origin = abs(st.x) < 0.01 and abs(st.y) < 0.01 and abs(st.theta) < 0.01
+        if at_origin and math.hypot(pose[0], pose[1]) > 0.05:
+            return f"odometry restarted at (0, 0, 0) (was ({pose[0]:.2f}, {pose[1]:.2f}))"
+        if jump > self.cfg.nav.resume_max_jump:
+            return f"odometry jumped {jump:.2f} m across the reconnect"
+        return None
 
     def _check_time_scale(self, gap: float, period: float) -> None:
         """Warn once if SIPs arrive at a steadily wrong rate: daemon and robot/emulator
@@ -234,10 +267,17 @@ class Daemon:
             c = self.counters
             c.sip_age = age if c.sip_age == 0.0 else 0.9 * c.sip_age + 0.1 * age
             self._fresh_sip = False
+        m = self.machine
+        if self._await_restore and self.link.connected and self.robot is not None:
+            self._await_restore = False
+            m.link_restored(now, self._odometry_reset(self.robot))
+            self._before_loss = None
+        elif self.link.connected and self.robot is not None:
+            self._before_loss = None
+        m.check_pause(now)
         if self.api is not None:
             for req in self.api.drain():
                 self._handle(req, now)
-        m = self.machine
         fresh = now - self.link.last_sip <= self._stale_after
         if self.link.connected and self.robot is not None and self.ring is not None and fresh:
             st = self.robot
@@ -342,7 +382,7 @@ class Daemon:
         res = m.last_result
         return Nav(
             t=now,
-            state="navigating" if g is not None else "idle",
+            state="idle" if g is None else "paused" if m.mode == "paused" else "navigating",
             goal=GoalMsg(
                 id=g.id, x=g.x, y=g.y, tolerance=g.tolerance, radius=g.radius, travelled=g.travelled
             )

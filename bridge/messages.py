@@ -11,12 +11,19 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-SCHEMA_VERSION = "1.1"  # 1.1: link "refused"
+SCHEMA_VERSION = "1.1"  # 1.1: link "refused", mode/nav "paused", "odometry_reset"
 
 LinkState = Literal["disconnected", "connecting", "connected", "refused"]
-Mode = Literal["idle", "navigating", "teleop", "stopped", "estop"]
+Mode = Literal["idle", "navigating", "paused", "teleop", "stopped", "estop"]
 GoalOutcome = Literal[
-    "reached", "unreachable", "cancelled", "preempted", "estop", "link_lost", "blocked"
+    "reached",
+    "unreachable",
+    "cancelled",
+    "preempted",
+    "estop",
+    "link_lost",
+    "blocked",
+    "odometry_reset",
 ]
 
 
@@ -135,7 +142,7 @@ class GoalResult(_Msg):
 
 class Nav(_Msg):
     t: float
-    state: Literal["idle", "navigating"]
+    state: Literal["idle", "navigating", "paused"]
     goal: GoalMsg | None = None
     distance: float | None = None
     pose: list[float] | None = None  # [x, y, theta] the navigator steers by (corrected odometry)

@@ -1,9 +1,11 @@
 """Operating modes and goal bookkeeping (pure logic; time passed in, simulated seconds).
 
 idle -> navigating (goal) | teleop (vel) ; any -> stopped (stop, or bumper/stall contact) ;
-any -> estop (latched until clear). The output is a velocity *target*; limits are applied
-afterwards by the loop. While a bumper is pressed only motion away from it is accepted; while the
-motors report a stall no motion is accepted (§4.1 stall/bumper flags).
+any -> estop (latched until clear) ; navigating -> paused (link lost, ``on_link_loss="resume"``)
+-> navigating (link back, same odometry) | idle (not back within ``resume_within``: link_lost;
+odometry reset across the reconnect: odometry_reset). The output is a velocity *target*; limits
+are applied afterwards by the loop. While a bumper is pressed only motion away from it is
+accepted; while the motors report a stall no motion is accepted (§4.1 stall/bumper flags).
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -89,6 +91,8 @@ class ModeMachine:
     geofence: float = math.inf  # m, radius around the odometry origin
     contact_timeout: float = 2.0  # s of front bumper/stall contact before a goal is "blocked"
     odom_error: float = 0.0  # acceptance radius grows by this fraction of the path travelled
+    on_link_loss: Literal["end", "resume"] = "end"
+    resume_within: float = 30.0  # s a paused goal waits for the link
     mode: Mode = "idle"
     detail: str = ""  # why the current mode was entered
     goal: Goal | None = None
@@ -101,6 +105,7 @@ class ModeMachine:
     _pending_estop: bool = False
     _contact: tuple[bool, bool, bool] = (False, False, False)  # front, rear, stall
     _contact_since: float | None = None
+    _paused_since: float | None = None
     _ids: itertools.count[int] = field(default_factory=lambda: itertools.count(1))
 
     # --- commands -------------------------------------------------------------------------
@@ -194,12 +199,43 @@ class ModeMachine:
     def _set(self, mode: Mode, detail: str) -> None:
         self.mode, self.detail = mode, detail
 
-    def link_lost(self, now: float) -> None:
-        """Stop commanding; a goal in progress cannot survive the odometry reset of a reconnect."""
+    def link_lost(self, now: float, reason: str = "robot link lost") -> None:
+        """Stop commanding. A goal is paused (``on_link_loss="resume"``) or ended (link_lost)."""
+        if self.goal is not None and self.on_link_loss == "resume":
+            if self._paused_since is None:
+                self._paused_since = now
+                self._set(
+                    "paused",
+                    f"goal {self.goal.id} paused: {reason}; resumes if the link is back "
+                    f"within {self.resume_within:g} s",
+                )
+            return
         if self.goal is not None:
-            self._end_goal("link_lost", now, "robot link lost")
+            self._end_goal("link_lost", now, reason)
         if self.mode in ("navigating", "teleop"):
+            self._set("idle", reason)
+
+    def check_pause(self, now: float) -> None:
+        """End a paused goal whose link did not come back within ``resume_within``."""
+        if self._paused_since is not None and now - self._paused_since > self.resume_within:
+            self._end_goal("link_lost", now, f"link not back within {self.resume_within:g} s")
             self._set("idle", "robot link lost")
+
+    def link_restored(self, now: float, odometry_reset: str | None) -> None:
+        """First SIP after a reconnect: resume a paused goal, or end it if the odometry it was
+        set in no longer holds (robot power-cycled / replaced: ``odometry_reset`` says why)."""
+        g, since = self.goal, self._paused_since
+        if g is None or since is None:
+            return
+        if odometry_reset:
+            self._end_goal("odometry_reset", now, odometry_reset)
+            self._set("idle", f"goal {g.id} ended: {odometry_reset}")
+            return
+        self._paused_since = None
+        g.started += now - since  # the pause does not count against goal_timeout
+        g.last_pose = None  # no path "travelled" across the outage
+        self._contact_since = None  # the navigator keeps its state: same odometry frame
+        self._set("navigating", f"goal {g.id} resumed after {now - since:.1f} s")
 
     # --- per cycle --------------------------------------------------------------------------
 
@@ -246,3 +282,4 @@ class ModeMachine:
             return
         self.last_result = Result(g.id, outcome, now, self.goal_distance, detail)
         self.goal = None
+        self._paused_since = None

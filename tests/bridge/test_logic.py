@@ -220,3 +220,41 @@ def test_goal_radius_grows_with_distance_travelled() -> None:
     assert m.mode == "navigating"  # 0.5 m left, radius 0.39 m
     m.step(2.0, 0.1, (19.65, 0.0, 0.0), R)  # 0.35 m left < 0.02 x 19.65 m
     assert m.last_result is not None and m.last_result.outcome == "reached"
+
+
+def test_link_loss_end_mode_ends_goal() -> None:
+    m = machine()  # on_link_loss defaults to "end" in the pure machine
+    m.request_goal(3.0, 0.0, None, 0.0, link_ok=True)
+    m.link_lost(1.0, "robot link lost (EOF)")
+    assert m.goal is None and m.mode == "idle"
+    assert m.last_result is not None and m.last_result.outcome == "link_lost"
+    assert "EOF" in m.last_result.detail
+
+
+def test_link_loss_resume_pauses_then_resumes_or_ends() -> None:
+    m = ModeMachine(
+        StraightNav(), 0.2, goal_timeout=10.0, deadman=0.5, on_link_loss="resume", resume_within=5
+    )
+    m.request_goal(3.0, 0.0, None, 0.0, link_ok=True)
+    m.step(0.1, 0.1, (0.0, 0.0, 0.0), R)
+    m.link_lost(1.0, "robot link lost (EOF)")
+    assert m.mode == "paused" and m.goal is not None and m.last_result is None
+    assert "paused" in m.detail and "EOF" in m.detail and "5 s" in m.detail
+    m.check_pause(5.9)
+    assert m.mode == "paused"
+    assert not m.request_goal(1.0, 0.0, None, 5.9, link_ok=False).accepted  # link down
+    m.link_restored(6.0, None)
+    assert m.mode == "navigating" and m.goal is not None and m.goal.started == 5.0
+    assert m.step(6.1, 0.1, (0.1, 0.0, 0.0), R).motion
+    # second outage: not back in time -> link_lost with the reason
+    m.link_lost(7.0)
+    m.check_pause(12.1)
+    assert m.goal is None and m.mode == "idle"
+    assert m.last_result is not None and m.last_result.outcome == "link_lost"
+    assert "not back within 5 s" in m.last_result.detail
+    # third goal: the odometry was reset across the reconnect
+    m.request_goal(3.0, 0.0, None, 13.0, link_ok=True)
+    m.link_lost(14.0)
+    m.link_restored(15.0, "odometry restarted at (0, 0, 0)")
+    assert m.goal is None and m.last_result is not None
+    assert m.last_result.outcome == "odometry_reset" and "restarted" in m.last_result.detail

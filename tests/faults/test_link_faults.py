@@ -4,6 +4,7 @@ corrupted line, silent robot side. Figures are printed (pytest -s) and asserted.
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import time
@@ -27,9 +28,11 @@ def _no_traceback(rig: Rig) -> None:
     assert "Traceback" not in text and "Exception" not in text, text[-3000:]
 
 
-def _unplug_mid_goal(rig: Rig, seconds: float) -> dict[str, float]:
+def _unplug_mid_goal(rig: Rig, seconds: float, expect: str = "resumed") -> dict[str, float]:
+    """Unplug mid-goal. `expect`: "resumed" (default nav.on_link_loss = "resume": the goal is
+    paused while the cable is out and continues after the replug) or "link_lost" (ended)."""
     rig.wait_connected()
-    rig.goal(5.0, 5.5)
+    gid = rig.goal(5.0, 5.5)["id"]
     rig.wait_nav(lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving")
     mark = rig.sim.mark()
     t_pull = time.monotonic()
@@ -43,18 +46,36 @@ def _unplug_mid_goal(rig: Rig, seconds: float) -> dict[str, float]:
     assert info and info["name"] == "faults", info
     n_status = len(rig.status)
     wait_for(lambda: len(rig.status) >= n_status + 5, 5, "status while unplugged")
-    t_back = wait_for(lambda: not rig.ctl.stats()["unplugged"] and time.monotonic(), 10, "replug")
+    st = rig.last_status()
+    assert st is not None
+    if expect == "resumed":  # paused, never silently dropped, with the reason
+        assert st["mode"] == "paused" and f"goal {gid} paused" in st["mode_detail"], st
+        assert rig.nav[-1][1]["state"] == "paused" and rig.nav[-1][1]["goal"]["id"] == gid
+    t_back = wait_for(lambda: not rig.ctl.stats()["unplugged"] and time.monotonic(), 15, "replug")
     t_up, _ = rig.wait_status(lambda m: m["link"] == "connected", 10, "link back up")
-    _, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 5, "goal result")
-    res = nav["last_result"]
-    assert res["outcome"] == "link_lost" and res["detail"], res  # ended with a reason
+    if expect == "resumed":
+        t_go, nav = rig.wait_nav(
+            lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving again"
+        )
+        assert nav["goal"]["id"] == gid and nav["last_result"] is None, nav
+        p0 = rig.true_poses()[-1]
+        wait_for(
+            lambda: math.dist(rig.true_poses()[-1][2:], p0[2:]) > 0.1, 10, "robot moving again"
+        )
+    else:
+        _, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 5, "goal result")
+        res = nav["last_result"]
+        assert res["outcome"] == expect and res["detail"], res  # ended with a reason
     _no_traceback(rig)
-    return {
+    fig = {
         "down": t_down - t_pull,
         "watchdog_trip": t_wd - t_pull,
         "pose_frozen": t_still - t_pull,
         "reconnect_after_replug": t_up - t_back,
     }
+    if expect == "resumed":
+        fig["driving_after_replug"] = t_go - t_back
+    return fig
 
 
 def _check(fig: dict[str, float], label: str) -> None:
@@ -89,6 +110,64 @@ def test_unplug_mid_goal_tcp(tmp_path: Path) -> None:
     rig = Rig(tmp_path, tcp=True)
     try:
         _check(_unplug_mid_goal(rig, 3.0), "tcp unplug 3 s")
+    finally:
+        rig.close()
+
+
+def test_unplug_mid_goal_end_mode(tmp_path: Path) -> None:
+    """nav.on_link_loss = "end": the goal ends at once with reason link_lost."""
+    rig = Rig(tmp_path, daemon_env={"PIONEER_BRIDGE_NAV_ON_LINK_LOSS": "end"})
+    try:
+        _check(_unplug_mid_goal(rig, 3.0, expect="link_lost"), "pty unplug 3 s, on_link_loss end")
+        res = rig.nav[-1][1]["last_result"]
+        assert "robot link lost" in res["detail"], res
+    finally:
+        rig.close()
+
+
+def test_unplug_longer_than_resume_within(tmp_path: Path) -> None:
+    """The paused goal ends (link_lost) when the link is not back within nav.resume_within."""
+    rig = Rig(tmp_path, daemon_env={"PIONEER_BRIDGE_NAV_RESUME_WITHIN": "3"})
+    try:
+        rig.wait_connected()
+        gid = rig.goal(5.0, 5.5)["id"]
+        rig.wait_nav(lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving")
+        rig.ctl.unplug(6.0)
+        t_down, _ = rig.wait_status(lambda m: m["mode"] == "paused", 5, "goal paused")
+        t_end, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 8, "goal ended")
+        res = nav["last_result"]
+        print(f"\npaused goal ended {t_end - t_down:.2f} s after the pause: {res['detail']!r}")
+        assert res["id"] == gid and res["outcome"] == "link_lost", res
+        assert "not back within 3 s" in res["detail"] and 2.5 < t_end - t_down < 4.5
+        rig.wait_connected(15)
+        assert rig.nav[-1][1]["state"] == "idle"  # not resumed after the replug
+        _no_traceback(rig)
+    finally:
+        rig.close()
+
+
+def test_power_cycle_mid_goal_ends_with_odometry_reset(tmp_path: Path) -> None:
+    """Robot power-cycled while a goal is paused: odometry restarts at 0, so the goal is ended
+    (odometry_reset) rather than resumed blindly in a frame that no longer exists."""
+    rig = Rig(tmp_path)
+    try:
+        rig.wait_connected()
+        gid = rig.goal(5.0, 5.5)["id"]
+        rig.wait_nav(
+            lambda m: m["state"] == "navigating" and math.hypot(*m["pose"][:2]) > 0.3,
+            20,
+            "0.3 m along",
+        )
+        rig.restart_sim()  # power cycle: the tap follows the new emulator on the same link
+        rig.wait_status(lambda m: m["mode"] == "paused", 5, "goal paused")
+        _, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 20, "goal ended")
+        res = nav["last_result"]
+        print(f"\npower cycle mid-goal: {res['outcome']}: {res['detail']!r}")
+        assert res["id"] == gid and res["outcome"] == "odometry_reset", res
+        assert "(0, 0, 0)" in res["detail"], res
+        st = rig.wait_connected(5)
+        assert st["mode"] == "idle" and rig.nav[-1][1]["state"] == "idle"
+        _no_traceback(rig)
     finally:
         rig.close()
 
