@@ -28,6 +28,7 @@ from .fuzzy import PAPER_RULES, FuzzyCovariance, RuleBase
 from .localization import HeadingCorrector, HeadingFixConfig
 from .memory import DeadEndMemory, MemoryConfig
 from .perception import Features, Perception, PerceptionConfig, SonarPoseLike
+from .safety import GovernorConfig, SafetyGovernor
 from .supervisor import Supervisor, SupervisorConfig
 
 NAMES = ("CN", "WF_L", "WF_R", "GS", "OA")
@@ -48,6 +49,7 @@ class NavigatorConfig:
     w_max: float = 1.0
     heading_fix: HeadingFixConfig = field(default_factory=HeadingFixConfig)
     memory: MemoryConfig = field(default_factory=MemoryConfig)
+    governor: GovernorConfig = field(default_factory=GovernorConfig)  # after the DIFs
     goal_hold_rate: float = 1.0  # m/s, release rate of the goal-direction clearance hold
     goal_tolerance: float = 0.1  # m, stop (0, 0) inside this radius; 0 = never stop
     controllers: tuple[str, ...] = NAMES
@@ -77,6 +79,8 @@ class StepDiagnostics:
     fused_var_w: float = math.inf
     state: dict[str, bool] = field(default_factory=dict)
     pose: Pose = (0.0, 0.0, 0.0)  # pose used (odometry after heading correction)
+    u_fused: float = 0.0  # u before the safety governor
+    free_arc: float = math.inf  # m, governor's free arc length (minus stop margin)
 
 
 class FusedNavigator:
@@ -99,6 +103,7 @@ class FusedNavigator:
         self.supervisor = Supervisor(self.names, cfg.supervisor)
         self.localizer = HeadingCorrector(cfg.heading_fix)
         self.memory = DeadEndMemory(cfg.memory)
+        self.safety = SafetyGovernor(self.perception, cfg.governor)
         self.dif_u = InformationFilter(len(self.names), cfg.q_u)
         self.dif_w = InformationFilter(len(self.names), cfg.q_w)
         self.t = 0.0
@@ -117,6 +122,7 @@ class FusedNavigator:
         self._d_goal = 0.0
         self.localizer.reset()
         self.memory.reset()
+        self.safety.reset()
 
     def step(
         self, ranges: Sequence[float], pose: Pose, goal: Point, dt: float
@@ -154,6 +160,9 @@ class FusedNavigator:
         u, w = self._combine(outs, covs, act, f)
         u = min(max(u, 0.0), cfg.u_max)
         w = sat(w, cfg.w_max)
+        self.safety.observe(f.r, odom, dt)  # raw odometry: locally consistent
+        u_fused = u
+        u = self.safety.limit(odom, u, w)  # stop within the free arc (control/safety.py)
         if cfg.goal_tolerance > 0.0 and rho < cfg.goal_tolerance:
             u = w = 0.0
         diag = StepDiagnostics(
@@ -173,6 +182,8 @@ class FusedNavigator:
             fused_var_w=self.dif_w.variance,
             state=sup.state,
             pose=pose,
+            u_fused=u_fused,
+            free_arc=self.safety.free,
         )
         return u, w, diag
 
