@@ -52,7 +52,7 @@ DAEMON_OUT = (
 
 
 class AccessConfig(BaseModel):
-    """``[zenoh.access]``: who may command the robot; secrets live in files outside the repo."""
+    """``[access]``: who may command the robot; secrets live in files outside the repo."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -355,12 +355,12 @@ def exposure_warning(
     ]
     if remote and not cfg.enabled:
         return (
-            f"listening on {', '.join(remote)} without [zenoh.access]: anyone on the network "
+            f"listening on {', '.join(remote)} without [access]: anyone on the network "
             "can command the robot"
         )
     if cfg.enabled and connect:
         return (
-            f"[zenoh.access] enabled with connect = {list(connect)}: links the daemon opens carry "
+            f"[access] enabled with connect = {list(connect)}: links the daemon opens carry "
             "no peer identity, so the ACL denies all traffic on them; let tools connect to the "
             "daemon instead"
         )

@@ -18,6 +18,7 @@ from typing import Any
 import zenoh
 from pydantic import BaseModel, ValidationError
 
+from .access import AccessConfig, access_json5
 from .config import ZenohSection
 from .messages import SCHEMA_VERSION, EstopCmd, GoalCmd, GoalReply, StopCmd, VelCmd
 from .zconf import session_config
@@ -76,7 +77,13 @@ def _short(err: ValidationError | ValueError) -> str:
 class ZenohApi:
     """Owns the Zenoh session; ``requests`` is what the loop consumes."""
 
-    def __init__(self, cfg: ZenohSection, prefix: str, info: Callable[[], BaseModel]) -> None:
+    def __init__(
+        self,
+        cfg: ZenohSection,
+        prefix: str,
+        info: Callable[[], BaseModel],
+        access: AccessConfig | None = None,
+    ) -> None:
         self.prefix = prefix
         self.requests: queue.SimpleQueue[Request] = queue.SimpleQueue()
         self.bad_commands = 0
@@ -87,6 +94,7 @@ class ZenohApi:
             listen=cfg.listen,
             connect=cfg.connect,
             multicast_scouting=cfg.multicast_scouting,
+            extra=access_json5(prefix, access) if access is not None and access.enabled else None,
         )
         self.session = zenoh.open(conf)
         try:

@@ -11,7 +11,8 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
-from .config import ConfigError, example_toml, load_config
+from .access import access_json5, exposure_warning
+from .config import BridgeConfig, ConfigError, example_toml, load_config
 from .logsetup import setup_logging
 
 log = logging.getLogger("bridge")
@@ -49,13 +50,26 @@ def _add_run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
 
 
+def check_access(cfg: BridgeConfig) -> str | None:
+    """Check the access files now (ConfigError, exit 2) and return an exposure warning, if any.
+    The fragment itself (it may hold a password) is dropped, never printed."""
+    try:
+        access_json5(cfg.key_prefix, cfg.access)
+    except ValueError as e:
+        raise ConfigError(f"invalid configuration (access): {e}") from None
+    return exposure_warning(cfg.zenoh.listen, cfg.access, cfg.zenoh.connect)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     import zenoh
 
     from .loop import Daemon  # heavy imports (zenoh, control) only when running
 
     cfg = load_config(args.config, cli=_cli_overrides(args))
+    warning = check_access(cfg)
     setup_logging(cfg.log.level)
+    if warning:
+        log.warning("%s", warning)
     daemon = Daemon(cfg)
 
     def on_signal(signum: int, _frame: FrameType | None) -> None:
@@ -74,6 +88,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         cfg.loop.rate,
         cfg.loop.time_scale,
     )
+    if cfg.access.enabled:
+        log.info(
+            "access control on (%s): operators %s, viewers %s",
+            cfg.access.auth,
+            cfg.access.operators,
+            cfg.access.viewers,
+        )
     try:
         daemon.run()
     except zenoh.ZError as e:  # endpoint in use, router unreachable in client mode, ...
@@ -95,7 +116,10 @@ def cmd_check_config(args: argparse.Namespace) -> int:
         print(example_toml(), end="")
         return 0
     cfg = load_config(args.file)
+    warning = check_access(cfg)
     print(f"{args.file}: OK (key prefix {cfg.key_prefix})")
+    if warning:
+        print(f"warning: {warning}")
     if args.show:
         print(json.dumps(cfg.model_dump(mode="json"), indent=2))
     return 0

@@ -18,6 +18,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from protocol import ROBOT_PARAMS
 
+from .access import AccessConfig
+
 ENV_PREFIX = "PIONEER_BRIDGE_"
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200)  # HOSTBAUD codes 0..4 (fact sheet §2.6)
 Baud = Literal[9600, 19200, 38400, 57600, 115200]
@@ -156,6 +158,7 @@ class BridgeConfig(_Section):
     teleop: TeleopSection = TeleopSection()
     nav: NavSection = NavSection()
     zenoh: ZenohSection = ZenohSection()
+    access: AccessConfig = AccessConfig()  # remote access: see /work/notes/access.md
     log: LogSection = LogSection()
 
     @property

@@ -16,6 +16,7 @@ from typing import TextIO
 
 import zenoh
 
+from .client_auth import add_auth_flags, auth_fragment
 from .messages import GoalReply, Nav
 from .zconf import DEFAULT_ENDPOINT, client_config
 
@@ -143,9 +144,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         help=f"Zenoh endpoint of the daemon (default {DEFAULT_ENDPOINT})",
     )
     ap.add_argument("--wait", type=float, help="give up after this many seconds")
+    add_auth_flags(ap)
     args = ap.parse_args(argv)
+    auth = auth_fragment(ap, args)
     prefix = args.key_prefix or f"pioneer/{args.name}"
-    with zenoh.open(client_config(args.connect)) as session:
+    with zenoh.open(client_config(args.connect, auth=auth)) as session:
         return follow(session, prefix, args.x, args.y, args.tolerance, args.wait, sys.stdout)
 
 

@@ -457,7 +457,7 @@ class Daemon:
 
     def run(self) -> None:
         """Open Zenoh, loop until ``stop_event``, then stop the robot, CLOSE, close Zenoh."""
-        self.api = ZenohApi(self.cfg.zenoh, self.prefix, self.info)
+        self.api = ZenohApi(self.cfg.zenoh, self.prefix, self.info, self.cfg.access)
         try:
             self._run_loop()
         finally:

@@ -13,6 +13,7 @@ from typing import Any
 import zenoh
 from pydantic import BaseModel
 
+from .client_auth import add_auth_flags, auth_fragment
 from .messages import Nav, Odom, Sonar, Status
 from .zconf import DEFAULT_ENDPOINT, client_config
 
@@ -122,10 +123,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--hz", type=float, default=5.0, help="redraw rate")
     ap.add_argument("--once", action="store_true", help="print one frame once all keys arrived")
     ap.add_argument("--wait", type=float, default=10.0, help="with --once: give up after (s)")
+    add_auth_flags(ap)
     args = ap.parse_args(argv)
+    auth = auth_fragment(ap, args)
     prefix = args.key_prefix or f"pioneer/{args.name}"
     latest = Latest()
-    with zenoh.open(client_config(args.connect)) as session:
+    with zenoh.open(client_config(args.connect, auth=auth)) as session:
         subs = [session.declare_subscriber(f"{prefix}/{k}", latest.callback(k)) for k in MODELS]
         try:
             return _loop(args, prefix, latest)

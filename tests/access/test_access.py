@@ -450,7 +450,7 @@ def test_file_errors(tmp_path: Path, creds: dict[str, Path]) -> None:
 def test_exposure_warning() -> None:
     off = AccessConfig()
     assert exposure_warning(["tcp/127.0.0.1:7447", "tcp/[::1]:7447"], off) is None
-    assert "without [zenoh.access]" in (exposure_warning(["tcp/0.0.0.0:7447"], off) or "")
+    assert "without [access]" in (exposure_warning(["tcp/0.0.0.0:7447"], off) or "")
     mtls = AccessConfig.model_construct(enabled=True, auth="mtls")
     assert "not tls/" in (exposure_warning(["tcp/0.0.0.0:7447"], mtls) or "")
     assert exposure_warning(["tls/0.0.0.0:7447"], mtls) is None

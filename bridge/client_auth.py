@@ -1,0 +1,49 @@
+"""Credential flags shared by the client tools (`pioneer-goal`, `pioneer-monitor`).
+
+`--user U --password-file F` (both or neither) authenticate with the daemon's usrpwd dictionary;
+`--tls-ca/--tls-cert/--tls-key` (all or none) with a client certificate on a ``tls/`` endpoint.
+Passwords are only ever read from files (never a flag: it would show in ``ps``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from .access import client_tls_json5, client_usrpwd_json5
+
+
+def add_auth_flags(ap: argparse.ArgumentParser) -> None:
+    g = ap.add_argument_group("authentication (daemon with [access] enabled)")
+    g.add_argument("--user", metavar="U", help="user name (with --password-file)")
+    g.add_argument("--password-file", type=Path, metavar="F", help="file holding the password")
+    g.add_argument("--tls-ca", type=Path, metavar="PEM", help="CA of the daemon certificate")
+    g.add_argument("--tls-cert", type=Path, metavar="PEM", help="client certificate")
+    g.add_argument("--tls-key", type=Path, metavar="PEM", help="client private key (chmod 600)")
+
+
+def _merge(a: dict[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and k in out else v
+    return out
+
+
+def auth_fragment(ap: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, Any] | None:
+    """Zenoh config fragment for the flags given (None: none); bad flags or files -> ap.error."""
+    frag: dict[str, Any] = {}
+    try:
+        if (args.user is None) != (args.password_file is None):
+            ap.error("--user and --password-file go together")
+        if args.user is not None:
+            frag = _merge(frag, client_usrpwd_json5(args.user, args.password_file))
+        tls = (args.tls_ca, args.tls_cert, args.tls_key)
+        if any(t is not None for t in tls) and not all(t is not None for t in tls):
+            ap.error("--tls-ca, --tls-cert and --tls-key go together")
+        if all(t is not None for t in tls):
+            frag = _merge(frag, client_tls_json5(*tls))
+    except ValueError as e:
+        ap.error(str(e))
+    return frag or None
