@@ -184,9 +184,10 @@ def table(runs: list[Run]) -> str:
             noise = f"{_num(med)} ({_num(min(centrals))}..{_num(max(centrals))}), n={len(centrals)}"
         mm = f"{_num(min(mins))} / {_num(max(maxs))}" if mins else "-"
         cmd = f"`python -m bench.{last_run.module} {' '.join(last_run.argv)}`".replace(" `", "`")
-        note = last.note.replace("|", "/")
+        note = last.note.replace("|", "\\|")
+        name = last.name.replace("|", "\\|")
         rows.append(
-            f"| {last.name} | {_num(med, last.unit)} | {_num(p99)} | {mm} | {last.target or '-'} "
+            f"| {name} | {_num(med, last.unit)} | {_num(p99)} | {mm} | {last.target or '-'} "
             f"| {met or '-'} | {noise} | {note} | {cmd} |"
         )
     return "\n".join(rows)
