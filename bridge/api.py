@@ -53,16 +53,30 @@ class EstopRequest:
 Request = GoalRequest | VelRequest | StopRequest | EstopRequest
 
 
+class PayloadTooLarge(ValueError):
+    """Rejected on its length alone, before any copy or decode."""
+
+
+def _check_size(payload: zenoh.ZBytes | None, limit: int) -> None:
+    n = len(payload) if payload is not None else 0  # ZBytes length: no copy
+    if n > limit:
+        raise PayloadTooLarge(f"payload too large ({n} bytes; limit {limit}, zenoh.max_payload)")
+
+
 def _parse(model: type[BaseModel], payload: bytes) -> Any:
     text = payload.decode("utf-8", errors="replace").strip()
     return model.model_validate_json(text or "{}")
 
 
-def _query_goal(query: zenoh.Query) -> GoalCmd:
+def _query_goal(query: zenoh.Query, limit: int) -> GoalCmd:
     """Goal from the query payload (JSON), or from selector parameters x=..;y=..;tolerance=.."""
+    _check_size(query.payload, limit)
     if query.payload is not None and query.payload.to_bytes().strip():
         return _parse(GoalCmd, query.payload.to_bytes())
-    params = dict(p.split("=", 1) for p in str(query.parameters).split(";") if "=" in p)
+    text = str(query.parameters)
+    if len(text) > limit:
+        raise PayloadTooLarge(f"selector too large ({len(text)} chars; limit {limit})")
+    params = dict(p.split("=", 1) for p in text.split(";") if "=" in p)
     return GoalCmd.model_validate(params)
 
 
@@ -72,6 +86,13 @@ def _short(err: ValidationError | ValueError) -> str:
             f"{'.'.join(str(x) for x in e['loc']) or 'payload'}: {e['msg']}" for e in err.errors()
         )
     return str(err)
+
+
+def _no_shm() -> dict[str, Any]:
+    """No shared memory: with it (1.10 default) a local peer's big puts arrive through its 16 MiB
+    /dev/shm pool, mapped into this process (+16 MB RSS after a few 1 MB puts, measured); the
+    daemon's messages are small JSON, TCP on loopback is enough."""
+    return {"transport": {"shared_memory": {"enabled": False}}}
 
 
 class ZenohApi:
@@ -89,12 +110,14 @@ class ZenohApi:
         self.bad_commands = 0
         self._bad_log: dict[str, tuple[float, int]] = {}  # key -> (last logged, suppressed)
         self._info = info
+        self.max_payload = cfg.max_payload
         conf = session_config(
             mode=cfg.mode,
             listen=cfg.listen,
             connect=cfg.connect,
             multicast_scouting=cfg.multicast_scouting,
-            extra=access_json5(prefix, access) if access is not None and access.enabled else None,
+            extra=_no_shm()
+            | (access_json5(prefix, access) if access is not None and access.enabled else {}),
         )
         self.session = zenoh.open(conf)
         try:
@@ -141,28 +164,32 @@ class ZenohApi:
         more = f" (+{suppressed} similar suppressed)" if suppressed else ""
         log.warning("rejected %s: %s%s", key, _short(err), more)
 
+    def _payload(self, sample: zenoh.Sample) -> bytes:
+        _check_size(sample.payload, self.max_payload)
+        return sample.payload.to_bytes()
+
     def _on_goal_put(self, sample: zenoh.Sample) -> None:
         try:
-            self.requests.put(GoalRequest(_parse(GoalCmd, sample.payload.to_bytes()), None))
+            self.requests.put(GoalRequest(_parse(GoalCmd, self._payload(sample)), None))
         except (ValidationError, ValueError) as e:
             self._bad("cmd/goal", e)
 
     def _on_vel(self, sample: zenoh.Sample) -> None:
         try:
-            self.requests.put(VelRequest(_parse(VelCmd, sample.payload.to_bytes())))
+            self.requests.put(VelRequest(_parse(VelCmd, self._payload(sample))))
         except (ValidationError, ValueError) as e:
             self._bad("cmd/vel", e)
 
     def _on_stop(self, sample: zenoh.Sample) -> None:
         try:
-            _parse(StopCmd, sample.payload.to_bytes())
+            _parse(StopCmd, self._payload(sample))
         except (ValidationError, ValueError) as e:
             self._bad("cmd/stop", e)  # still stop: a malformed stop is a stop
         self.requests.put(StopRequest())
 
     def _on_estop(self, sample: zenoh.Sample) -> None:
         try:
-            cmd: EstopCmd = _parse(EstopCmd, sample.payload.to_bytes())
+            cmd: EstopCmd = _parse(EstopCmd, self._payload(sample))
         except (ValidationError, ValueError) as e:
             self._bad("cmd/estop", e)
             return
@@ -170,7 +197,7 @@ class ZenohApi:
 
     def _on_goal_query(self, query: zenoh.Query) -> None:
         try:
-            cmd = _query_goal(query)
+            cmd = _query_goal(query, self.max_payload)
         except (ValidationError, ValueError) as e:
             self._bad("goal", e)
             self.reply_goal(query, GoalReply(accepted=False, reason=f"invalid goal: {_short(e)}"))

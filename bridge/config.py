@@ -127,6 +127,12 @@ class ZenohSection(_Section):
     listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
     connect: list[str] = Field(default_factory=list)
     multicast_scouting: bool = False
+    max_payload: int = Field(
+        default=65536,
+        ge=1024,
+        le=1 << 24,
+        description="commands/queries with a bigger payload are rejected unread (bytes)",
+    )
 
     @field_validator("key_prefix")
     @classmethod
