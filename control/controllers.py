@@ -118,7 +118,7 @@ class GoalGains:
 
     u_max: float = 0.3  # m/s
     k_rho: float = 3.0  # 1/m ; k_u = u_max * k_rho near the goal (README: 1 -> 3)
-    speed_law: str = "half"  # "cos" (paper), "half" = (1 + cos a)/2, "const" (README)
+    speed_law: str = "const"  # "cos" (paper), "half" = (1 + cos a)/2, "const" (README)
     k_alpha: float = 1.0  # 1/s (the paper's alpha gain is exactly 1)
     w_max: float = 1.0  # rad/s
     forward_only: bool = True  # no reversing: the sonars look forward
@@ -193,6 +193,10 @@ class ImpedanceGains:
     sideways: bool = True  # F_r = m * side (full lateral push) instead of m * p_y/|p|
     centre_band: float = 0.12  # m, echoes this close to the motion line push to the freer side
     side_hold: float = 1.0  # s, the chosen free side is kept this long (no flip-flop)
+    wall_ahead: bool = False  # path echoes on both sides of the motion line = a surface across
+    # the path (wall ahead, L-corner): all of them push to the freer side, not away (README)
+    goal_side: float = 1.0  # m: the free side is the goal side if its lateral disc sees this
+    # far (0 = off); else the side with more range
 
 
 class ImpedanceAvoider:
@@ -210,12 +214,20 @@ class ImpedanceAvoider:
         self.closest = self.in_band = math.inf
         self.side = 0.0  # +1 left, -1 right, 0 undecided
         self.side_age = math.inf
+        self.alpha = 0.0  # goal bearing (Fig. 2), for the goal-side escape
 
     def _free_side(self, r: list[float]) -> float:
         """+1 if the left half of the ring is freer than the right, else -1 (held)."""
         if self.side != 0.0 and self.side_age <= self.g.side_hold:
             return self.side
         ring = self.ring
+        a, g = self.alpha, self.g
+        if g.goal_side > 0.0 and abs(a) > 0.35:  # goal off to one side: escape there if open
+            lat = ring.lat_l if a > 0.0 else ring.lat_r
+            if max(r[k] for k in lat) >= g.goal_side:
+                self.side = 1.0 if a > 0.0 else -1.0
+                self.side_age = 0.0
+                return self.side
         left = sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] > 0.1)
         right = -sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] < -0.1)
         self.side = 1.0 if left >= right else -1.0
@@ -235,6 +247,21 @@ class ImpedanceAvoider:
         fade = g.path_fade - g.path_half
         cp, sp = math.cos(path_angle), math.sin(path_angle)
         closest = in_band = math.inf
+        across = False
+        if g.wall_ahead:  # echoes inside the swept path on both sides of the motion line
+            lo = hi = False
+            for k in range(len(ring.idx)):
+                d = r[k]
+                if d >= g.d_max:
+                    continue
+                px = ring.x[k] + d * ring.c[k]
+                py = ring.y[k] + d * ring.s[k]
+                if px * cp - py * sp < g.ahead:
+                    continue
+                yl = px * sp + py * cp
+                if abs(yl) < g.path_half:
+                    lo, hi = lo or yl < 0.0, hi or yl >= 0.0
+            across = lo and hi
         for k in range(len(ring.idx)):
             d = r[k]
             if d >= g.d_max:
@@ -263,7 +290,8 @@ class ImpedanceAvoider:
                 in_band = min(in_band, d)
             if not g.sideways:
                 fr -= m * yl / n
-            elif abs(yl) < g.centre_band:  # (nearly) head-on: towards the freer side
+            elif abs(yl) < g.centre_band or (across and lat < g.path_half):
+                # (nearly) head-on, or a surface across the path: towards the freer side
                 fr += m * self._free_side(r)
             else:
                 fr -= m * (1.0 if yl > 0.0 else -1.0)
@@ -277,6 +305,7 @@ class ImpedanceAvoider:
         return ft, fr
 
     def compute(self, f: Features, pose: Pose, goal: Point, dt: float) -> ControlOutput:
+        self.alpha = goal_polar(pose, goal)[1]
         return self.compute_ranges(f.r, dt, f.path_angle)
 
     def compute_ranges(

@@ -105,7 +105,12 @@ PAPER_RULES = RuleBase(
         ),
         Rule(
             "R2",
-            ((A("d_path", "MEDIUM"),), (NOT("d_fl", "NEAR"),), (NOT("d_fr", "NEAR"),)),
+            (
+                (A("d_path", "MEDIUM"),),
+                (NOT("d_fl", "NEAR"),),
+                (NOT("d_fr", "NEAR"),),
+                (NOT("d_goal", "FAR"),),  # an opening toward the goal: GS leads (R9)
+            ),
             (("OA", "LOW"), ("CN", "MED"), ("GS", "HIGH")),
         ),
         Rule(

@@ -51,6 +51,10 @@ class NavigatorConfig:
     memory: MemoryConfig = field(default_factory=MemoryConfig)
     governor: GovernorConfig = field(default_factory=GovernorConfig)  # after the DIFs
     goal_hold_rate: float = 1.0  # m/s, release rate of the goal-direction clearance hold
+    # an opening toward the goal appearing (clearance rising through open, after falling below
+    # closed) is a navigation-phase change: the supervisor reactivates GS (Sec. IV(c), README)
+    goal_open: tuple[float, float] = (1.5, 0.9)  # m (open, closed); open <= 0: off
+    goal_keep: float = 1.5  # m: GS is not deactivated while the goal side is this clear
     goal_tolerance: float = 0.1  # m, stop (0, 0) inside this radius; 0 = never stop
     controllers: tuple[str, ...] = NAMES
 
@@ -108,6 +112,7 @@ class FusedNavigator:
         self.dif_w = InformationFilter(len(self.names), cfg.q_w)
         self.t = 0.0
         self._d_goal = 0.0
+        self._goal_open = True
         self.localizer.reset()
         self.memory.reset()
 
@@ -120,6 +125,7 @@ class FusedNavigator:
         self.dif_w.reset()
         self.t = 0.0
         self._d_goal = 0.0
+        self._goal_open = True
         self.localizer.reset()
         self.memory.reset()
         self.safety.reset()
@@ -145,6 +151,12 @@ class FusedNavigator:
             dg = self._d_goal = 0.0  # the goal side leads into a known dead end
         self._d_goal = max(dg, self._d_goal - cfg.goal_hold_rate * dt)
         f.d_goal = self._d_goal
+        opened = False
+        if cfg.goal_open[0] > 0.0:
+            if self._goal_open and dg < cfg.goal_open[1]:
+                self._goal_open = False
+            elif not self._goal_open and dg >= cfg.goal_open[0]:
+                self._goal_open = opened = True
         outs: dict[str, ControlOutput] = {
             n: c.compute(f, pose, goal, dt) for n, c in self.ctrl.items()
         }
@@ -153,7 +165,8 @@ class FusedNavigator:
         cov = self.fuzzy.evaluate(x).covariance  # Sec. II-B
         energies = {n: o.energy for n, o in outs.items()}
         ctx = {n: f.in_context[n] for n in self.names}
-        sup = self.supervisor.step(energies, ctx, dt)  # Sec. IV
+        keep = ("GS",) if cfg.goal_keep > 0.0 and self._d_goal >= cfg.goal_keep else ()
+        sup = self.supervisor.step(energies, ctx, dt, opened, keep)  # Sec. IV
         names = self.names
         act = [sup.active[n] for n in names]
         covs = [cov[n] for n in names]

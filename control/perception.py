@@ -41,6 +41,7 @@ class PerceptionConfig:
     wall_memory: int = 10  # samples the tracked wall direction is trusted without walls
     path_frame: bool = False  # measure the swept path along the tracked walls
     goal_cone: float = math.radians(45.0)  # half-angle of the goal-direction clearance
+    goal_band: float = 0.3  # m: > 0 measures it along a band of this half-width (README)
 
 
 @dataclass(slots=True)
@@ -133,6 +134,16 @@ class Perception:
         ring, cfg = self.ring, self.cfg
         b = max(-0.5 * math.pi, min(0.5 * math.pi, bearing))
         out = cfg.r_max
+        if cfg.goal_band > 0.0:  # echoes inside the band swept toward b (like d_path)
+            cb, sb = math.cos(b), math.sin(b)
+            for k in range(len(r)):
+                d = r[k]
+                if d < out:
+                    px, py = ring.x[k] + d * ring.c[k], ring.y[k] + d * ring.s[k]
+                    lon = px * cb + py * sb
+                    if lon > 0.0 and abs(py * cb - px * sb) <= cfg.goal_band:
+                        out = min(out, lon)
+            return out
         for k in range(len(r)):
             if ring.x[k] >= 0.0 and abs(ring.h[k] - b) <= cfg.goal_cone:
                 out = min(out, r[k])

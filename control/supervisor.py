@@ -72,11 +72,18 @@ class Supervisor:
         self.holdoff_until = self.t + self.cfg.holdoff
 
     def step(
-        self, energies: Mapping[str, float], in_context: Mapping[str, bool], dt: float
+        self,
+        energies: Mapping[str, float],
+        in_context: Mapping[str, bool],
+        dt: float,
+        event: bool = False,
+        protect: tuple[str, ...] = (),
     ) -> SupervisorOutput:
+        """``event``: a phase change sensed outside the context flags (e.g. an opening
+        toward the goal appeared, README); ``protect``: not deactivated this step."""
         cfg = self.cfg
         self.t += dt
-        phase = False
+        phase = event
         # (c) context changes, debounced against single spurious echoes
         for k in self.names:
             c = in_context[k]
@@ -123,7 +130,7 @@ class Supervisor:
             growing[k] = self.grow_count[k] >= cfg.sustain
         if self.t >= self.holdoff_until and sys_growth > cfg.eps_sys:
             for k in self.names:
-                if growing[k] and k not in cfg.always_on and self.state[k]:
+                if growing[k] and k not in cfg.always_on and self.state[k] and k not in protect:
                     self.state[k] = False
                     self.off_at[k] = self.t
         active = {k: (self.state[k] and in_context[k]) or k in cfg.always_on for k in self.names}
