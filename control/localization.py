@@ -25,6 +25,19 @@ class HeadingFixConfig:
     snap_tol: float = math.radians(12.0)  # wall direction must be this close to a grid axis
     gain: float = 0.05  # complementary-filter gain per wall measurement
     grid: float = 0.5 * math.pi
+    # distance scale from a surface ahead (PROPOSAL): while the two +-10 deg discs agree on
+    # a surface square to a straight motion, range r falls by the TRUE distance, so the slope
+    # of r against the odometric distance s gives the wheel-scale error (least squares per
+    # run, pooled over runs, shrunk to 1 by a prior); the heading-corrected path is rescaled.
+    scale_fix: bool = True
+    scale_agree: tuple[float, float] = (0.05, 0.05)  # |s3 - s4| < a + b * range
+    scale_range: tuple[float, float] = (0.5, 4.5)  # m, usable front ranges
+    scale_jump: float = 0.2  # m, |r - predicted| beyond this: another surface, run ends
+    scale_turn: float = math.radians(8.0)  # heading change that ends a run
+    scale_skip: int = 4  # rejected samples tolerated inside a run
+    scale_min_run: float = 1.0  # m, shorter runs are discarded
+    scale_prior: float = 10.0  # m^2 of S_xx pseudo-data at slope 1
+    scale_bounds: tuple[float, float] = (0.94, 1.06)
 
 
 class HeadingCorrector:
@@ -36,12 +49,70 @@ class HeadingCorrector:
         self.prev: Pose | None = None
         self.pose: Pose = (0.0, 0.0, 0.0)
         self.axis0 = 0.0
+        self.raw: Pose = (0.0, 0.0, 0.0)  # heading-corrected, unscaled
+        self.start = (0.0, 0.0)
+        self.last_fwd = self.last_dth = 0.0
+        self.scale = 1.0
+        self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
+        self._run: list[tuple[float, float]] = []  # (odometric distance, range)
+        self._run_s = self._run_th = 0.0
+        self._skips = 0
+
+    def observe_front(self, a: float, b: float) -> None:
+        """Ranges of the +-10 deg discs after the last update() (see HeadingFixConfig)."""
+        cfg = self.cfg
+        if not cfg.scale_fix:
+            return
+        ds, dth = self.last_fwd, self.last_dth
+        lo, hi = cfg.scale_range
+        r = 0.5 * (a + b)
+        ok = abs(a - b) < cfg.scale_agree[0] + cfg.scale_agree[1] * r and lo < a < hi
+        ok = ok and lo < b < hi and ds >= 0.0
+        if self._run:
+            self._run_s += ds
+            self._run_th += dth
+            if abs(self._run_th) > cfg.scale_turn:
+                self._close_run()
+            elif ok:
+                s0, r0 = self._run[-1]
+                if abs(r - (r0 - (self._run_s - s0))) < cfg.scale_jump:
+                    self._run.append((self._run_s, r))
+                    self._skips = 0
+                    return
+                ok = False
+            if self._run:
+                self._skips += 1
+                if self._skips > cfg.scale_skip:
+                    self._close_run()
+                return
+        if ok:
+            self._run_s = self._run_th = 0.0
+            self._skips = 0
+            self._run = [(0.0, r)]
+
+    def _close_run(self) -> None:
+        run, self._run = self._run, []
+        if len(run) < 8 or run[-1][0] - run[0][0] < self.cfg.scale_min_run:
+            return
+        n = len(run)
+        ms = sum(p[0] for p in run) / n
+        mr = sum(p[1] for p in run) / n
+        sxx = sum((p[0] - ms) ** 2 for p in run)
+        sxy = sum((p[0] - ms) * (p[1] - mr) for p in run)
+        self._num += -sxy  # slope -dr/ds times Sxx
+        self._den += sxx
+        p = self.cfg.scale_prior
+        lo, hi = self.cfg.scale_bounds
+        self.scale = min(max((self._num + p) / (self._den + p), lo), hi)
+        self._scaled()
 
     def update(self, odom: Pose) -> Pose:
         """Re-integrate the odometry increment with the corrected heading."""
+        self.last_fwd = self.last_dth = 0.0
         if self.prev is None:
             self.prev = odom
-            self.pose = odom
+            self.pose = self.raw = odom
+            self.start = (odom[0], odom[1])
             self.axis0 = odom[2]
             return odom
         px, py, pth = self.prev
@@ -49,12 +120,21 @@ class HeadingCorrector:
         c, s = math.cos(pth), math.sin(pth)
         fwd, lat = c * dx + s * dy, -s * dx + c * dy  # increment in the odometry robot frame
         dth = _wrap(odom[2] - pth)
-        x, y, th = self.pose
+        self.last_fwd, self.last_dth = fwd, dth
+        x, y, th = self.raw
         # rotate the increment by the heading correction (corrected - odometric)
         corr = _wrap(th - pth)
         cc, sc = math.cos(pth + corr), math.sin(pth + corr)
-        self.pose = (x + cc * fwd - sc * lat, y + sc * fwd + cc * lat, _wrap(th + dth))
+        self.raw = (x + cc * fwd - sc * lat, y + sc * fwd + cc * lat, _wrap(th + dth))
         self.prev = odom
+        return self._scaled()
+
+    def _scaled(self) -> Pose:
+        """The heading-corrected path rescaled about the start (constant wheel-scale error)."""
+        k = self.scale
+        x0, y0 = self.start
+        x, y, th = self.raw
+        self.pose = (x0 + k * (x - x0), y0 + k * (y - y0), th)
         return self.pose
 
     def observe_wall(self, phi: float) -> None:
@@ -63,9 +143,10 @@ class HeadingCorrector:
         cfg = self.cfg
         if not cfg.enabled:
             return
-        x, y, th = self.pose
+        x, y, th = self.raw
         psi = th - phi - self.axis0  # wall direction in the start frame
         snapped = round(psi / cfg.grid) * cfg.grid
         e = _wrap(snapped - psi)
         if abs(e) <= cfg.snap_tol:
-            self.pose = (x, y, _wrap(th + cfg.gain * e))
+            self.raw = (x, y, _wrap(th + cfg.gain * e))
+            self._scaled()

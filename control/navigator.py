@@ -136,7 +136,9 @@ class FusedNavigator:
         cfg = self.cfg
         self.t += dt
         odom = pose
-        pose = self.localizer.update(odom)
+        self.localizer.update(odom)
+        self.localizer.observe_front(float(ranges[3]), float(ranges[4]))  # +-10 deg discs
+        pose = self.localizer.pose
         f = self.perception.features(ranges, pose[2])
         if f.wall_l and f.wall_r:
             self.localizer.observe_wall(0.5 * (f.phi_l + f.phi_r))
