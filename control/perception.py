@@ -42,6 +42,7 @@ class PerceptionConfig:
     path_frame: bool = False  # measure the swept path along the tracked walls
     goal_cone: float = math.radians(45.0)  # half-angle of the goal-direction clearance
     goal_band: float = 0.3  # m: > 0 measures it along a band of this half-width (README)
+    goal_behind: float = math.radians(135.0)  # goal bearings beyond this: nothing seen (0 m)
 
 
 @dataclass(slots=True)
@@ -134,6 +135,8 @@ class Perception:
         ring, cfg = self.ring, self.cfg
         b = max(-0.5 * math.pi, min(0.5 * math.pi, bearing))
         out = cfg.r_max
+        if abs(bearing) > cfg.goal_behind:
+            return 0.0
         if cfg.goal_band > 0.0:  # echoes inside the band swept toward b (like d_path)
             cb, sb = math.cos(b), math.sin(b)
             for k in range(len(r)):

@@ -12,9 +12,8 @@ frame, so a box corner that leaves the front discs and falls into the sonar gaps
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
-
-import numpy as np
 
 from .perception import Perception
 
@@ -35,18 +34,11 @@ class GovernorConfig:
 class SafetyGovernor:
     def __init__(self, perception: Perception, config: GovernorConfig | None = None) -> None:
         self.cfg = config or GovernorConfig()
-        ring = perception.ring
-        self._sx = np.array(ring.x)
-        self._sy = np.array(ring.y)
-        self._sc = np.array(ring.c)
-        self._ss = np.array(ring.s)
-        self._n = len(ring.idx)
-        self._k = 0
-        self._slots = 0
-        self.free = math.inf
+        ring = self.ring = perception.ring
+        n = len(ring.idx)
         # gap pairs: the front 50 deg and 90 deg discs on each side (no disc sees 57-83 deg)
         deg = [math.degrees(h) for h in ring.h]
-        front = [k for k in range(self._n) if ring.x[k] > 0.0]
+        front = [k for k in range(n) if ring.x[k] > 0.0]
         self._pairs = [
             (a, b)
             for sgn in (1.0, -1.0)
@@ -54,89 +46,81 @@ class SafetyGovernor:
             for b in front
             if abs(deg[a] - 50.0 * sgn) < 5.0 and abs(deg[b] - 90.0 * sgn) < 5.0
         ]
-        self._m = self._n + 2 * len(self._pairs)
-        self._buf = np.zeros((1, self._m, 2))
-        self._ok = np.zeros((1, self._m), dtype=bool)
-        self._dt = 0.0
         self.reset()
 
     def reset(self) -> None:
-        self._buf[:] = 0.0
-        self._ok[:] = False
-        self._k = 0
+        self._pts: deque[tuple[float, float, float]] = deque()  # (t, x, y) odometry frame
+        self.t = 0.0
         self.free = math.inf
         self.v = 0.0  # m/s, speed measured from the odometry
         self._prev: Pose | None = None
 
-    def _resize(self, dt: float) -> None:
-        slots = max(1, round(self.cfg.keep / dt))
-        self._dt = dt
-        if slots != self._slots:
-            self._slots = slots
-            self._buf = np.zeros((slots, self._m, 2))
-            self._ok = np.zeros((slots, self._m), dtype=bool)
-            self._k = 0
-
     def observe(self, r: list[float], pose: Pose, dt: float) -> None:
         """Store this sweep's echo points (used sonars, clipped ranges) in the odometry frame."""
-        if dt != self._dt:
-            self._resize(dt)
+        cfg, ring = self.cfg, self.ring
+        self.t += dt
         x, y, th = pose
-        if self._prev is not None:
+        if self._prev is not None and dt > 0.0:
             self.v = math.hypot(x - self._prev[0], y - self._prev[1]) / dt
         self._prev = pose
-        d = np.asarray(r)
-        ex = self._sx + d * self._sc
-        ey = self._sy + d * self._ss
-        ok = d < self.cfg.reach
-        lx, ly, lok = list(ex), list(ey), list(ok)
-        for a, b in self._pairs:  # a surface seen by both discs continues through the gap
-            near = bool(ok[a] and ok[b]) and math.hypot(ex[a] - ex[b], ey[a] - ey[b]) < 0.6
-            for t in (1.0 / 3.0, 2.0 / 3.0):
-                lx.append(ex[a] + t * (ex[b] - ex[a]))
-                ly.append(ey[a] + t * (ey[b] - ey[a]))
-                lok.append(near)
+        pts = self._pts
+        while pts and self.t - pts[0][0] > cfg.keep:
+            pts.popleft()
         c, s = math.cos(th), math.sin(th)
-        k = self._k
-        px, py = np.asarray(lx), np.asarray(ly)
-        self._buf[k, :, 0] = x + c * px - s * py
-        self._buf[k, :, 1] = y + s * px + c * py
-        self._ok[k] = lok
-        self._k = (k + 1) % self._slots
+        t = self.t
+        loc: dict[int, tuple[float, float]] = {}
+        for k in range(len(r)):
+            d = r[k]
+            if d < cfg.reach:
+                lx, ly = ring.x[k] + d * ring.c[k], ring.y[k] + d * ring.s[k]
+                loc[k] = (lx, ly)
+                pts.append((t, x + c * lx - s * ly, y + s * lx + c * ly))
+        for a, b in self._pairs:  # a surface seen by both discs continues through the gap
+            if a in loc and b in loc:
+                (ax, ay), (bx, by) = loc[a], loc[b]
+                if math.hypot(ax - bx, ay - by) < 0.6:
+                    for f in (1.0 / 3.0, 2.0 / 3.0):
+                        lx, ly = ax + f * (bx - ax), ay + f * (by - ay)
+                        pts.append((t, x + c * lx - s * ly, y + s * lx + c * ly))
 
-    def free_arc(self, pose: Pose, u: float, w: float) -> float:
-        """Arc length the robot disc can travel along curvature w/u before touching an echo."""
-        cfg = self.cfg
-        p = self._buf[self._ok]
-        if p.shape[0] == 0:
-            return math.inf
+    def free_arc(self, pose: Pose, u: float, w: float, horizon: float = math.inf) -> float:
+        """Arc length the robot disc can travel along curvature w/u before touching an echo
+        (points farther than radius + horizon from the centre are skipped)."""
+        rm = self.cfg.radius
         x, y, th = pose
         c, s = math.cos(th), math.sin(th)
-        dx, dy = p[:, 0] - x, p[:, 1] - y
-        px = c * dx + s * dy
-        py = -s * dx + c * dy
-        rm = cfg.radius
         kappa = w / u if u > 1e-6 else 0.0
-        if abs(kappa) < 1e-3:  # straight line
-            h = np.sqrt(np.maximum(rm * rm - py * py, 0.0))
-            hit = (np.abs(py) < rm) & (px + h > 0.0)  # the disc would still overlap it ahead
-            if not hit.any():
-                return math.inf
-            sh = px[hit] - h[hit]
-        else:
-            if kappa < 0.0:  # mirror a right turn onto a left turn
-                py, kappa = -py, -kappa
-            rc = 1.0 / kappa  # turn centre (0, rc)
-            qy = py - rc
-            q = np.hypot(px, qy)
-            e = q - rc
-            psi = np.arctan2(px, -qy)  # angle travelled around the centre to reach the point
-            h = np.sqrt(np.maximum(rm * rm - e * e, 0.0))
-            hit = (np.abs(e) < rm) & (rc * psi + h > 0.0)
-            if not hit.any():
-                return math.inf
-            sh = rc * psi[hit] - h[hit]
-        return max(float(sh.min()), 0.0)
+        sign = 1.0
+        if kappa < 0.0:  # mirror a right turn onto a left turn
+            kappa, sign = -kappa, -1.0
+        straight = kappa < 1e-3
+        rc = 0.0 if straight else 1.0 / kappa  # turn centre (0, rc)
+        lim2 = (rm + horizon) ** 2
+        best = math.inf
+        for _, qx, qy in self._pts:
+            dx, dy = qx - x, qy - y
+            if dx * dx + dy * dy > lim2:
+                continue
+            px = c * dx + s * dy
+            py = sign * (c * dy - s * dx)
+            if straight:
+                if abs(py) >= rm:
+                    continue
+                h = math.sqrt(rm * rm - py * py)
+                if px + h <= 0.0:  # behind: the disc never overlaps it again
+                    continue
+                sh = px - h
+            else:
+                e = math.hypot(px, py - rc) - rc
+                if abs(e) >= rm:
+                    continue
+                h = math.sqrt(rm * rm - e * e)
+                psi = math.atan2(px, rc - py)  # angle travelled around the centre
+                if rc * psi + h <= 0.0:
+                    continue
+                sh = rc * psi - h
+            best = min(best, sh)
+        return max(best, 0.0)
 
     def limit(self, pose: Pose, u: float, w: float) -> float:
         """The largest speed <= u that can stop within the free arc (see module docstring)."""
@@ -144,13 +128,15 @@ class SafetyGovernor:
         if not cfg.enabled or u <= 0.0:
             self.free = math.inf
             return u
+        a, tau = cfg.decel, cfg.latency
+        vmax = max(u, self.v)
+        horizon = vmax * tau + vmax * vmax / (2.0 * a) + cfg.stop_margin  # beyond: no effect
         # the robot still moves at its measured speed v: its path bends with w / v until the
         # new command takes effect, so both arcs must be free
-        s = self.free_arc(pose, u, w)
+        s = self.free_arc(pose, u, w, horizon)
         if self.v > u + 0.02:
-            s = min(s, self.free_arc(pose, self.v, w))
+            s = min(s, self.free_arc(pose, self.v, w, horizon))
         self.free = s = s - cfg.stop_margin
         if s <= 0.0:
             return 0.0
-        a, tau = cfg.decel, cfg.latency
         return min(u, a * (math.sqrt(tau * tau + 2.0 * s / a) - tau))
