@@ -1,8 +1,10 @@
-"""Table I of Freire et al. (2004): ours beside the paper's, then the generated-world suite.
+"""Table I of Freire et al. (2004): ours beside the paper's, then the generated-world suites.
 
-python -m bench.table1 [--seeds 20] [--suite 50] [--max-time 120] [--plots DIR]
+python -m bench.table1 [--seeds 20] [--suite 50] [--suites 2004,17,19,23] [--jobs 2]
+                       [--max-time 120] [--plots DIR]
 Office world, sonar + odometry noise on, one run per seed: median [min-max] of every index,
-success rate and collisions. Suite: fused navigator vs each baseline, side by side.
+success rate and collisions. Suites: the first is the tuning suite, the rest are held out; every
+navigator on every suite, then one side-by-side table (success %, runs with contact).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from control.baselines import LowestCovarianceNavigator, PriorityNavigator, SchemaNavigator
@@ -93,52 +96,98 @@ def office(seeds: int, max_time: float, plots: str | None) -> bool:
     return met
 
 
-def suite(n: int, max_time: float, seed: int, label: str) -> None:
-    from control.worldgen import generate_suite
+def _suite_run(job: tuple[str, int, int, float]) -> tuple[str, int, RunMetrics]:
+    from control.worldgen import generate_world
 
-    worlds = generate_suite(n, seed=seed)
-    print(
-        f"\n== Generated suite ({label}): {n} worlds (control.worldgen, seed {seed}), noise on =="
+    name, seed, i, max_time = job
+    world = generate_world(seed * 1000 + i, None, f"gen{seed}-{i}")  # = generate_suite
+    ep = run_episode(
+        world,
+        navigators()[name](),
+        seed=i,
+        noise=True,
+        max_time=max_time,
+        record_diagnostics=False,
     )
-    res: dict[str, list[RunMetrics]] = {}
-    for name, make in navigators().items():
-        nav = make()
-        t0 = time.perf_counter()
-        res[name] = [
-            run_episode(w, nav, seed=i, noise=True, max_time=max_time).metrics
-            for i, w in enumerate(worlds)
-        ]
-        print(f"  {name}: {time.perf_counter() - t0:.1f} s wall")
-    hdr = f"{'navigator':<13}{'success':>9}{'coll':>6}{'runs w/ coll':>13}" + "".join(
-        f"{k:>12}" for k in KEYS
-    )
-    print(hdr)
-    for name, ms in res.items():
-        succ = sum(m.success for m in ms)
-        med, _ = summarize(ms)
+    return name, seed, ep.metrics
+
+
+def suites(n: int, max_time: float, seeds: Sequence[int], jobs: int) -> None:
+    """Every navigator on every suite (worlds seed*1000+i, control.worldgen, noise on)."""
+    names = list(navigators())
+    work = [(name, sd, i, max_time) for sd in seeds for name in names for i in range(n)]
+    t0 = time.perf_counter()
+    res: dict[tuple[str, int], list[RunMetrics]] = {(a, b): [] for a in names for b in seeds}
+    if jobs > 1:
+        with ProcessPoolExecutor(jobs) as ex:
+            out = list(ex.map(_suite_run, work, chunksize=4))
+    else:
+        out = [_suite_run(j) for j in work]
+    for name, sd, m in out:
+        res[(name, sd)].append(m)
+    wall = time.perf_counter() - t0
+    for sd in seeds:
+        label = "tuning" if sd == seeds[0] else "held out"
+        print(f"\n== Generated suite seed {sd} ({label}): {n} worlds, noise on ==")
         print(
-            f"{name:<13}{100 * succ / len(ms):8.0f}%{sum(m.collisions for m in ms):6d}"
-            f"{sum(m.collisions > 0 for m in ms):13d}"
-            f"{med['safety'] * 1e3:10.0f}mm{med['avg_speed'] * 1e3:8.0f}mm/s"
-            f"{med['smoothness']:10.2f}deg{med['distance']:9.2f}m{med['time']:9.1f}s"
+            f"{'navigator':<13}{'success':>9}{'coll':>6}{'runs w/ coll':>13}"
+            + "".join(f"{k:>12}" for k in KEYS)
         )
+        for name in names:
+            ms = res[(name, sd)]
+            succ = sum(m.success for m in ms)
+            med, _ = summarize(ms)
+            print(
+                f"{name:<13}{100 * succ / len(ms):8.0f}%{sum(m.collisions for m in ms):6d}"
+                f"{sum(m.collisions > 0 for m in ms):13d}"
+                f"{med['safety'] * 1e3:10.0f}mm{med['avg_speed'] * 1e3:8.0f}mm/s"
+                f"{med['smoothness']:10.2f}deg{med['distance']:9.2f}m{med['time']:9.1f}s"
+            )
     print("(Table I medians over each navigator's successful runs)")
+    print(f"\n== Suites side by side: success % / runs with contact ({wall:.1f} s wall) ==")
+    cols = [f"{sd} ({'tuning' if sd == seeds[0] else 'held out'})" for sd in seeds]
+    print(f"{'navigator':<13}" + "".join(f"{c:>20}" for c in cols))
+    for name in names:
+        cells = []
+        for sd in seeds:
+            ms = res[(name, sd)]
+            ok = 100 * sum(m.success for m in ms) / len(ms)
+            cells.append(f"{ok:.0f}% / {sum(m.collisions > 0 for m in ms)}")
+        print(f"{name:<13}" + "".join(f"{c:>20}" for c in cells))
+    fused = [res[("fused (DIF)", sd)] for sd in seeds[1:]]
+    met = all(
+        sum(m.success for m in ms) >= 0.9 * len(ms)
+        and all(m.collisions == 0 for m in ms)
+        and all(
+            sum(m.success for m in ms) >= sum(x.success for x in res[(b, sd)])
+            for b in names
+            if b != "fused (DIF)"
+        )
+        for ms, sd in zip(fused, seeds[1:], strict=True)
+    )
+    print(
+        "held-out target (fused >= 90 %, 0 contacts, >= every baseline on each): "
+        f"{'YES' if met else 'NO'}"
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--suite", type=int, default=50)
+    ap.add_argument("--suite", type=int, default=50, help="worlds per suite (0: no suites)")
+    ap.add_argument(
+        "--suites",
+        default="2004,17,19,23",
+        help="suite seeds, comma separated; the first is the tuning suite (README)",
+    )
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes for the suites")
     ap.add_argument("--max-time", type=float, default=120.0)
-    ap.add_argument("--suite-seed", type=int, default=2004, help="suite used while tuning")
-    ap.add_argument("--holdout-seed", type=int, default=7, help="held-out suite (-1: skip)")
     ap.add_argument("--plots", default=None, help="directory for Figs. 8-10 (needs matplotlib)")
     a = ap.parse_args(argv)
     office(a.seeds, a.max_time, a.plots)
     if a.suite > 0:
-        suite(a.suite, a.max_time * 2, a.suite_seed, "tuning")
-        if a.holdout_seed >= 0:
-            suite(a.suite, a.max_time * 2, a.holdout_seed, "held out")
+        seeds = [int(v) for v in a.suites.split(",") if v.strip()]
+        suites(a.suite, a.max_time * 2, seeds, a.jobs)
 
 
 if __name__ == "__main__":
