@@ -164,7 +164,7 @@ class BridgeConfig(_Section):
     teleop: TeleopSection = TeleopSection()
     nav: NavSection = NavSection()
     zenoh: ZenohSection = ZenohSection()
-    access: AccessConfig = AccessConfig()  # remote access: see /work/notes/access.md
+    access: AccessConfig = AccessConfig()  # remote access: README, 'Remote access'
     log: LogSection = LogSection()
 
     @property

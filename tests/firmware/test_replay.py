@@ -18,8 +18,8 @@ from sim_firmware.firmware import Firmware
 from sim_firmware.robot import SimRobot
 from sim_firmware.world import load_world
 
-LOG = Path("/work/shared/reference/aria-amrisim-session.log")
-pytestmark = pytest.mark.skipif(not LOG.exists(), reason="capture not available")
+# the real ARIA <-> AMRISim capture, kept in the repo beside the protocol tests
+LOG = Path(__file__).resolve().parents[1] / "protocol" / "data" / "aria-amrisim-session.log"
 
 
 def read_capture() -> list[tuple[float, str, bytes]]:
