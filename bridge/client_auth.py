@@ -1,4 +1,5 @@
-"""Credential flags shared by the client tools (`pioneer-goal`, `pioneer-monitor`).
+"""Flags shared by the client tools (`pioneer-goal`, `pioneer-monitor`): which daemon, and how
+to authenticate with it.
 
 `--user U --password-file F` (both or neither) authenticate with the daemon's usrpwd dictionary;
 `--tls-ca/--tls-cert/--tls-key` (all or none) with a client certificate on a ``tls/`` endpoint.
@@ -12,7 +13,29 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import zenoh
+
 from .access import client_tls_json5, client_usrpwd_json5
+from .zconf import DEFAULT_ENDPOINT, client_config
+
+
+def add_client_flags(ap: argparse.ArgumentParser) -> None:
+    """--name / --key-prefix / --connect and the credential flags."""
+    ap.add_argument("--name", default="pioneer1", help="robot name (key prefix pioneer/NAME)")
+    ap.add_argument("--key-prefix", help="full key prefix instead of pioneer/NAME")
+    ap.add_argument(
+        "--connect",
+        action="append",
+        metavar="EP",
+        help=f"Zenoh endpoint of the daemon (default {DEFAULT_ENDPOINT})",
+    )
+    add_auth_flags(ap)
+
+
+def client_setup(ap: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[str, zenoh.Config]:
+    """The key prefix and the Zenoh session config the flags of `add_client_flags` ask for."""
+    prefix = args.key_prefix or f"pioneer/{args.name}"
+    return prefix, client_config(args.connect, auth=auth_fragment(ap, args))
 
 
 def add_auth_flags(ap: argparse.ArgumentParser) -> None:

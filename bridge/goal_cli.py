@@ -16,9 +16,8 @@ from typing import TextIO
 
 import zenoh
 
-from .client_auth import add_auth_flags, auth_fragment
+from .client_auth import add_client_flags, client_setup
 from .messages import GoalReply, Nav
-from .zconf import DEFAULT_ENDPOINT, client_config
 
 EXIT_REACHED, EXIT_ENDED, EXIT_REJECTED, EXIT_NO_DAEMON, EXIT_GONE, EXIT_WAIT = range(6)
 
@@ -135,20 +134,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("x", type=float, help="goal x (m, odometry frame)")
     ap.add_argument("y", type=float, help="goal y (m)")
     ap.add_argument("--tolerance", type=float, help="goal radius (m); daemon default if absent")
-    ap.add_argument("--name", default="pioneer1", help="robot name (key prefix pioneer/NAME)")
-    ap.add_argument("--key-prefix", help="full key prefix instead of pioneer/NAME")
-    ap.add_argument(
-        "--connect",
-        action="append",
-        metavar="EP",
-        help=f"Zenoh endpoint of the daemon (default {DEFAULT_ENDPOINT})",
-    )
     ap.add_argument("--wait", type=float, help="give up after this many seconds")
-    add_auth_flags(ap)
+    add_client_flags(ap)
     args = ap.parse_args(argv)
-    auth = auth_fragment(ap, args)
-    prefix = args.key_prefix or f"pioneer/{args.name}"
-    with zenoh.open(client_config(args.connect, auth=auth)) as session:
+    prefix, conf = client_setup(ap, args)
+    with zenoh.open(conf) as session:
         return follow(session, prefix, args.x, args.y, args.tolerance, args.wait, sys.stdout)
 
 

@@ -13,9 +13,8 @@ from typing import Any
 import zenoh
 from pydantic import BaseModel
 
-from .client_auth import add_auth_flags, auth_fragment
+from .client_auth import add_client_flags, client_setup
 from .messages import Nav, Odom, Sonar, Status
-from .zconf import DEFAULT_ENDPOINT, client_config
 
 MODELS: dict[str, type[BaseModel]] = {"odom": Odom, "sonar": Sonar, "status": Status, "nav": Nav}
 CLEAR = "\x1b[H\x1b[2J"
@@ -112,23 +111,14 @@ def render(prefix: str, snap: dict[str, Any], rates: dict[str, float]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="pioneer-monitor", description=__doc__)
-    ap.add_argument("--name", default="pioneer1", help="robot name (key prefix pioneer/NAME)")
-    ap.add_argument("--key-prefix", help="full key prefix instead of pioneer/NAME")
-    ap.add_argument(
-        "--connect",
-        action="append",
-        metavar="EP",
-        help=f"Zenoh endpoint (default {DEFAULT_ENDPOINT})",
-    )
     ap.add_argument("--hz", type=float, default=5.0, help="redraw rate")
     ap.add_argument("--once", action="store_true", help="print one frame once all keys arrived")
     ap.add_argument("--wait", type=float, default=10.0, help="with --once: give up after (s)")
-    add_auth_flags(ap)
+    add_client_flags(ap)
     args = ap.parse_args(argv)
-    auth = auth_fragment(ap, args)
-    prefix = args.key_prefix or f"pioneer/{args.name}"
+    prefix, conf = client_setup(ap, args)
     latest = Latest()
-    with zenoh.open(client_config(args.connect, auth=auth)) as session:
+    with zenoh.open(conf) as session:
         subs = [session.declare_subscriber(f"{prefix}/{k}", latest.callback(k)) for k in MODELS]
         try:
             return _loop(args, prefix, latest)
