@@ -58,9 +58,8 @@ def run_episode(
 ) -> Episode:
     """Run one episode until the true pose is within ``goal_tolerance`` of the goal or
     ``max_time`` simulated seconds elapse. ``world`` is a ``sim_firmware.world.World``."""
-    from sim_firmware.robot import SimRobot
-
     from protocol import params_for
+    from sim_firmware.robot import SimRobot
 
     g = goal if goal is not None else world.goal
     if g is None:
