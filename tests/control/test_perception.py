@@ -38,3 +38,22 @@ def test_front_obstacle(poses):  # type: ignore[no-untyped-def]
     f = p.features(r)
     assert f.obstacle and f.d_f == 0.5 and f.min_range == 0.5
     assert math.isclose(f.d_fl, 3.0)
+
+
+def test_goal_clearance_band_sees_an_l_corner_opening(poses) -> None:  # type: ignore[no-untyped-def]
+    """Wall 0.6 m ahead, open to the right (an L-corner): the band toward -90 deg is free,
+    the +-45 deg cone (the diagonal discs see the end wall) is not."""
+    import math
+
+    from control.perception import Perception, PerceptionConfig
+
+    r = [3.0] * 16
+    r[3] = r[4] = 0.45
+    r[5], r[6] = 0.55, 0.75  # end wall seen by the -30 / -50 deg discs
+    r[0] = r[15] = 0.5  # left wall
+    band = Perception(poses, PerceptionConfig())
+    cone = Perception(poses, PerceptionConfig(goal_band=0.0))
+    rr = band.features(r).r
+    assert band.clearance_toward(rr, -math.pi / 2) > 2.0
+    assert cone.clearance_toward(rr, -math.pi / 2) < 1.0
+    assert band.clearance_toward(rr, math.radians(170.0)) == 0.0  # behind: nothing seen

@@ -68,3 +68,24 @@ def test_energy_jump_is_a_phase_change() -> None:
     sup.step({"CN": 0.05, "GS": 5.0, "OA": 0.0}, CTX, 0.1)
     out = sup.step({"CN": 0.5, "GS": 5.0, "OA": 0.0}, CTX, 0.1)
     assert out.phase_change
+
+
+def test_external_event_reactivates_and_protect_keeps() -> None:
+    from control.supervisor import Supervisor, SupervisorConfig
+
+    names = ("GS", "OA")
+    ctx = {"GS": True, "OA": True}
+    sup = Supervisor(names, SupervisorConfig(holdoff=0.0))
+    v = 1.0
+    out = None
+    for _ in range(30):  # GS energy keeps growing -> deactivated
+        v += 0.2
+        out = sup.step({"GS": v, "OA": 0.0}, ctx, 0.1)
+    assert out is not None and not out.active["GS"]
+    out = sup.step({"GS": v, "OA": 0.0}, ctx, 0.1, event=True)  # an opening toward the goal
+    assert out.phase_change and out.active["GS"]
+    sup2 = Supervisor(names, SupervisorConfig(holdoff=0.0))
+    for _ in range(30):
+        v += 0.2
+        out = sup2.step({"GS": v, "OA": 0.0}, ctx, 0.1, protect=("GS",))
+    assert out.active["GS"]
