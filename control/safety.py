@@ -28,7 +28,7 @@ class GovernorConfig:
     decel: float = 0.3  # m/s^2, trans_decel (protocol geometry, MobileSim default)
     latency: float = 0.1  # s, one control period before the command takes effect
     keep: float = 1.5  # s, echo-point memory
-    reach: float = 1.2  # m, only echoes within this range are stored / checked
+    reach: float = 0.9  # m, echoes stored (0.45 m travel in keep + stop horizon)
 
 
 class SafetyGovernor:
