@@ -236,8 +236,8 @@ class ZenohApi:
         finally:
             query.drop()  # finalise now, not at the getter's timeout
 
-    def publish(self, name: str, msg: BaseModel) -> None:
-        self._pubs[name].put(msg.model_dump_json())
+    def publish(self, name: str, msg: BaseModel, attachment: str | None = None) -> None:
+        self._pubs[name].put(msg.model_dump_json(), attachment=attachment)
 
     def close(self) -> None:
         """Undeclare everything and close the session (mandatory, or exit hangs: §0.8)."""

@@ -77,6 +77,11 @@ class LinkSection(_Section):
 class LoopSection(_Section):
     rate: float = Field(default=10.0, ge=1.0, le=50.0, description="control loop rate in Hz")
     time_scale: float = Field(default=1.0, ge=0.1, le=50.0, description="simulated s per wall s")
+    sip_trigger: bool = Field(
+        default=True,
+        description="run the cycle as soon as a SIP arrives (lowest sensor-to-command latency; "
+        "the fixed schedule is the fallback for a late SIP); false: fixed schedule only",
+    )
 
 
 class LimitsSection(_Section):

@@ -107,6 +107,8 @@ class RobotLink:
         self.baud: int | None = None
         self.counters = LinkCounters()
         self.last_sip = -math.inf
+        self.sip_arrived = False  # a SIP was handled since the loop last looked
+        self.sip_wall = 0.0  # time.monotonic() of the newest SIP's arrival
         self._port: serial.SerialBase | None = None
         self._fd: int | None = None  # for select(); None if the URL handler has none
         self._client: ClientConnection | None = None
@@ -126,8 +128,11 @@ class RobotLink:
     def connected(self) -> bool:
         return self.state == "connected"
 
-    def service(self, until: float, stop: threading.Event | None = None) -> None:
-        """Do link work (reconnect, handshake, reads) until simulated time ``until``."""
+    def service(
+        self, until: float, stop: threading.Event | None = None, return_on_sip: bool = False
+    ) -> None:
+        """Do link work (reconnect, handshake, reads) until simulated time ``until``, or until a
+        SIP was handled when ``return_on_sip`` (``sip_arrived`` tells; the caller clears it)."""
         while stop is None or not stop.is_set():
             now = self.clock.now()
             if self.state in ("disconnected", "refused"):
@@ -153,6 +158,8 @@ class RobotLink:
             if remaining <= 0:
                 return
             self._read(min(self.clock.to_wall(remaining), READ_SLICE))
+            if return_on_sip and self.sip_arrived:
+                return
 
     def send(self, data: bytes) -> bool:
         """Queue one command (only while connected) and write it out now."""
@@ -329,6 +336,8 @@ class RobotLink:
                     continue
                 state = self._interp.update(ev.sip)
                 self.last_sip = now
+                self.sip_arrived = True
+                self.sip_wall = time.monotonic()  # CLOCK_MONOTONIC stamp for telemetry latency
                 self.on_sip(state, now)
             elif isinstance(ev, Connected):
                 self._connected(ev.identity, now)

@@ -50,7 +50,8 @@ from .sonar_ring import SonarRing
 log = logging.getLogger(__name__)
 
 SIP_PERIOD = 0.1  # s, ARCOS/MobileSim default SIP cycle (§2.5)
-SIP_LEAD = 0.002  # s, tick this long after the SIP arrives
+SIP_LEAD = 0.002  # s, fixed schedule: tick this long after the (phase-locked) SIP arrival
+SIP_FALLBACK = 0.005  # s, SIP-triggered: wait this long for a late SIP before ticking without it
 GAP_WINDOW = 30  # SIP intervals used to spot a time-scale mismatch
 
 
@@ -105,7 +106,12 @@ class Daemon:
         self.period = 1.0 / cfg.loop.rate
         # stop commanding motion once the newest SIP is this old (§2.4); loss at sip_timeout
         self._stale_after = min(0.5, cfg.link.sip_timeout / 2)
-        self.schedule = Schedule(self.period, lead=SIP_LEAD)
+        # SIP-triggered (default): the tick runs as soon as the SIP is read, the schedule only
+        # fires when the SIP is late by more than the lead. Above the SIP rate a smaller lead keeps
+        # the SIP-triggered tick close to its slot (period error ~ lead).
+        self._sip_trigger = cfg.loop.sip_trigger
+        lead = min(SIP_FALLBACK, self.period / 20) if self._sip_trigger else SIP_LEAD
+        self.schedule = Schedule(self.period, lead=lead)
         self.counters = LoopCounters()
         self.robot: RobotState | None = None
         self.ring: SonarRing | None = None
@@ -315,7 +321,11 @@ class Daemon:
             return
         st, ring, params = self.robot, self.ring, self.link.params
         if self.link.connected and st is not None:
-            api.publish("odom", Odom(t=self._sip_t, x=st.x, y=st.y, theta=st.theta, v=st.v, w=st.w))
+            api.publish(
+                "odom",
+                Odom(t=self._sip_t, x=st.x, y=st.y, theta=st.theta, v=st.v, w=st.w),
+                attachment=f"t_sip={self.link.sip_wall:.6f}",  # CLOCK_MONOTONIC SIP arrival
+            )
             if ring is not None and params is not None:
                 api.publish(
                     "sonar",
@@ -473,11 +483,13 @@ class Daemon:
         recent: deque[float] = deque(maxlen=max(3, round(2 * self.cfg.loop.rate) + 1))
         while not self.stop_event.is_set():
             target = self.schedule.next_tick()
-            self.link.service(target, self.stop_event)
+            self.link.service(target, self.stop_event, return_on_sip=self._sip_trigger)
             if self.stop_event.is_set():
                 break
             now = self.clock.now()
-            if now < target:
+            fresh, self.link.sip_arrived = self.link.sip_arrived, False
+            due_by_sip = self._sip_trigger and fresh and target - now < self.period / 2
+            if now < target and not due_by_sip:
                 continue  # service() returned early (schedule re-aligned); keep waiting
             dt = now - last_tick
             recent.append(now)
