@@ -12,7 +12,7 @@ import os
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_origin
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -234,12 +234,15 @@ def _format_errors(err: ValidationError, source: str) -> str:
 
 
 def _parse_env_value(raw: str, annotation: Any) -> Any:
-    """Env strings: lists as JSON or comma-separated; everything else left to pydantic."""
+    """Env strings: lists as JSON or comma-separated; integer Literals (baud rates) as ints
+    (pydantic does not coerce "9600" to Literal[9600]); everything else left to pydantic."""
     if "list" in str(annotation):
         raw = raw.strip()
         if raw.startswith("["):
             return json.loads(raw)
         return [p.strip() for p in raw.split(",") if p.strip()]
+    if get_origin(annotation) is Literal and raw.strip().lstrip("-").isdigit():
+        return int(raw)
     return raw
 
 

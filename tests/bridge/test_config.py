@@ -148,3 +148,13 @@ def test_robot_model_auto_or_known() -> None:
     assert cfg.robot.model == "p3dx-sh"
     with pytest.raises(ConfigError, match=r"robot.model: .*'auto' or one of p2dx"):
         load_config(environ={"PIONEER_BRIDGE_ROBOT_MODEL": "zx-81"})
+
+
+def test_env_baud_literals_coerced() -> None:
+    # "9600" from the environment is a str; the Literal[int] baud fields need an int
+    c = load_config(
+        None, environ={"PIONEER_BRIDGE_ROBOT_BAUD": "38400", "PIONEER_BRIDGE_SWITCH_BAUD": "0"}
+    )
+    assert (c.robot.baud, c.robot.switch_baud) == (38400, 0)
+    with pytest.raises(ConfigError, match=r"robot\.baud"):
+        load_config(None, environ={"PIONEER_BRIDGE_ROBOT_BAUD": "1234"})
