@@ -9,6 +9,7 @@ import os
 import re
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 import serial
@@ -223,10 +224,18 @@ def test_corrupted_line_then_silence(rig: Rig) -> None:
     rig.ctl.set("h2r", checksum=0.1, garbage=0.02)
     p0 = rig.true_poses()[-1]
     t0 = time.monotonic()
-    wait_for(lambda: time.monotonic() - t0 > 6.0, 10, "6 s of corrupted line")
-    st = rig.last_status()
-    assert st is not None
-    e0, e1 = before["errors"], st["errors"]
+    e0 = before["errors"]
+
+    def corrupted_long_enough() -> dict[str, Any] | None:
+        # >= 6 s of corruption, and the counter has seen it (10 % of ~10 SIPs/s: waiting on the
+        # count, not a fixed time, keeps this deterministic where a 6 s window is binomial)
+        st = rig.last_status()
+        if st is None or time.monotonic() - t0 < 6.0:
+            return None
+        return st if st["errors"]["bad_checksum"] > e0["bad_checksum"] + 3 else None
+
+    st = wait_for(corrupted_long_enough, 30, "6 s of corrupted line and > 3 bad checksums")
+    e1 = st["errors"]
     print(f"\ncorrupted line: errors {e0} -> {e1}, link {st['link']}, mode {st['mode']}")
     assert e1["bad_checksum"] > e0["bad_checksum"] + 3
     assert e1["junk_bytes"] > e0["junk_bytes"]
