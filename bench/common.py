@@ -639,6 +639,28 @@ class GoalPinger:
                     last_sent[i] = now
 
 
+def navigate_window(
+    stacks: Sequence[Stack], duration: float, settle: float = 2.0
+) -> tuple[list[TelemetryTap], float, float]:
+    """Subscribe to every stack, drive office goal <-> origin, record ``duration`` s after
+    ``settle`` s, then stop the daemons and taps. Returns the taps and the window (t0, t1)."""
+    with zenoh_session([s.endpoint for s in stacks]) as z:
+        taps = [TelemetryTap(s.prefix).attach(z) for s in stacks]
+        wait_connected(stacks, taps, 30.0)
+        with GoalPinger(z, taps, [OFFICE_GOAL, (0.0, 0.0)]):
+            time.sleep(settle)
+            t0 = time.monotonic()
+            time.sleep(duration)
+            t1 = time.monotonic()
+        for t in taps:
+            t.detach()
+    for s in stacks:
+        s.daemon.stop()
+        if s.tap:
+            s.tap.stop()
+    return taps, t0, t1
+
+
 def period_errors(
     status: Sequence[tuple[int, dict[str, Any]]], rate: float, t0: float, t1: float
 ) -> tuple[list[float], int, int]:

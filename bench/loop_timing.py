@@ -11,27 +11,22 @@ byte of each cycle on the wire (linetap); overruns = the daemon's counter over t
 from __future__ import annotations
 
 import itertools
-import time
 
 from .common import (
-    OFFICE_GOAL,
     SIP_IDS,
     Figure,
     Fleet,
-    GoalPinger,
     Stats,
-    TelemetryTap,
     base_parser,
     emit,
     in_window,
+    navigate_window,
     nice_note,
     period_errors,
     print_header,
     start_stack,
     tap_log,
-    wait_connected,
     wire_periods,
-    zenoh_session,
 )
 
 RATES = (10.0, 50.0)
@@ -50,20 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     with Fleet(nice=a.nice) as fleet:
         stacks = [start_stack(fleet, f"loop{int(r)}", rate=r, seed=1 + i) for i, r in
                   enumerate(RATES)]  # fmt: skip
-        with zenoh_session([s.endpoint for s in stacks]) as z:
-            taps = [TelemetryTap(s.prefix).attach(z) for s in stacks]
-            wait_connected(stacks, taps, 30.0)
-            with GoalPinger(z, taps, [OFFICE_GOAL, (0.0, 0.0)]):
-                time.sleep(2.0)
-                t0 = time.monotonic()
-                time.sleep(duration)
-                t1 = time.monotonic()
-            for t in taps:
-                t.detach()
-        for s in stacks:
-            s.daemon.stop()
-            if s.tap:
-                s.tap.stop()
+        taps, t0, t1 = navigate_window(stacks, duration)
         for rate, s, tap in zip(RATES, stacks, taps, strict=True):
             errs, gaps, overruns = period_errors(tap.status, rate, t0, t1)
             assert s.tap_log is not None

@@ -16,7 +16,6 @@ from __future__ import annotations
 import bisect
 import itertools
 import math
-import time
 from collections import Counter
 from collections.abc import Sequence
 from typing import Any
@@ -27,25 +26,21 @@ from protocol.geometry import params_for
 from sim_firmware.fw_packets import SipInputs, build_sip
 
 from .common import (
-    OFFICE_GOAL,
     SIP_IDS,
     Figure,
     Fleet,
-    GoalPinger,
     Stats,
-    TelemetryTap,
     base_parser,
     counter_delta,
     cycle_rate,
     emit,
     in_window,
+    navigate_window,
     nice_note,
     period_errors,
     print_header,
     start_stack,
     tap_log,
-    wait_connected,
-    zenoh_session,
 )
 
 BAUDS = (9600, 38400, 115200)
@@ -142,20 +137,7 @@ def main(argv: list[str] | None = None) -> int:
                         baud=9600 if k.endswith("9600") else None)
             for i, (k, extra) in enumerate(setups.items())
         ]  # fmt: skip
-        with zenoh_session([s.endpoint for s in stacks]) as z:
-            taps = [TelemetryTap(s.prefix).attach(z) for s in stacks]
-            wait_connected(stacks, taps, 30.0)
-            with GoalPinger(z, taps, [OFFICE_GOAL, (0.0, 0.0)]):
-                time.sleep(2.0)
-                t0 = time.monotonic()
-                time.sleep(duration)
-                t1 = time.monotonic()
-            for t in taps:
-                t.detach()
-        for s in stacks:
-            s.daemon.stop()
-            if s.tap:
-                s.tap.stop()
+        taps, t0, t1 = navigate_window(stacks, duration)
         for (kind, _), s, tap in zip(setups.items(), stacks, taps, strict=True):
             assert s.tap_log is not None
             rows = in_window(tap_log(s.tap_log), t0, t1)
