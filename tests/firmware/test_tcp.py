@@ -90,7 +90,7 @@ def test_one_client_at_a_time(sim_factory: SimFactory) -> None:
 
 
 def test_sigusr1_unplug_drops_client_and_refuses_then_recovers(sim_factory: SimFactory) -> None:
-    sim = tcp_sim(sim_factory, "--unplug-seconds", "1.5")
+    sim = tcp_sim(sim_factory, "--unplug-seconds", "60")  # ended by SIGUSR2 below
     c = connect(sim.where)
     c.until(is_a(SipReceived))
     sim.send_signal(signal.SIGUSR1)
@@ -107,6 +107,7 @@ def test_sigusr1_unplug_drops_client_and_refuses_then_recovers(sim_factory: SimF
     except ConnectionRefusedError:
         refused = True
     assert refused  # no listener while the cable is out
+    sim.send_signal(signal.SIGUSR2)  # plug back now (an event, not a race with the outage)
     wait_for(lambda: "REPLUG" in sim.stderr())
     c2 = connect(sim.where)
     c2.until(is_a(SipReceived))
