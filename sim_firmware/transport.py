@@ -348,12 +348,13 @@ class Runner:
         if self._unplug_req:
             self._unplug_req = False
             if self._replug_at is None:  # a second SIGUSR1 while out just extends the outage
-                log.warning("UNPLUG for %.1f s (SIGUSR1)", self.unplug_seconds)
                 if isinstance(ep, TcpEndpoint) and ep.client is not None:
                     self.firmware.link_lost(self.clock.now())
                     self.firmware.data_to_send()
                 ep.unplug()
                 self.pacer.clear()
+                # logged once the cable is really out: tests wait on this line
+                log.warning("UNPLUG for %.1f s (SIGUSR1)", self.unplug_seconds)
             self._replug_at = time.monotonic() + self.unplug_seconds
         if self._plug_req or (self._replug_at is not None and time.monotonic() >= self._replug_at):
             self._plug_req = False
