@@ -218,16 +218,16 @@ class ImpedanceAvoider:
 
     def _free_side(self, r: list[float]) -> float:
         """+1 if the left half of the ring is freer than the right, else -1 (held)."""
-        if self.side != 0.0 and self.side_age <= self.g.side_hold:
-            return self.side
         ring = self.ring
         a, g = self.alpha, self.g
         if g.goal_side > 0.0 and abs(a) > 0.35:  # goal off to one side: escape there if open
             lat = ring.lat_l if a > 0.0 else ring.lat_r
-            if max(r[k] for k in lat) >= g.goal_side:
-                self.side = 1.0 if a > 0.0 else -1.0
+            if max(r[k] for k in lat) >= g.goal_side:  # overrides a held side: an opening
+                self.side = 1.0 if a > 0.0 else -1.0  # on the goal side appeared
                 self.side_age = 0.0
                 return self.side
+        if self.side != 0.0 and self.side_age <= self.g.side_hold:
+            return self.side
         left = sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] > 0.1)
         right = -sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] < -0.1)
         self.side = 1.0 if left >= right else -1.0

@@ -137,3 +137,34 @@ def test_impedance_avoider_turns_away_from_wall(poses) -> None:  # type: ignore[
     assert energies[-1] < 0.2 * energies[peak]
     # ends parallel to the wall (it left the swept path), clear of it
     assert clear[-1] > 0.3 and abs(wrap(th)) < math.radians(15)
+
+
+def test_impedance_free_side_follows_an_opening_on_the_goal_side(poses) -> None:  # type: ignore[no-untyped-def]
+    """Wall ahead in a corridor, goal behind on the right: OA first picks a side on range
+    (a tie: left), and holds it while the wall is in the way; when the corridor opens on
+    the goal side the held side yields to it (the U-turn of gen19-13, README)."""
+    per = Perception(poses, PerceptionConfig())
+    oa = ImpedanceAvoider(per)
+    goal = (-3.0, -2.0)  # behind, on the right (alpha about -146 deg)
+
+    def ranges(right_open: bool) -> list[float]:
+        r = []
+        for p in poses:
+            a = math.degrees(math.atan2(math.sin(p.heading), math.cos(p.heading)))
+            if abs(a) < 15.0:
+                r.append(0.5)  # the end wall, head-on (+-10 deg discs) ...
+            elif abs(a) < 60.0:
+                r.append(0.7)  # ... and on both diagonals
+            elif a < 0.0:
+                r.append(3.0 if right_open else 0.7)
+            else:
+                r.append(0.7)
+        return r
+
+    pose = (0.0, 0.0, 0.0)
+    for _ in range(5):
+        closed = oa.compute(per.features(ranges(False)), pose, goal, 0.1)
+    assert oa.side == 1.0 and closed.w > 0.0  # tie on range: left, and held
+    for _ in range(5):
+        opened = oa.compute(per.features(ranges(True)), pose, goal, 0.1)
+    assert oa.side == -1.0 and opened.w < 0.0  # the goal side opened: turn right
