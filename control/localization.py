@@ -23,7 +23,16 @@ def _wrap(a: float) -> float:
 class HeadingFixConfig:
     enabled: bool = True
     snap_tol: float = math.radians(12.0)  # wall direction must be this close to a grid axis
-    gain: float = 0.05  # complementary-filter gain per wall measurement
+    gain: float = 0.05  # complementary-filter gain per wall measurement (drift_cal off)
+    # heading drift calibration (PROPOSAL, README): a 2-state Kalman filter on (heading
+    # error, heading drift per metre) fed by the wall fixes; the drift estimate is removed from
+    # every odometry step, so the heading stays right between walls. Off: the filter above.
+    drift_cal: bool = True
+    wall_sigma: float = math.radians(6.0)  # rad, wall-direction noise (measured: ~5-6 deg)
+    heading_q: float = 9.2e-4  # rad^2 per m travelled: straight-line gain ~0.05 (as `gain`)
+    turn_q: float = 2.5e-5  # rad^2 per rad turned (random walk)
+    drift_sigma: float = math.radians(0.5)  # rad/m, prior std of the heading drift
+    drift_bounds: float = math.radians(3.0)  # rad/m
     grid: float = 0.5 * math.pi
     # distance scale from a surface ahead (PROPOSAL): while the two +-10 deg discs agree on
     # a surface square to a straight motion, range r falls by the TRUE distance, so the slope
@@ -53,6 +62,8 @@ class HeadingCorrector:
         self.start = (0.0, 0.0)
         self.last_fwd = self.last_dth = 0.0
         self.scale = 1.0
+        self.drift = 0.0  # estimated heading drift, rad per metre (removed from each step)
+        self._p = (1e-6, 0.0, self.cfg.drift_sigma**2)  # covariance (hh, hd, dd)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._run: list[tuple[float, float]] = []  # (odometric distance, range)
         self._run_s = self._run_th = 0.0
@@ -125,6 +136,9 @@ class HeadingCorrector:
         # rotate the increment by the heading correction (corrected - odometric)
         corr = _wrap(th - pth)
         cc, sc = math.cos(pth + corr), math.sin(pth + corr)
+        if self.cfg.drift_cal:
+            self._predict(dth, fwd)
+            dth -= self.drift * fwd
         self.raw = (x + cc * fwd - sc * lat, y + sc * fwd + cc * lat, _wrap(th + dth))
         self.prev = odom
         return self._scaled()
@@ -147,6 +161,29 @@ class HeadingCorrector:
         psi = th - phi - self.axis0  # wall direction in the start frame
         snapped = round(psi / cfg.grid) * cfg.grid
         e = _wrap(snapped - psi)
-        if abs(e) <= cfg.snap_tol:
-            self.raw = (x, y, _wrap(th + cfg.gain * e))
-            self._scaled()
+        if abs(e) > cfg.snap_tol:
+            return
+        if cfg.drift_cal:
+            e = -self._update(-e)
+        else:
+            e *= cfg.gain
+        self.raw = (x, y, _wrap(th + e))
+        self._scaled()
+
+    def _predict(self, dth: float, ds: float) -> None:
+        """The heading error h grows by d * ds (d: residual drift) and a random walk."""
+        hh, hd, dd = self._p
+        cfg = self.cfg
+        hh += 2.0 * ds * hd + ds * ds * dd + cfg.turn_q * abs(dth) + cfg.heading_q * abs(ds)
+        self._p = (hh, hd + ds * dd, dd)
+
+    def _update(self, z: float) -> float:
+        """Wall fix z = heading error (estimate - wall grid): returns the heading error to
+        remove; the drift estimate takes its share (Kalman gain of the 2-state filter)."""
+        hh, hd, dd = self._p
+        sv = hh + self.cfg.wall_sigma**2
+        kh, kd = hh / sv, hd / sv
+        self._p = ((1.0 - kh) * hh, (1.0 - kh) * hd, dd - kd * hd)
+        lim = self.cfg.drift_bounds
+        self.drift = min(max(self.drift + kd * z, -lim), lim)
+        return kh * z
