@@ -6,7 +6,10 @@ of latency tau, the stop distance u tau + u^2 / 2a must not exceed the free arc 
 i.e. u <= a (sqrt(tau^2 + 2 s / a) - tau). w is left alone: the robot is a disc, so turning in
 place never makes contact. Echo points of the last ``keep`` s are remembered in the odometry
 frame, so a box corner that leaves the front discs and falls into the sonar gaps between the
-50 and 90 deg discs (or a surface lost to specular reflection) still bounds the speed.
+50 and 90 deg discs (or a surface lost to specular reflection) still bounds the speed. A
+surface seen only abeam is extrapolated into the 50-90 deg gap (its end is invisible there),
+and once the free arc is nearly used up the robot only turns until it opens up again (no
+creeping on echo points that lie a few cm off the real surface).
 """
 
 from __future__ import annotations
@@ -29,6 +32,16 @@ class GovernorConfig:
     latency: float = 0.1  # s, one control period before the command takes effect
     keep: float = 1.5  # s, echo-point memory
     reach: float = 0.9  # m, echoes stored (0.45 m travel in keep + stop horizon)
+    # wall end in the 50-90 deg gap (PROPOSAL, README): while the 90 deg disc sees a surface
+    # and the 50 deg ray passes it without an echo, the surface may still run on (its end is
+    # invisible to the specular discs): it is extrapolated along its recent echoes up to the
+    # 50 deg ray, at most edge_ext, so the disc does not cut round an unseen outside corner
+    edge_ext: float = 0.35  # m (0 = off)
+    edge_keep: float = 1.0  # s, 90 deg echoes used for the surface direction
+    # no creeping: once the free arc falls below creep_stop the robot only turns until it
+    # exceeds creep_go (echo points are a few cm off the surface; inching on them touches)
+    creep_stop: float = 0.03  # m (0 = off)
+    creep_go: float = 0.10  # m
 
 
 class SafetyGovernor:
@@ -54,6 +67,10 @@ class SafetyGovernor:
         self.free = math.inf
         self.v = 0.0  # m/s, speed measured from the odometry
         self._prev: Pose | None = None
+        self.held = False  # stopped by the creep rule
+        self._side: dict[int, deque[tuple[float, float, float]]] = {
+            b: deque() for _, b in self._pairs
+        }
 
     def observe(self, r: list[float], pose: Pose, dt: float) -> None:
         """Store this sweep's echo points (used sonars, clipped ranges) in the odometry frame."""
@@ -82,6 +99,42 @@ class SafetyGovernor:
                     for f in (1.0 / 3.0, 2.0 / 3.0):
                         lx, ly = ax + f * (bx - ax), ay + f * (by - ay)
                         pts.append((t, x + c * lx - s * ly, y + s * lx + c * ly))
+            side = self._side[b]
+            while side and t - side[0][0] > cfg.edge_keep:
+                side.popleft()
+            if b not in loc:
+                side.clear()
+                continue
+            bx, by = loc[b]
+            px, py = x + c * bx - s * by, y + s * bx + c * by
+            side.append((t, px, py))
+            if cfg.edge_ext > 0.0 and a not in loc:
+                self._extrapolate(side, pose, a)
+
+    def _extrapolate(self, side: deque[tuple[float, float, float]], pose: Pose, a: int) -> None:
+        """Points along the side surface from its newest echo up to the 50 deg ray (odom frame)."""
+        cfg, ring = self.cfg, self.ring
+        x, y, th = pose
+        _, px, py = side[-1]
+        ex, ey = math.cos(th), math.sin(th)  # direction: the heading, or the echoes' line
+        _, qx, qy = side[0]
+        n = math.hypot(px - qx, py - qy)
+        if n > 0.1 and (px - qx) * ex + (py - qy) * ey > 0.7 * n:
+            ex, ey = (px - qx) / n, (py - qy) / n
+        # the 50 deg ray: origin o, direction d; crossing of p + s e with o + r d
+        c, s = math.cos(th), math.sin(th)
+        ox, oy = x + c * ring.x[a] - s * ring.y[a], y + s * ring.x[a] + c * ring.y[a]
+        dx, dy = math.cos(th + ring.h[a]), math.sin(th + ring.h[a])
+        den = ex * dy - ey * dx
+        reach = cfg.edge_ext
+        if abs(den) > 1e-6:
+            sc = ((ox - px) * dy - (oy - py) * dx) / den
+            if sc > 0.0:
+                reach = min(reach, sc)
+        k = 1
+        while 0.05 * k <= reach:
+            self._pts.append((self.t, px + 0.05 * k * ex, py + 0.05 * k * ey))
+            k += 1
 
     def free_arc(self, pose: Pose, u: float, w: float, horizon: float = math.inf) -> float:
         """Arc length the robot disc can travel along curvature w/u before touching an echo
@@ -137,6 +190,10 @@ class SafetyGovernor:
         if self.v > u + 0.02:
             s = min(s, self.free_arc(pose, self.v, w, horizon))
         self.free = s = s - cfg.stop_margin
+        if cfg.creep_stop > 0.0:
+            self.held = s < (cfg.creep_go if self.held else cfg.creep_stop)
+            if self.held:
+                return 0.0
         if s <= 0.0:
             return 0.0
         return min(u, a * (math.sqrt(tau * tau + 2.0 * s / a) - tau))

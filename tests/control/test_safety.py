@@ -67,3 +67,53 @@ def test_reckless_driver_never_touches_a_wall(poses, seed: int) -> None:  # type
     assert ep.metrics.collisions == 0
     assert ep.metrics.distance > 2.0  # it did move
     assert math.isfinite(ep.metrics.safety)
+
+
+def _along_a_surface(g: SafetyGovernor, p: Perception, steps: int) -> tuple[float, float, float]:
+    """Drive +x at 0.03 m/step beside a surface on the right that the -90 deg discs see at
+    0.3 m and that the -50 deg disc never sees (its end lies in the 50-90 deg gap)."""
+    pose = (0.0, 0.0, 0.0)
+    for i in range(steps):
+        pose = (0.03 * i, 0.0, 0.0)
+        r = [3.0] * 16
+        r[7] = r[8] = 0.3
+        g.observe(p.features(r).r, pose, 0.1)
+    return pose
+
+
+def test_surface_seen_only_abeam_is_extrapolated_into_the_gap(poses) -> None:  # type: ignore[no-untyped-def]
+    """A right turn round the end of a surface seen only by the 90 deg disc: the governor
+    assumes the surface may run on up to the 50 deg ray (gen19-3: the disc clipped a wall end
+    it never saw); without the extrapolation the turn looks free."""
+    p = Perception(poses, PerceptionConfig())
+    on, off = SafetyGovernor(p), SafetyGovernor(p, GovernorConfig(edge_ext=0.0))
+    pose = _along_a_surface(on, p, 10)
+    _along_a_surface(off, p, 10)
+    turn_on = on.free_arc(pose, 0.3, -0.6)
+    turn_off = off.free_arc(pose, 0.3, -0.6)
+    assert turn_on < 0.5 * turn_off
+    assert on.free_arc(pose, 0.3, 0.0) == math.inf  # straight on, beside it: still free
+
+
+def test_no_creeping_onto_an_obstacle(poses) -> None:  # type: ignore[no-untyped-def]
+    """Once the free arc falls below creep_stop the governor holds u = 0 (the robot may only
+    turn) until the free arc exceeds creep_go: gen29-11 inched into a box on echo points that
+    sat 2 cm off its corner."""
+    p = Perception(poses, PerceptionConfig())
+    g = SafetyGovernor(p)
+    pose = (0.0, 0.0, 0.0)
+
+    def ahead(d: float, dt: float = 0.1) -> float:
+        r = [3.0] * 16
+        r[3] = r[4] = d  # a surface straight ahead of the +-10 deg discs
+        g.observe(p.features(r).r, pose, dt)
+        return g.limit(pose, 0.3, 0.0)
+
+    assert ahead(0.19) > 0.0 and not g.held  # about 5 cm free: slow, not held
+    assert ahead(0.15) == 0.0 and g.held  # 1-2 cm free: held
+    for _ in range(20):  # the close echoes age out of the memory (keep 1.5 s) ...
+        u = ahead(0.19)
+    assert u == 0.0 and g.held  # ... but 5 cm is below creep_go: still held
+    for _ in range(20):
+        u = ahead(0.4)
+    assert u > 0.0 and not g.held  # clear again
