@@ -25,7 +25,7 @@ class MemoryConfig:
     travel: float = 3.0  # m
     blocked: float = 0.7  # m, path clearance that counts as "front blocked"
     radius: float = 0.8  # m, a remembered dead end blocks bearings passing this close
-    reach: float = 8.0  # m, ... up to this distance
+    reach: float = 12.0  # m, ... up to this distance
     cone: float = math.radians(30.0)
 
 
