@@ -206,6 +206,7 @@ class ImpedanceAvoider:
 
     def __init__(self, perception: Perception, gains: ImpedanceGains = ImpedanceGains()) -> None:
         self.g = gains
+        self.perception = perception
         self.ring = perception.ring
         self.reset()
 
@@ -228,9 +229,7 @@ class ImpedanceAvoider:
                 return self.side
         if self.side != 0.0 and self.side_age <= self.g.side_hold:
             return self.side
-        left = sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] > 0.1)
-        right = -sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] < -0.1)
-        self.side = 1.0 if left >= right else -1.0
+        self.side = self.perception.freer_side(r)
         self.side_age = 0.0
         return self.side
 

@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -56,6 +57,14 @@ class NavigatorConfig:
     goal_open: tuple[float, float] = (1.5, 0.9)  # m (open, closed); open <= 0: off
     goal_keep: float = 1.5  # m: GS is not deactivated while the goal side is this clear
     goal_tolerance: float = 0.1  # m, stop (0, 0) inside this radius; 0 = never stop
+    # stuck escape (extension, README): no progress for stuck_time (a gap narrower than the
+    # robot straight ahead: the lateral forces cancel and the speed caps hold u at 0) -> the
+    # spot ahead is remembered as a dead end and the robot turns toward the side with more
+    # range for escape_time
+    stuck_time: float = 3.0  # s (0 = off)
+    stuck_dist: float = 0.05  # m, odometric travel below this over stuck_time is no progress
+    escape_time: float = 2.0  # s
+    escape_w: float = 0.6  # rad/s
     controllers: tuple[str, ...] = NAMES
 
 
@@ -110,11 +119,8 @@ class FusedNavigator:
         self.safety = SafetyGovernor(self.perception, cfg.governor)
         self.dif_u = InformationFilter(len(self.names), cfg.q_u)
         self.dif_w = InformationFilter(len(self.names), cfg.q_w)
-        self.t = 0.0
-        self._d_goal = 0.0
-        self._goal_open = True
-        self.localizer.reset()
-        self.memory.reset()
+        self._track: deque[tuple[float, float, float]] = deque()  # (t, x, y) odometry
+        self.reset()
 
     def reset(self) -> None:
         self.perception.reset()
@@ -126,6 +132,9 @@ class FusedNavigator:
         self.t = 0.0
         self._d_goal = 0.0
         self._goal_open = True
+        self._track.clear()
+        self._escape_left = 0.0
+        self._escape_side = 1.0
         self.localizer.reset()
         self.memory.reset()
         self.safety.reset()
@@ -178,6 +187,8 @@ class FusedNavigator:
         self.safety.observe(f.r, odom, dt)  # raw odometry: locally consistent
         u_fused = u
         u = self.safety.limit(odom, u, w)  # stop within the free arc (control/safety.py)
+        if cfg.stuck_time > 0.0:
+            w = self._escape(odom, pose, rho, f, w, dt)
         if cfg.goal_tolerance > 0.0 and rho < cfg.goal_tolerance:
             u = w = 0.0
         diag = StepDiagnostics(
@@ -201,6 +212,29 @@ class FusedNavigator:
             free_arc=self.safety.free,
         )
         return u, w, diag
+
+    def _escape(
+        self, odom: Pose, pose: Pose, rho: float, f: Features, w: float, dt: float
+    ) -> float:
+        """Stuck detection and escape turn (see NavigatorConfig.stuck_time); returns w."""
+        cfg = self.cfg
+        if self._escape_left > 0.0:
+            self._escape_left -= dt
+            return cfg.escape_w * self._escape_side
+        tr = self._track
+        tr.append((self.t, odom[0], odom[1]))
+        while self.t - tr[0][0] > cfg.stuck_time + 0.5 * dt:
+            tr.popleft()
+        full = self.t - tr[0][0] >= cfg.stuck_time - 0.5 * dt
+        moved = max(math.hypot(x - odom[0], y - odom[1]) for _, x, y in tr)
+        if not full or moved >= cfg.stuck_dist or rho < 2.0 * cfg.goal_tolerance:
+            return w
+        x, y, th = pose
+        self.memory.points.append((x + 0.5 * math.cos(th), y + 0.5 * math.sin(th)))
+        self._escape_side = self.perception.freer_side(f.r)
+        self._escape_left = cfg.escape_time
+        tr.clear()
+        return cfg.escape_w * self._escape_side
 
     def _combine(
         self, outs: dict[str, ControlOutput], covs: list[float], act: list[bool], f: Features

@@ -152,6 +152,13 @@ class Perception:
                 out = min(out, r[k])
         return out
 
+    def freer_side(self, r: list[float]) -> float:
+        """+1 if the left half of the used ring sees more range than the right, else -1."""
+        ring = self.ring
+        left = sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] > 0.1)
+        right = -sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] < -0.1)
+        return 1.0 if left >= right else -1.0
+
     def reset(self) -> None:
         self.psi: float | None = None  # world heading of the tracked walls (odometry frame)
         self.psi_age = 0

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+import pytest
+
 from control.harness import run_episode
-from control.navigator import FusedNavigator, StepDiagnostics
+from control.navigator import FusedNavigator, NavigatorConfig, StepDiagnostics
 from protocol import params_for
-from sim_firmware.world import load_world
+from sim_firmware.world import World, load_world
 
 
 def test_office_reaches_goal_without_collision() -> None:
@@ -34,3 +37,29 @@ def test_episode_is_deterministic_per_seed() -> None:
     a = run_episode(world, nav, seed=3, noise=True, max_time=15.0)
     b = run_episode(world, nav, seed=3, noise=True, max_time=15.0)
     assert a.trace.true_pose == b.trace.true_pose
+
+
+def _slot_world() -> World:
+    """A room with a 0.45 m slot (narrower than the 0.5 m robot) straight between the start
+    and the goal; the way round the two boxes is open."""
+
+    def box(x0: float, y0: float, x1: float, y1: float) -> list[list[float]]:
+        return [[x0, y0, x1, y0], [x1, y0, x1, y1], [x1, y1, x0, y1], [x0, y1, x0, y0]]
+
+    seg = box(-1, -2.5, 6, 2.5) + box(1.5, 0.225, 1.8, 1.2) + box(1.5, -1.2, 1.8, -0.225)
+    return World(np.array(seg, dtype=float), goal=(4.0, 0.0), name="slot")
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_stuck_in_front_of_a_narrow_slot_escapes_and_goes_round(seed: int) -> None:
+    """Aimed at a slot it cannot pass, the robot stops short (the lateral forces cancel and
+    the speed caps hold u at 0). Without the stuck escape it stays there for good; with it
+    the spot is remembered as a dead end and the robot turns away and goes round."""
+    world = _slot_world()
+    poses = params_for("p2dx").sonars
+    on = run_episode(world, FusedNavigator(sonar_poses=poses), seed=seed, noise=True, max_time=60)
+    off_nav = FusedNavigator(NavigatorConfig(stuck_time=0.0), sonar_poses=poses)
+    off = run_episode(world, off_nav, seed=seed, noise=True, max_time=60)
+    assert on.metrics.success and on.metrics.collisions == 0
+    assert not off.metrics.success and off.metrics.collisions == 0
+    assert off.metrics.final_goal_distance > 2.5  # parked in front of the slot
