@@ -184,11 +184,11 @@ class FusedNavigator:
         u, w = self._combine(outs, covs, act, f)
         u = min(max(u, 0.0), cfg.u_max)
         w = sat(w, cfg.w_max)
+        if cfg.stuck_time > 0.0:
+            w = self._escape(odom, pose, rho, f, w, dt)
         self.safety.observe(f.r, odom, dt)  # raw odometry: locally consistent
         u_fused = u
         u = self.safety.limit(odom, u, w)  # stop within the free arc (control/safety.py)
-        if cfg.stuck_time > 0.0:
-            w = self._escape(odom, pose, rho, f, w, dt)
         if cfg.goal_tolerance > 0.0 and rho < cfg.goal_tolerance:
             u = w = 0.0
         diag = StepDiagnostics(

@@ -40,8 +40,8 @@ class GovernorConfig:
     edge_keep: float = 1.0  # s, 90 deg echoes used for the surface direction
     # no creeping: once the free arc falls below creep_stop the robot only turns until it
     # exceeds creep_go (echo points are a few cm off the surface; inching on them touches)
-    creep_stop: float = 0.03  # m (0 = off)
-    creep_go: float = 0.10  # m
+    creep_stop: float = 0.06  # m (0 = off)
+    creep_go: float = 0.12  # m
 
 
 class SafetyGovernor:

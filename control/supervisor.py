@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 class SupervisorConfig:
     window: int = 5  # samples of the V_i moving average, and growth lag
     sustain: int = 5  # samples the growth must persist
-    eps_rel: float = 0.02  # growth threshold eps_i = eps_abs_i + eps_rel * V_i
+    eps_rel: float = 0.005  # growth threshold eps_i = eps_abs_i + eps_rel * V_i (README)
     eps_abs: Mapping[str, float] = field(
         default_factory=lambda: {"GS": 0.02, "CN": 0.05, "WF_L": 0.05, "WF_R": 0.05, "OA": 0.05}
     )

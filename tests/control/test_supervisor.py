@@ -47,10 +47,15 @@ def test_phase_change_on_context_reactivates_all() -> None:
     flags = [sup.step({"CN": 0.1, "GS": 22.0, "OA": 0.0}, lost, 0.1).phase_change for _ in range(5)]
     assert flags == [False, False, True, False, False]  # debounced (3 samples), once
     assert sup.state["GS"]
-    # hold-off: GS keeps growing but stays active for 1 s
-    for k in range(9):
+    # hold-off: GS keeps growing but stays active for 1 s after the phase change (2 samples
+    # of it have passed above) ...
+    for k in range(7):
         out = sup.step({"CN": 0.1, "GS": 22.0 + 0.2 * k, "OA": 0.0}, lost, 0.1)
         assert out.active["GS"]
+    # ... and is deactivated once the hold-off is over and the growth persists
+    for k in range(7, 27):
+        out = sup.step({"CN": 0.1, "GS": 22.0 + 0.2 * k, "OA": 0.0}, lost, 0.1)
+    assert not out.active["GS"]
 
 
 def test_single_spurious_context_flip_is_ignored() -> None:
