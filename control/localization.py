@@ -39,7 +39,7 @@ class HeadingFixConfig:
     # of r against the odometric distance s gives the wheel-scale error (least squares per
     # run, pooled over runs, shrunk to 1 by a prior); the heading-corrected path is rescaled.
     scale_fix: bool = True
-    scale_agree: tuple[float, float] = (0.05, 0.05)  # |s3 - s4| < a + b * range
+    scale_agree: tuple[float, float] = (0.02, 0.01)  # |s3 - s4| < a + b * range (README)
     scale_range: tuple[float, float] = (0.5, 4.5)  # m, usable front ranges
     scale_jump: float = 0.2  # m, |r - predicted| beyond this: another surface, run ends
     scale_turn: float = math.radians(8.0)  # heading change that ends a run
