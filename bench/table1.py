@@ -1,10 +1,11 @@
 """Table I of Freire et al. (2004): ours beside the paper's, then the generated-world suites.
 
-python -m bench.table1 [--seeds 20] [--suite 50] [--suites 2004,17,19,23] [--jobs 2]
-                       [--max-time 120] [--plots DIR]
+python -m bench.table1 [--seeds 20] [--suite 50] [--suites 2004,17,...] [--dev 17,19,...]
+                       [--jobs 2] [--max-time 120] [--plots DIR]
 Office world, sonar + odometry noise on, one run per seed: median [min-max] of every index,
-success rate and collisions. Suites: the first is the tuning suite, the rest are held out; every
-navigator on every suite, then one side-by-side table (success %, runs with contact).
+success rate and collisions. Suites: the first is the tuning suite, ``--dev`` the ones looked at
+while developing, the rest are held out; every navigator on every suite, then one side-by-side
+table (success %, runs with contact) with pooled columns per role.
 """
 
 from __future__ import annotations
@@ -112,8 +113,12 @@ def _suite_run(job: tuple[str, int, int, float]) -> tuple[str, int, RunMetrics]:
     return name, seed, ep.metrics
 
 
-def suites(n: int, max_time: float, seeds: Sequence[int], jobs: int) -> None:
-    """Every navigator on every suite (worlds seed*1000+i, control.worldgen, noise on)."""
+def suites(
+    n: int, max_time: float, seeds: Sequence[int], jobs: int, dev: Sequence[int] = ()
+) -> None:
+    """Every navigator on every suite (worlds seed*1000+i, control.worldgen, noise on).
+    ``seeds[0]`` is the tuning suite, ``dev`` the suites looked at while developing; the
+    rest are held out: the target is judged on those, per suite and pooled."""
     names = list(navigators())
     work = [(name, sd, i, max_time) for sd in seeds for name in names for i in range(n)]
     t0 = time.perf_counter()
@@ -126,9 +131,12 @@ def suites(n: int, max_time: float, seeds: Sequence[int], jobs: int) -> None:
     for name, sd, m in out:
         res[(name, sd)].append(m)
     wall = time.perf_counter() - t0
+
+    def role(sd: int) -> str:
+        return "tuning" if sd == seeds[0] else "development" if sd in dev else "held out"
+
     for sd in seeds:
-        label = "tuning" if sd == seeds[0] else "held out"
-        print(f"\n== Generated suite seed {sd} ({label}): {n} worlds, noise on ==")
+        print(f"\n== Generated suite seed {sd} ({role(sd)}): {n} worlds, noise on ==")
         print(
             f"{'navigator':<13}{'success':>9}{'coll':>6}{'runs w/ coll':>13}"
             + "".join(f"{k:>12}" for k in KEYS)
@@ -145,30 +153,43 @@ def suites(n: int, max_time: float, seeds: Sequence[int], jobs: int) -> None:
             )
     print("(Table I medians over each navigator's successful runs)")
     print(f"\n== Suites side by side: success % / runs with contact ({wall:.1f} s wall) ==")
-    cols = [f"{sd} ({'tuning' if sd == seeds[0] else 'held out'})" for sd in seeds]
-    print(f"{'navigator':<13}" + "".join(f"{c:>20}" for c in cols))
+    roles = ("tuning", "development", "held out")
+    groups = {r: [sd for sd in seeds if role(sd) == r] for r in roles}
+    cols = [f"{sd} {role(sd)[:4]}" for sd in seeds]
+    pooled = [g for r, g in groups.items() if g and r != "tuning"]
+    cols += [f"all {r[:4]}" for r, g in groups.items() if g and r != "tuning"]
+    print(f"{'navigator':<13}" + "".join(f"{c:>13}" for c in cols))
+
+    def cell(ms: Sequence[RunMetrics]) -> str:
+        ok = 100 * sum(m.success for m in ms) / len(ms)
+        return f"{ok:.1f}% / {sum(m.collisions > 0 for m in ms)}"
+
     for name in names:
-        cells = []
-        for sd in seeds:
-            ms = res[(name, sd)]
-            ok = 100 * sum(m.success for m in ms) / len(ms)
-            cells.append(f"{ok:.0f}% / {sum(m.collisions > 0 for m in ms)}")
-        print(f"{name:<13}" + "".join(f"{c:>20}" for c in cells))
-    fused = [res[("fused (DIF)", sd)] for sd in seeds[1:]]
-    met = all(
-        sum(m.success for m in ms) >= 0.9 * len(ms)
-        and all(m.collisions == 0 for m in ms)
-        and all(
-            sum(m.success for m in ms) >= sum(x.success for x in res[(b, sd)])
-            for b in names
-            if b != "fused (DIF)"
+        cells = [cell(res[(name, sd)]) for sd in seeds]
+        cells += [cell([m for sd in g for m in res[(name, sd)]]) for g in pooled]
+        print(f"{name:<13}" + "".join(f"{c:>13}" for c in cells))
+    held = groups["held out"]
+
+    def met(sds: Sequence[int]) -> bool:
+        f = [m for sd in sds for m in res[("fused (DIF)", sd)]]
+        wins = sum(m.success for m in f)
+        return (
+            wins >= 0.9 * len(f)
+            and all(m.collisions == 0 for m in f)
+            and all(
+                wins >= sum(m.success for sd in sds for m in res[(b, sd)])
+                for b in names
+                if b != "fused (DIF)"
+            )
         )
-        for ms, sd in zip(fused, seeds[1:], strict=True)
-    )
-    print(
-        "held-out target (fused >= 90 %, 0 contacts, >= every baseline on each): "
-        f"{'YES' if met else 'NO'}"
-    )
+
+    if held:
+        each = [sd for sd in held if met([sd])]
+        print(
+            "held-out target (fused >= 90 %, 0 contacts, >= every baseline): "
+            f"pooled {'YES' if met(held) else 'NO'}; per suite {len(each)}/{len(held)} "
+            f"({', '.join(str(sd) for sd in held if sd not in each) or 'none'} short)"
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -177,8 +198,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--suite", type=int, default=50, help="worlds per suite (0: no suites)")
     ap.add_argument(
         "--suites",
-        default="2004,17,19,23",
+        default="2004,17,19,23,29,31,37,41,43,47,53",
         help="suite seeds, comma separated; the first is the tuning suite (README)",
+    )
+    ap.add_argument(
+        "--dev",
+        default="17,19,23,29,31,37",
+        help="suites looked at while developing (the rest after the first are held out)",
     )
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for the suites")
     ap.add_argument("--max-time", type=float, default=120.0)
@@ -187,7 +213,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     office(a.seeds, a.max_time, a.plots)
     if a.suite > 0:
         seeds = [int(v) for v in a.suites.split(",") if v.strip()]
-        suites(a.suite, a.max_time * 2, seeds, a.jobs)
+        dev = [int(v) for v in a.dev.split(",") if v.strip()]
+        suites(a.suite, a.max_time * 2, seeds, a.jobs, dev)
 
 
 if __name__ == "__main__":
