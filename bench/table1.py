@@ -183,7 +183,13 @@ def suites(
             )
         )
 
-    if held:
+    if held:  # paired by world: a 50-world suite resolves about +-4 points, pairs say more
+        f = [m.success for sd in held for m in res[("fused (DIF)", sd)]]
+        for b in names[1:]:
+            o = [m.success for sd in held for m in res[(b, sd)]]
+            only_f = sum(x and not y for x, y in zip(f, o, strict=True))
+            only_b = sum(y and not x for x, y in zip(f, o, strict=True))
+            print(f"held out, paired with {b}: fused only {only_f} worlds, {b} only {only_b}")
         each = [sd for sd in held if met([sd])]
         print(
             "held-out target (fused >= 90 %, 0 contacts, >= every baseline): "
