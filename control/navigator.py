@@ -225,9 +225,12 @@ class FusedNavigator:
         tr.append((self.t, odom[0], odom[1]))
         while self.t - tr[0][0] > cfg.stuck_time + 0.5 * dt:
             tr.popleft()
-        full = self.t - tr[0][0] >= cfg.stuck_time - 0.5 * dt
-        moved = max(math.hypot(x - odom[0], y - odom[1]) for _, x, y in tr)
-        if not full or moved >= cfg.stuck_dist or rho < 2.0 * cfg.goal_tolerance:
+        if self.t - tr[0][0] < cfg.stuck_time - 0.5 * dt or rho < 2.0 * cfg.goal_tolerance:
+            return w
+        x0, y0 = odom[0], odom[1]
+        if math.hypot(tr[0][1] - x0, tr[0][2] - y0) >= cfg.stuck_dist:  # cheap test first
+            return w
+        if max(math.hypot(x - x0, y - y0) for _, x, y in tr) >= cfg.stuck_dist:
             return w
         x, y, th = pose
         self.memory.points.append((x + 0.5 * math.cos(th), y + 0.5 * math.sin(th)))
