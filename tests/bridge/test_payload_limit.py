@@ -7,6 +7,8 @@ import json
 import re
 from pathlib import Path
 
+import zenoh
+
 from .conftest import free_port
 from .procs import start_daemon, start_sim, watcher
 
@@ -36,7 +38,11 @@ def test_one_megabyte_payloads_rejected_and_rss_flat(tmp_path: Path) -> None:
                     assert r.ok is not None
                     reasons.add(json.loads(r.ok.payload.to_bytes())["reason"])
                 for key in ("cmd/goal", "cmd/vel", "cmd/estop"):
-                    w.session.put(f"pioneer/t1/{key}", big)
+                    # BLOCK: the default DROP may shed a 1 MB put when the queue is full (CI
+                    # counted 119 of 120 once); this test counts the daemon's rejections
+                    w.session.put(
+                        f"pioneer/t1/{key}", big, congestion_control=zenoh.CongestionControl.BLOCK
+                    )
             w.wait_for(lambda w: w.status.errors.bad_commands >= 120, 10, "all 120 counted")
             r1 = _rss_mb(d.popen.pid)
             print(f"\nRSS {r0:.1f} -> {r1:.1f} MB (+{r1 - r0:.1f}) after 120 x 1 MB; {reasons}")

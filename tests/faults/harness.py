@@ -382,7 +382,11 @@ class Rig:
         return self.wait_status(lambda m: m["link"] == "connected", timeout, "link connected")[1]
 
     def put(self, key: str, payload: str | bytes) -> None:
-        self.session.put(f"{self.prefix}/{key}", payload)
+        import zenoh
+
+        # BLOCK: a test's command must arrive (the default DROP may shed a large put)
+        cc = zenoh.CongestionControl.BLOCK
+        self.session.put(f"{self.prefix}/{key}", payload, congestion_control=cc)
 
     def get(self, key: str, payload: str | bytes | None = None, timeout: float = 5.0) -> Any:
         """One query; returns the decoded JSON of the first ok reply (or the error payload)."""
