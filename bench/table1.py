@@ -204,7 +204,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--suite", type=int, default=50, help="worlds per suite (0: no suites)")
     ap.add_argument(
         "--suites",
-        default="2004,17,19,23,29,31,37,41,43,47,53",
+        default="2004,17,19,23,29,31,37,41,43,47,53,0",
         help="suite seeds, comma separated; the first is the tuning suite (README)",
     )
     ap.add_argument(
