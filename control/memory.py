@@ -64,6 +64,11 @@ class DeadEndMemory:
         h.clear()
         return True
 
+    def add(self, x: float, y: float) -> None:
+        """Remember a dead end found another way (e.g. the navigator's stuck detector)."""
+        if self.cfg.enabled:
+            self.points.append((x, y))
+
     def blocks(self, pose: Pose, bearing: float) -> bool:
         """Does the direction ``bearing`` (robot frame) lead towards a remembered dead end?"""
         cfg = self.cfg

@@ -233,7 +233,7 @@ class FusedNavigator:
         if max(math.hypot(x - x0, y - y0) for _, x, y in tr) >= cfg.stuck_dist:
             return w
         x, y, th = pose
-        self.memory.points.append((x + 0.5 * math.cos(th), y + 0.5 * math.sin(th)))
+        self.memory.add(x + 0.5 * math.cos(th), y + 0.5 * math.sin(th))  # the spot ahead
         self._escape_side = self.perception.freer_side(f.r)
         self._escape_left = cfg.escape_time
         tr.clear()
