@@ -185,6 +185,20 @@ class FuzzyCovariance:
             c: [(i, rb.outputs[t]) for i, r in enumerate(rb.rules) for cc, t in r.then if cc == c]
             for c in rb.controllers
         }
+        # compiled tables for the per-step path: only the (var, term) memberships the rules
+        # read, as a flat list (grouped by variable); clauses as (index into it, negated)
+        used = {(a.var, a.term) for r in rb.rules for clause in r.when for a in clause}
+        atoms = [(v, t) for v, terms in rb.inputs.items() for t in terms if (v, t) in used]
+        pos = {vt: i for i, vt in enumerate(atoms)}
+        self._mfs = tuple(
+            (v, tuple(mf for t, mf in rb.inputs[v].items() if (v, t) in used))
+            for v in dict.fromkeys(v for v, _ in atoms)
+        )
+        self._when = tuple(
+            tuple(tuple((pos[a.var, a.term], a.negated) for a in clause) for clause in r.when)
+            for r in rb.rules
+        )
+        self._num0 = rb.default_weight * rb.outputs[rb.default]
 
     def memberships(self, x: Mapping[str, float]) -> dict[str, dict[str, float]]:
         return {
@@ -203,21 +217,52 @@ class FuzzyCovariance:
             w = min(w, o)
         return w
 
-    def evaluate(self, x: Mapping[str, float]) -> FuzzyResult:
+    def _strengths(self, x: Mapping[str, float]) -> list[float]:
+        """Rule firing strengths (same min/max/1-mu semantics as :meth:`fire`)."""
+        mu: list[float] = []
+        for v, mfs in self._mfs:
+            xv = x[v]
+            for mf in mfs:
+                mu.append(trapezoid(xv, mf))
+        out = []
+        for clauses in self._when:
+            w = 1.0
+            for clause in clauses:
+                o = 0.0
+                for i, neg in clause:
+                    m = 1.0 - mu[i] if neg else mu[i]
+                    if m > o:
+                        o = m
+                if o < w:
+                    w = o
+            out.append(w)
+        return out
+
+    def _log_cov(self, strengths: list[float]) -> dict[str, float]:
+        """Weighted average of the consequents per controller (log domain)."""
         rb = self.rb
-        mu = self.memberships(x)
-        strengths = [self.fire(r, mu) for r in rb.rules]
         d0 = rb.outputs[rb.default]
         log_cov: dict[str, float] = {}
         for c, cons in self._cons.items():
-            num = rb.default_weight * d0
+            num = self._num0
             den = rb.default_weight
             for i, o in cons:
-                num += strengths[i] * o
-                den += strengths[i]
-            log_cov[c] = num / den if den > 0.0 else d0  # weighted average (log domain)
+                s = strengths[i]
+                num += s * o
+                den += s
+            log_cov[c] = num / den if den > 0.0 else d0
+        return log_cov
+
+    def covariance(self, x: Mapping[str, float]) -> dict[str, float]:
+        """Controller -> covariance only (``evaluate(x).covariance``, without the rest)."""
+        return {c: 10.0**v for c, v in self._log_cov(self._strengths(x)).items()}
+
+    def evaluate(self, x: Mapping[str, float]) -> FuzzyResult:
+        rb = self.rb
+        strengths = self._strengths(x)
+        log_cov = self._log_cov(strengths)
         return FuzzyResult(
-            memberships=mu,
+            memberships=self.memberships(x),
             firing={r.name: s for r, s in zip(rb.rules, strengths, strict=True)},
             log_cov=log_cov,
             covariance={c: 10.0**v for c, v in log_cov.items()},

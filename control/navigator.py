@@ -173,7 +173,7 @@ class FusedNavigator:
         }
         x = {n: getattr(f, n, 0.0) for n in self._fuzzy_inputs}
         x["rho"], x["alpha"] = rho, alpha
-        cov = self.fuzzy.evaluate(x).covariance  # Sec. II-B
+        cov = self.fuzzy.covariance(x)  # Sec. II-B
         energies = {n: o.energy for n, o in outs.items()}
         ctx = {n: f.in_context[n] for n in self.names}
         keep = ("GS",) if cfg.goal_keep > 0.0 and self._d_goal >= cfg.goal_keep else ()
