@@ -175,11 +175,12 @@ class FusedNavigator:
         x["rho"], x["alpha"] = rho, alpha
         cov = self.fuzzy.covariance(x)  # Sec. II-B
         energies = {n: o.energy for n, o in outs.items()}
-        ctx = {n: f.in_context[n] for n in self.names}
+        ctx = f.in_context  # read only (supervisor, diagnostics)
         keep = ("GS",) if cfg.goal_keep > 0.0 and self._d_goal >= cfg.goal_keep else ()
         sup = self.supervisor.step(energies, ctx, dt, opened, keep)  # Sec. IV
         names = self.names
-        act = [sup.active[n] for n in names]
+        active = sup.active
+        act = [active[n] for n in names]
         covs = [cov[n] for n in names]
         u, w = self._combine(outs, covs, act, f)
         u = min(max(u, 0.0), cfg.u_max)
@@ -191,13 +192,12 @@ class FusedNavigator:
         u = self.safety.limit(odom, u, w)  # stop within the free arc (control/safety.py)
         if cfg.goal_tolerance > 0.0 and rho < cfg.goal_tolerance:
             u = w = 0.0
+        per_ctrl: dict[str, ControllerDiag] = {}
+        for n in names:
+            o, c = outs[n], cov[n]
+            per_ctrl[n] = ControllerDiag(o.u, o.w, c, c, active[n], ctx[n], o.energy)
         diag = StepDiagnostics(
-            controllers={
-                n: ControllerDiag(
-                    outs[n].u, outs[n].w, cov[n], cov[n], sup.active[n], ctx[n], outs[n].energy
-                )
-                for n in names
-            },
+            controllers=per_ctrl,
             system_energy=sup.system_energy,
             phase_change=sup.phase_change,
             features=f,

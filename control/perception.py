@@ -221,8 +221,8 @@ class Perception:
         d_f = min([r[k] for k in ring.front], default=rmax)
         d_fl = min([r[k] for k in ring.front_l], default=rmax)
         d_fr = min([r[k] for k in ring.front_r], default=rmax)
-        d_l = min(r[k] for k in ring.lat_l)
-        d_r = min(r[k] for k in ring.lat_r)
+        d_l = min([r[k] for k in ring.lat_l])
+        d_r = min([r[k] for k in ring.lat_r])
         wall_l, phi_l, dist_l = self._wall(r, ring.lat_l, True)
         wall_r, phi_r, dist_r = self._wall(r, ring.lat_r, False)
         wall_l, wall_r, path_angle = self._track(wall_l, phi_l, wall_r, phi_r, theta)
@@ -263,8 +263,8 @@ class Perception:
             dist_r=dist_r,
             phi=phi,
             x_tilde=x_tilde,
-            opening_l=max(r[k] for k in ring.lat_l) > cfg.opening_range,
-            opening_r=max(r[k] for k in ring.lat_r) > cfg.opening_range,
+            opening_l=max([r[k] for k in ring.lat_l]) > cfg.opening_range,
+            opening_r=max([r[k] for k in ring.lat_r]) > cfg.opening_range,
             obstacle=obstacle,
             min_range=min(r),
             r=r,

@@ -149,6 +149,8 @@ class SafetyGovernor:
         straight = kappa < 1e-3
         rc = 0.0 if straight else 1.0 / kappa  # turn centre (0, rc)
         lim2 = (rm + horizon) ** 2
+        rm2 = rm * rm
+        sqrt, hypot, atan2 = math.sqrt, math.hypot, math.atan2
         best = math.inf
         for _, qx, qy in self._pts:
             dx, dy = qx - x, qy - y
@@ -159,20 +161,21 @@ class SafetyGovernor:
             if straight:
                 if abs(py) >= rm:
                     continue
-                h = math.sqrt(rm * rm - py * py)
+                h = sqrt(rm2 - py * py)
                 if px + h <= 0.0:  # behind: the disc never overlaps it again
                     continue
                 sh = px - h
             else:
-                e = math.hypot(px, py - rc) - rc
+                e = hypot(px, py - rc) - rc
                 if abs(e) >= rm:
                     continue
-                h = math.sqrt(rm * rm - e * e)
-                psi = math.atan2(px, rc - py)  # angle travelled around the centre
+                h = sqrt(rm2 - e * e)
+                psi = atan2(px, rc - py)  # angle travelled around the centre
                 if rc * psi + h <= 0.0:
                     continue
                 sh = rc * psi - h
-            best = min(best, sh)
+            if sh < best:
+                best = sh
         return max(best, 0.0)
 
     def limit(self, pose: Pose, u: float, w: float) -> float:
