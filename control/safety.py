@@ -15,6 +15,7 @@ creeping on echo points that lie a few cm off the real surface).
 from __future__ import annotations
 
 import math
+from array import array
 from collections import deque
 from dataclasses import dataclass
 
@@ -62,7 +63,9 @@ class SafetyGovernor:
         self.reset()
 
     def reset(self) -> None:
-        self._pts: deque[tuple[float, float, float]] = deque()  # (t, x, y) odometry frame
+        # echo points in the odometry frame, oldest first: time, x, y as packed doubles (compact:
+        # free_arc scans them every step, and the daemon runs it with cold caches)
+        self._pt, self._px, self._py = array("d"), array("d"), array("d")
         self.t = 0.0
         self.free = math.inf
         self.v = 0.0  # m/s, speed measured from the odometry
@@ -80,9 +83,12 @@ class SafetyGovernor:
         if self._prev is not None and dt > 0.0:
             self.v = math.hypot(x - self._prev[0], y - self._prev[1]) / dt
         self._prev = pose
-        pts = self._pts
-        while pts and self.t - pts[0][0] > cfg.keep:
-            pts.popleft()
+        pt = self._pt
+        n = 0
+        while n < len(pt) and self.t - pt[n] > cfg.keep:
+            n += 1
+        if n:
+            del pt[:n], self._px[:n], self._py[:n]
         c, s = math.cos(th), math.sin(th)
         t = self.t
         loc: dict[int, tuple[float, float]] = {}
@@ -91,14 +97,14 @@ class SafetyGovernor:
             if d < cfg.reach:
                 lx, ly = ring.x[k] + d * ring.c[k], ring.y[k] + d * ring.s[k]
                 loc[k] = (lx, ly)
-                pts.append((t, x + c * lx - s * ly, y + s * lx + c * ly))
+                self._add(t, x + c * lx - s * ly, y + s * lx + c * ly)
         for a, b in self._pairs:  # a surface seen by both discs continues through the gap
             if a in loc and b in loc:
                 (ax, ay), (bx, by) = loc[a], loc[b]
                 if math.hypot(ax - bx, ay - by) < 0.6:
                     for f in (1.0 / 3.0, 2.0 / 3.0):
                         lx, ly = ax + f * (bx - ax), ay + f * (by - ay)
-                        pts.append((t, x + c * lx - s * ly, y + s * lx + c * ly))
+                        self._add(t, x + c * lx - s * ly, y + s * lx + c * ly)
             side = self._side[b]
             while side and t - side[0][0] > cfg.edge_keep:
                 side.popleft()
@@ -110,6 +116,11 @@ class SafetyGovernor:
             side.append((t, px, py))
             if cfg.edge_ext > 0.0 and a not in loc:
                 self._extrapolate(side, pose, a)
+
+    def _add(self, t: float, x: float, y: float) -> None:
+        self._pt.append(t)
+        self._px.append(x)
+        self._py.append(y)
 
     def _extrapolate(self, side: deque[tuple[float, float, float]], pose: Pose, a: int) -> None:
         """Points along the side surface from its newest echo up to the 50 deg ray (odom frame)."""
@@ -133,7 +144,7 @@ class SafetyGovernor:
                 reach = min(reach, sc)
         k = 1
         while 0.05 * k <= reach:
-            self._pts.append((self.t, px + 0.05 * k * ex, py + 0.05 * k * ey))
+            self._add(self.t, px + 0.05 * k * ex, py + 0.05 * k * ey)
             k += 1
 
     def free_arc(self, pose: Pose, u: float, w: float, horizon: float = math.inf) -> float:
@@ -152,7 +163,7 @@ class SafetyGovernor:
         rm2 = rm * rm
         sqrt, hypot, atan2 = math.sqrt, math.hypot, math.atan2
         best = math.inf
-        for _, qx, qy in self._pts:
+        for qx, qy in zip(self._px, self._py, strict=True):
             dx, dy = qx - x, qy - y
             if dx * dx + dy * dy > lim2:
                 continue
