@@ -249,24 +249,22 @@ class ImpedanceAvoider:
         across = False
         if g.wall_ahead:  # echoes inside the swept path on both sides of the motion line
             lo = hi = False
-            for k in range(len(ring.idx)):
-                d = r[k]
+            for d, (sx, sy, sc, ss) in zip(r, ring.rays, strict=True):
                 if d >= g.d_max:
                     continue
-                px = ring.x[k] + d * ring.c[k]
-                py = ring.y[k] + d * ring.s[k]
+                px = sx + d * sc
+                py = sy + d * ss
                 if px * cp - py * sp < g.ahead:
                     continue
                 yl = px * sp + py * cp
                 if abs(yl) < g.path_half:
                     lo, hi = lo or yl < 0.0, hi or yl >= 0.0
             across = lo and hi
-        for k in range(len(ring.idx)):
-            d = r[k]
+        for d, (sx, sy, sc, ss) in zip(r, ring.rays, strict=True):
             if d >= g.d_max:
                 continue
-            px = ring.x[k] + d * ring.c[k]
-            py = ring.y[k] + d * ring.s[k]
+            px = sx + d * sc
+            py = sy + d * ss
             if px > g.ahead:  # body clearance of echoes ahead of the lateral discs
                 closest = min(closest, math.hypot(px, py) - g.radius)
             if px * cp - py * sp < g.behind:

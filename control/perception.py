@@ -88,12 +88,15 @@ class _Ring:
     lat_l: tuple[int, ...]  # ordered front to rear
     lat_r: tuple[int, ...]
     lateral_span: float  # y_left - y_right of the lateral discs
+    rays: tuple[tuple[float, float, float, float], ...]  # (x, y, c, s) per disc, for zip(r, rays)
 
 
 def _ring(poses: Sequence[SonarPoseLike], sonars: tuple[int, ...]) -> _Ring:
     x = tuple(poses[i].x for i in sonars)
     y = tuple(poses[i].y for i in sonars)
     h = tuple(poses[i].heading for i in sonars)
+    c = tuple(math.cos(a) for a in h)
+    s = tuple(math.sin(a) for a in h)
     deg = [math.degrees(a) for a in h]
     pos = range(len(sonars))
     lat_l = tuple(sorted((k for k in pos if abs(deg[k] - 90.0) < 5.0), key=lambda k: -x[k]))
@@ -105,8 +108,8 @@ def _ring(poses: Sequence[SonarPoseLike], sonars: tuple[int, ...]) -> _Ring:
         idx=sonars,
         x=x,
         y=y,
-        c=tuple(math.cos(a) for a in h),
-        s=tuple(math.sin(a) for a in h),
+        c=c,
+        s=s,
         h=h,
         front=tuple(k for k in pos if abs(deg[k]) <= 15.0),
         front_l=tuple(k for k in pos if 15.0 < deg[k] < 75.0),
@@ -114,6 +117,7 @@ def _ring(poses: Sequence[SonarPoseLike], sonars: tuple[int, ...]) -> _Ring:
         lat_l=lat_l,
         lat_r=lat_r,
         lateral_span=span,
+        rays=tuple(zip(x, y, c, s, strict=True)),
     )
 
 
@@ -139,10 +143,9 @@ class Perception:
             return 0.0
         if cfg.goal_band > 0.0:  # echoes inside the band swept toward b (like d_path)
             cb, sb = math.cos(b), math.sin(b)
-            for k in range(len(r)):
-                d = r[k]
+            for d, (sx, sy, sc, ss) in zip(r, ring.rays, strict=True):
                 if d < out:
-                    px, py = ring.x[k] + d * ring.c[k], ring.y[k] + d * ring.s[k]
+                    px, py = sx + d * sc, sy + d * ss
                     lon = px * cb + py * sb
                     if lon > 0.0 and abs(py * cb - px * sb) <= cfg.goal_band:
                         out = min(out, lon)
@@ -231,10 +234,9 @@ class Perception:
         cp, sp = math.cos(path_angle), math.sin(path_angle)
         d_path = rmax
         ph = cfg.path_half
-        for k in range(len(r)):
-            d = r[k]
+        for d, (sx, sy, sc, ss) in zip(r, ring.rays, strict=True):
             if d < d_path:
-                px, py = ring.x[k] + d * ring.c[k], ring.y[k] + d * ring.s[k]
+                px, py = sx + d * sc, sy + d * ss
                 if px * cp - py * sp > 0.0 and abs(px * sp + py * cp) <= ph:
                     d_path = d
         if wall_l and wall_r:

@@ -92,10 +92,9 @@ class SafetyGovernor:
         c, s = math.cos(th), math.sin(th)
         t = self.t
         loc: dict[int, tuple[float, float]] = {}
-        for k in range(len(r)):
-            d = r[k]
+        for k, (d, (sx, sy, sc, ss)) in enumerate(zip(r, ring.rays, strict=True)):
             if d < cfg.reach:
-                lx, ly = ring.x[k] + d * ring.c[k], ring.y[k] + d * ring.s[k]
+                lx, ly = sx + d * sc, sy + d * ss
                 loc[k] = (lx, ly)
                 self._add(t, x + c * lx - s * ly, y + s * lx + c * ly)
         for a, b in self._pairs:  # a surface seen by both discs continues through the gap
