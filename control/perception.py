@@ -221,11 +221,12 @@ class Perception:
         cfg, ring = self.cfg, self.ring
         rmax = cfg.r_max
         r = [min(float(ranges[i]), rmax) for i in ring.idx]
-        d_f = min([r[k] for k in ring.front], default=rmax)
-        d_fl = min([r[k] for k in ring.front_l], default=rmax)
-        d_fr = min([r[k] for k in ring.front_r], default=rmax)
-        d_l = min([r[k] for k in ring.lat_l])
-        d_r = min([r[k] for k in ring.lat_r])
+        at = r.__getitem__  # min/max over map(at, group): no per-group comprehension frame
+        d_f = min(map(at, ring.front), default=rmax)
+        d_fl = min(map(at, ring.front_l), default=rmax)
+        d_fr = min(map(at, ring.front_r), default=rmax)
+        d_l = min(map(at, ring.lat_l))
+        d_r = min(map(at, ring.lat_r))
         wall_l, phi_l, dist_l = self._wall(r, ring.lat_l, True)
         wall_r, phi_r, dist_r = self._wall(r, ring.lat_r, False)
         wall_l, wall_r, path_angle = self._track(wall_l, phi_l, wall_r, phi_r, theta)
@@ -265,8 +266,8 @@ class Perception:
             dist_r=dist_r,
             phi=phi,
             x_tilde=x_tilde,
-            opening_l=max([r[k] for k in ring.lat_l]) > cfg.opening_range,
-            opening_r=max([r[k] for k in ring.lat_r]) > cfg.opening_range,
+            opening_l=max(map(at, ring.lat_l)) > cfg.opening_range,
+            opening_r=max(map(at, ring.lat_r)) > cfg.opening_range,
             obstacle=obstacle,
             min_range=min(r),
             r=r,
