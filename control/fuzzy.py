@@ -206,19 +206,8 @@ class FuzzyCovariance:
             for v, terms in self.rb.inputs.items()
         }
 
-    @staticmethod
-    def fire(rule: Rule, mu: Mapping[str, Mapping[str, float]]) -> float:
-        w = 1.0
-        for clause in rule.when:
-            o = 0.0
-            for a in clause:
-                m = mu[a.var][a.term]
-                o = max(o, 1.0 - m if a.negated else m)
-            w = min(w, o)
-        return w
-
     def _strengths(self, x: Mapping[str, float]) -> list[float]:
-        """Rule firing strengths (same min/max/1-mu semantics as :meth:`fire`)."""
+        """Rule firing strengths: AND = min over clauses, OR = max within one, NOT = 1 - mu."""
         mu: list[float] = []
         for v, mfs in self._mfs:
             xv = x[v]

@@ -3,7 +3,6 @@ from __future__ import annotations
 import pytest
 
 from control.fuzzy import (
-    PAPER_RULES,
     Atom,
     FuzzyCovariance,
     Rule,
@@ -62,11 +61,11 @@ def test_obstacle_rule_makes_oa_dominant() -> None:
 
 def test_or_and_not_semantics() -> None:
     fz = FuzzyCovariance()
-    mu = fz.memberships(_x(d_path=0.8, d_fl=0.275))  # d_fl NEAR = 0.5
-    r2 = next(r for r in PAPER_RULES.rules if r.name == "R2")
-    assert fz.fire(r2, mu) == pytest.approx(0.5)  # min(MEDIUM=1, NOT NEAR = 0.5, 1)
-    r1 = PAPER_RULES.rules[0]
-    assert fz.fire(r1, mu) == pytest.approx(0.5)  # max over the OR clause
+    x = _x(d_path=0.8, d_fl=0.275)
+    assert fz.memberships(x)["d_fl"]["NEAR"] == pytest.approx(0.5)
+    firing = fz.evaluate(x).firing
+    assert firing["R2"] == pytest.approx(0.5)  # min(MEDIUM=1, NOT NEAR = 0.5, 1)
+    assert firing["R1"] == pytest.approx(0.5)  # max over the OR clause
 
 
 def test_goal_side_opening_gives_gs_low() -> None:
