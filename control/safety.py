@@ -114,25 +114,27 @@ class SafetyGovernor:
             px, py = x + c * bx - s * by, y + s * bx + c * by
             side.append((t, px, py))
             if cfg.edge_ext > 0.0 and a not in loc:
-                self._extrapolate(side, pose, a)
+                self._extrapolate(side, pose, c, s, a)
 
     def _add(self, t: float, x: float, y: float) -> None:
         self._pt.append(t)
         self._px.append(x)
         self._py.append(y)
 
-    def _extrapolate(self, side: deque[tuple[float, float, float]], pose: Pose, a: int) -> None:
-        """Points along the side surface from its newest echo up to the 50 deg ray (odom frame)."""
+    def _extrapolate(
+        self, side: deque[tuple[float, float, float]], pose: Pose, c: float, s: float, a: int
+    ) -> None:
+        """Points along the side surface from its newest echo up to the 50 deg ray (odom frame);
+        ``c, s``: cos and sin of the heading, from observe()."""
         cfg, ring = self.cfg, self.ring
         x, y, th = pose
         _, px, py = side[-1]
-        ex, ey = math.cos(th), math.sin(th)  # direction: the heading, or the echoes' line
+        ex, ey = c, s  # direction: the heading, or the echoes' line
         _, qx, qy = side[0]
         n = math.hypot(px - qx, py - qy)
         if n > 0.1 and (px - qx) * ex + (py - qy) * ey > 0.7 * n:
             ex, ey = (px - qx) / n, (py - qy) / n
         # the 50 deg ray: origin o, direction d; crossing of p + s e with o + r d
-        c, s = math.cos(th), math.sin(th)
         ox, oy = x + c * ring.x[a] - s * ring.y[a], y + s * ring.x[a] + c * ring.y[a]
         dx, dy = math.cos(th + ring.h[a]), math.sin(th + ring.h[a])
         den = ex * dy - ey * dx
