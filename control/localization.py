@@ -10,9 +10,20 @@ direction, whenever a straight wall is tracked: indoor walls are mostly rectilin
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 Pose = tuple[float, float, float]
+
+
+class SonarPoseLike(Protocol):
+    @property
+    def x(self) -> float: ...
+    @property
+    def y(self) -> float: ...
+    @property
+    def heading(self) -> float: ...
 
 
 def _wrap(a: float) -> float:
@@ -29,8 +40,8 @@ class HeadingFixConfig:
     # every odometry step, so the heading stays right between walls. Off: the filter above.
     drift_cal: bool = True
     wall_sigma: float = math.radians(6.0)  # rad, wall-direction noise (measured: ~5-6 deg)
-    heading_q: float = 9.2e-4  # rad^2 per m travelled: straight-line gain ~0.05 (as `gain`)
-    turn_q: float = 2.5e-5  # rad^2 per rad turned (random walk)
+    heading_q: float = 1e-4  # rad^2 per m travelled (README: 9.2e-4 before wall_fit)
+    turn_q: float = 2e-4  # rad^2 per rad turned (random walk; README)
     drift_sigma: float = math.radians(0.5)  # rad/m, prior std of the heading drift
     drift_bounds: float = math.radians(3.0)  # rad/m
     grid: float = 0.5 * math.pi
@@ -47,11 +58,106 @@ class HeadingFixConfig:
     scale_min_run: float = 1.0  # m, shorter runs are discarded
     scale_prior: float = 10.0  # m^2 of S_xx pseudo-data at slope 1
     scale_bounds: tuple[float, float] = (0.94, 1.06)
+    # wall angle for the fix from every disc that sees the wall (PROPOSAL, README): echo
+    # points placed where a cone-min sonar return from a plane comes from (the ray of the
+    # cone closest to the wall normal, Leonard & Durrant-Whyte's "region of constant depth"),
+    # fitted by least squares. The oblique +-50/130 deg discs widen the baseline from 0.23 m
+    # to about 1 m. Off: the lateral pair's angle (perception) with wall_sigma.
+    wall_fit: bool = True
+    fit_cone: float = math.radians(7.5)  # half-angle of a disc's cone (the emulator's 15 deg)
+    fit_bearing: tuple[float, float] = (math.radians(40.0), math.radians(140.0))  # |disc heading|
+    fit_range: float = 2.0  # m, longer returns are not used
+    fit_gate: float = 0.035  # m, + fit_gate_rel * range: residual beyond which a point is dropped
+    fit_gate_rel: float = 0.02
+    range_sigma: tuple[float, float] = (0.01, 0.01)  # m + fraction of range (sonar noise)
+    fit_min_sigma: float = math.radians(1.0)  # floor on a fit's angle std (model error)
+    innovation_gate: float = 3.0  # a fix further than this many std from the estimate is dropped
+
+
+class WallFit:
+    """Wall angle on one side from every disc that sees it (``HeadingFixConfig.wall_fit``)."""
+
+    def __init__(self, sonar_poses: Sequence[SonarPoseLike], config: HeadingFixConfig) -> None:
+        self.cfg = config
+        lo, hi = config.fit_bearing
+        self.discs = {
+            side: tuple(
+                (i, p.x, p.y, p.heading)
+                for i, p in enumerate(sonar_poses)
+                if lo <= side * p.heading <= hi
+            )
+            for side in (1, -1)
+        }
+
+    def fit(self, ranges: Sequence[float], side: int, phi: float) -> tuple[float, float] | None:
+        """(phi, variance) of the wall on ``side`` (+1 left, -1 right), refined from the
+        lateral pair's ``phi``; None when fewer than three discs agree on one line."""
+        cfg = self.cfg
+        lim = cfg.fit_range
+        seen = [(r, d) for d in self.discs[side] if (r := ranges[d[0]]) < lim]
+        if len(seen) < 3:
+            return None
+        got = self._fit(seen, side, phi)
+        if got is not None and abs(got[0] - phi) > cfg.fit_cone:
+            got = self._fit(seen, side, got[0])  # echo directions depend on phi: redo
+        return got
+
+    def _fit(
+        self, seen: list[tuple[float, tuple[int, float, float, float]]], side: int, phi: float
+    ) -> tuple[float, float] | None:
+        """Weighted least squares y = a + t x through the echo points (robot frame)."""
+        cfg = self.cfg
+        rs0, rs1 = cfg.range_sigma
+        g0, g1 = cfg.fit_gate, cfg.fit_gate_rel
+        cone = cfg.fit_cone
+        cp, sp = math.cos(phi), -math.sin(phi)  # wall direction psi = -phi
+        normal = side * 0.5 * math.pi - phi
+        pts = []
+        sw = swx = swy = swxx = swxy = 0.0
+        for r, (_, x, y, h) in seen:
+            d = h + min(max(_wrap(normal - h), -cone), cone)  # the ray closest to the normal
+            c, s = math.cos(d), math.sin(d)
+            across = (rs0 + rs1 * r) * max(abs(s * cp - c * sp), 0.2)  # sigma across the wall
+            w = 1.0 / (across * across)
+            px, py = x + r * c, y + r * s
+            pts.append((px, py, w, g0 + g1 * r))
+            sw += w
+            swx += w * px
+            swy += w * py
+            swxx += w * px * px
+            swxy += w * px * py
+        while True:
+            sxx = swxx - swx * swx / sw
+            t = (swxy - swx * swy / sw) / sxx
+            a = (swy - t * swx) / sw
+            worst, excess = -1, 0.0
+            for k, (px, py, _, gate) in enumerate(pts):
+                e = abs(py - a - t * px) - gate
+                if e > excess:
+                    worst, excess = k, e
+            if worst < 0:
+                break
+            if len(pts) <= 3:
+                return None
+            px, py, w, _ = pts.pop(worst)
+            sw -= w
+            swx -= w * px
+            swy -= w * py
+            swxx -= w * px * px
+            swxy -= w * px * py
+        var = 1.0 / (sxx * (1.0 + t * t) ** 2)  # var(atan t) = var(t) / (1 + t^2)^2
+        return -math.atan(t), max(var, cfg.fit_min_sigma**2)
 
 
 class HeadingCorrector:
-    def __init__(self, config: HeadingFixConfig | None = None) -> None:
+    def __init__(
+        self,
+        config: HeadingFixConfig | None = None,
+        sonar_poses: Sequence[SonarPoseLike] | None = None,
+    ) -> None:
         self.cfg = config or HeadingFixConfig()
+        fit = self.cfg.wall_fit and sonar_poses is not None
+        self.wall_fit = WallFit(sonar_poses, self.cfg) if fit and sonar_poses else None
         self.reset()
 
     def reset(self) -> None:
@@ -151,9 +257,28 @@ class HeadingCorrector:
         self.pose = (x0 + k * (x - x0), y0 + k * (y - y0), th)
         return self.pose
 
-    def observe_wall(self, phi: float) -> None:
+    def observe_walls(self, ranges: Sequence[float], walls: Sequence[tuple[int, float]]) -> None:
+        """Walls perception tracks, as (side, phi) with side +1 left / -1 right: each side's
+        angle refined by ``WallFit`` where it can be, fused by inverse variance, one fix."""
+        if not walls:
+            return
+        fit = self.wall_fit
+        r0 = self.cfg.wall_sigma**2
+        info = num = 0.0
+        for side, phi in walls:
+            got = fit.fit(ranges, side, phi) if fit is not None else None
+            p, v = got if got is not None else (phi, r0)
+            info += 1.0 / v
+            num += p / v
+        if fit is None:  # the lateral pairs' mean, as one measurement of wall_sigma
+            self.observe_wall(num / info)
+        else:
+            self.observe_wall(num / info, 1.0 / info)
+
+    def observe_wall(self, phi: float, var: float | None = None) -> None:
         """A straight wall at heading phi relative to the robot (phi > 0: robot turned left of
-        the wall direction): pull the heading towards the grid direction nearest the wall."""
+        the wall direction): pull the heading towards the grid direction nearest the wall.
+        ``var``: the measurement's variance (rad^2; default wall_sigma^2)."""
         cfg = self.cfg
         if not cfg.enabled:
             return
@@ -164,7 +289,7 @@ class HeadingCorrector:
         if abs(e) > cfg.snap_tol:
             return
         if cfg.drift_cal:
-            e = -self._update(-e)
+            e = -self._update(-e, cfg.wall_sigma**2 if var is None else var)
         else:
             e *= cfg.gain
         self.raw = (x, y, _wrap(th + e))
@@ -177,11 +302,13 @@ class HeadingCorrector:
         hh += 2.0 * ds * hd + ds * ds * dd + cfg.turn_q * abs(dth) + cfg.heading_q * abs(ds)
         self._p = (hh, hd + ds * dd, dd)
 
-    def _update(self, z: float) -> float:
+    def _update(self, z: float, r: float) -> float:
         """Wall fix z = heading error (estimate - wall grid): returns the heading error to
         remove; the drift estimate takes its share (Kalman gain of the 2-state filter)."""
         hh, hd, dd = self._p
-        sv = hh + self.cfg.wall_sigma**2
+        sv = hh + r
+        if z * z > self.cfg.innovation_gate**2 * sv:
+            return 0.0
         kh, kd = hh / sv, hd / sv
         self._p = ((1.0 - kh) * hh, (1.0 - kh) * hd, dd - kd * hd)
         lim = self.cfg.drift_bounds

@@ -114,7 +114,7 @@ class FusedNavigator:
         self.fuzzy = FuzzyCovariance(cfg.rules)
         self._fuzzy_inputs = tuple(cfg.rules.inputs)
         self.supervisor = Supervisor(self.names, cfg.supervisor)
-        self.localizer = HeadingCorrector(cfg.heading_fix)
+        self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses)
         self.memory = DeadEndMemory(cfg.memory)
         self.safety = SafetyGovernor(self.perception, cfg.governor)
         self.dif_u = InformationFilter(len(self.names), cfg.q_u)
@@ -149,10 +149,11 @@ class FusedNavigator:
         self.localizer.observe_front(float(ranges[3]), float(ranges[4]))  # +-10 deg discs
         pose = self.localizer.pose
         f = self.perception.features(ranges, pose[2])
-        if f.wall_l and f.wall_r:
-            self.localizer.observe_wall(0.5 * (f.phi_l + f.phi_r))
-        elif f.wall_l or f.wall_r:
-            self.localizer.observe_wall(f.phi_l if f.wall_l else f.phi_r)
+        if f.wall_l or f.wall_r:
+            walls = [(1, f.phi_l)] if f.wall_l else []
+            if f.wall_r:
+                walls.append((-1, f.phi_r))
+            self.localizer.observe_walls(ranges, walls)
         rho, alpha = goal_polar(pose, goal)
         # clearance toward the goal with peak hold (released at goal_hold_rate m/s), so an
         # opening on the goal side stays "seen" while the robot turns into it (PROPOSAL)

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import math
 import random
+from collections.abc import Sequence
 
-from control.localization import HeadingCorrector, HeadingFixConfig
+import numpy as np
+
+from control.localization import HeadingCorrector, HeadingFixConfig, WallFit
+from control.perception import Perception, PerceptionConfig
+from protocol import RobotParams, params_for
+from sim_firmware.sonar import SonarModel, SonarNoise
+from sim_firmware.world import World
 
 
 def test_distance_scale_from_a_wall_ahead() -> None:
@@ -60,3 +67,92 @@ def test_heading_drift_is_learned_from_wall_fixes_and_removed_between_walls() ->
     assert 0.3 * drift < kf.drift < 1.5 * drift
     assert err_cf > math.radians(3.0)  # 4 m x 1 deg/m, and its lag
     assert err_kf < 0.6 * err_cf
+
+
+def _corridor(extra: Sequence[tuple[float, float, float, float]] = ()) -> World:
+    walls = [(-10.0, 0.6, 10.0, 0.6), (-10.0, -0.9, 10.0, -0.9), *extra]
+    return World(np.array(walls, dtype=float))
+
+
+def _sonar(seed: int | None) -> tuple[RobotParams, SonarModel]:
+    p = params_for("p2dx")
+    if seed is None:
+        return p, SonarModel(p, SonarNoise())
+    return p, SonarModel(p, SonarNoise.realistic(), np.random.default_rng(seed))
+
+
+def test_wall_fit_places_echoes_where_a_cone_returns_them() -> None:
+    """Noise-free sweeps beside two walls: the fit over the 90/50/130 deg discs gives the
+    true angle on both sides, where the lateral pair alone is biased beyond the cone half
+    angle (its echo points are put on the disc axes)."""
+    params, sonar = _sonar(None)
+    fit = WallFit(params.sonars, HeadingFixConfig())
+    per = Perception(params.sonars, PerceptionConfig())
+    world = _corridor()
+    for deg in (-20.0, -10.0, -4.0, 0.0, 3.0, 10.0, 20.0):
+        th = math.radians(deg)
+        r = sonar.sweep(world, 0.0, 0.0, th).tolist()
+        f = per.features(r, None)
+        assert f.wall_l and f.wall_r
+        for side, phi in ((1, f.phi_l), (-1, f.phi_r)):
+            got = fit.fit(r, side, phi)
+            assert got is not None
+            assert abs(got[0] - th) < math.radians(0.05), (deg, side, got)
+            assert got[1] < math.radians(1.5) ** 2
+    r = sonar.sweep(world, 0.0, 0.0, math.radians(20.0)).tolist()
+    assert abs(per.features(r, None).phi_l - math.radians(20.0)) > math.radians(0.5)
+
+
+def test_wall_fit_drops_a_disc_that_sees_something_else() -> None:
+    """A box face 25 cm off the left wall, in front of the 50 deg disc only: the fit drops
+    that echo and keeps the wall's angle (or gives none), never a blend of the two."""
+    params, sonar = _sonar(None)
+    fit = WallFit(params.sonars, HeadingFixConfig())
+    per = Perception(params.sonars, PerceptionConfig())
+    world = _corridor([(0.25, 0.35, 0.8, 0.35)])
+    for deg in (-5.0, 0.0, 5.0):
+        th = math.radians(deg)
+        r = sonar.sweep(world, 0.0, 0.0, th).tolist()
+        assert r[1] < 0.45  # the 50 deg disc hits the box, not the wall
+        got = fit.fit(r, 1, per.features(r, None).phi_l)
+        assert got is None or abs(got[0] - th) < math.radians(0.3), (deg, got)
+
+
+def test_wall_fit_is_tighter_than_the_lateral_pair_under_sonar_noise() -> None:
+    """Realistic sonar noise (1 cm + 1 %, dropouts), 400 seeded sweeps within +-10 deg of
+    the walls: the fit's rms angle error is under half the lateral pair's (~5 deg)."""
+    params, sonar = _sonar(11)
+    fit = WallFit(params.sonars, HeadingFixConfig())
+    per = Perception(params.sonars, PerceptionConfig())
+    world = _corridor()
+    rng = random.Random(5)
+    e_fit: list[float] = []
+    e_pair: list[float] = []
+    for _ in range(400):
+        th = math.radians(rng.uniform(-10.0, 10.0))
+        r = sonar.sweep(world, 0.0, rng.uniform(-0.2, 0.0), th).tolist()
+        f = per.features(r, None)
+        if not f.wall_l:
+            continue
+        got = fit.fit(r, 1, f.phi_l)
+        if got is not None:
+            e_fit.append(got[0] - th)
+            e_pair.append(f.phi_l - th)
+    assert len(e_fit) > 300
+    rms_fit, rms_pair = (math.sqrt(sum(v * v for v in e) / len(e)) for e in (e_fit, e_pair))
+    assert rms_fit < 0.5 * rms_pair, (rms_fit, rms_pair)
+
+
+def test_a_fix_far_outside_its_uncertainty_is_ignored() -> None:
+    """After metres of consistent 1-deg-accurate fixes, an 8 deg fix (another surface that
+    happens to look straight) is gated out; a 1 deg one still moves the heading."""
+    hc = HeadingCorrector()
+    hc.update((0.0, 0.0, 0.0))
+    for i in range(1, 200):
+        hc.update((0.03 * i, 0.0, 0.0))
+        hc.observe_wall(0.0, math.radians(1.0) ** 2)
+    before = hc.pose[2]
+    hc.observe_wall(math.radians(8.0), math.radians(1.0) ** 2)
+    assert hc.pose[2] == before
+    hc.observe_wall(math.radians(1.0), math.radians(1.0) ** 2)
+    assert hc.pose[2] != before
