@@ -56,7 +56,7 @@ class NavigatorConfig:
     # closed) is a navigation-phase change: the supervisor reactivates GS (Sec. IV(c), README)
     goal_open: tuple[float, float] = (1.5, 0.9)  # m (open, closed); open <= 0: off
     goal_keep: float = 1.5  # m: GS is not deactivated while the goal side is this clear
-    goal_tolerance: float = 0.1  # m, stop (0, 0) inside this radius; 0 = never stop
+    goal_tolerance: float = 0.03  # m, stop (0, 0) inside this radius; 0 = never stop (README)
     # stuck escape (extension, README): no progress for stuck_time (a gap narrower than the
     # robot straight ahead: the lateral forces cancel and the speed caps hold u at 0) -> the
     # spot ahead is remembered as a dead end and the robot turns toward the side with more
