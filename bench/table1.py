@@ -204,12 +204,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--suite", type=int, default=50, help="worlds per suite (0: no suites)")
     ap.add_argument(
         "--suites",
-        default="2004,17,19,23,29,31,37,41,43,47,53,0",
+        default="2004,17,19,23,29,31,37,41,43,47,53,0,59,61,67,71,73",
         help="suite seeds, comma separated; the first is the tuning suite (README)",
     )
     ap.add_argument(
         "--dev",
-        default="17,19,23,29,31,37",
+        default="17,19,23,29,31,37,41,43,47,53,0",
         help="suites looked at while developing (the rest after the first are held out)",
     )
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for the suites")
