@@ -33,6 +33,7 @@ from .safety import GovernorConfig, SafetyGovernor
 from .supervisor import Supervisor, SupervisorConfig
 
 NAMES = ("CN", "WF_L", "WF_R", "GS", "OA")
+_GUIDES = ("CN", "WF_L", "WF_R")  # the controllers that follow the environment
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,9 @@ class NavigatorConfig:
     stuck_dist: float = 0.05  # m, odometric travel below this over stuck_time is no progress
     escape_time: float = 2.0  # s
     escape_w: float = 0.6  # rad/s
+    # a goal direction that leads into a remembered dead end takes GS out of the fusion
+    # while a wall or corridor controller is active (extension, README)
+    dead_end_gs_off: bool = True
     controllers: tuple[str, ...] = NAMES
 
 
@@ -159,7 +163,8 @@ class FusedNavigator:
         # opening on the goal side stays "seen" while the robot turns into it (PROPOSAL)
         dg = self.perception.clearance_toward(f.r, alpha)
         self.memory.update(pose, f.d_path, dt)
-        if self.memory.points and self.memory.blocks(pose, alpha):
+        blocked = bool(self.memory.points) and self.memory.blocks(pose, alpha)
+        if blocked:
             dg = self._d_goal = 0.0  # the goal side leads into a known dead end
         self._d_goal = max(dg, self._d_goal - cfg.goal_hold_rate * dt)
         f.d_goal = self._d_goal
@@ -181,6 +186,8 @@ class FusedNavigator:
         sup = self.supervisor.step(energies, ctx, dt, opened, keep)  # Sec. IV
         names = self.names
         active = sup.active
+        if blocked and cfg.dead_end_gs_off and any(active.get(n, False) for n in _GUIDES):
+            active = {**active, "GS": False}
         act = [active[n] for n in names]
         covs = [cov[n] for n in names]
         u, w = self._combine(outs, covs, act, f)
