@@ -149,6 +149,51 @@ class WallFit:
         return -math.atan(t), max(var, cfg.fit_min_sigma**2)
 
 
+class _ScaleRun:
+    """One straight run of ranges to a square surface (ahead: sign -1, behind: +1): the
+    range changes by ``sign`` times the true distance; ``add`` returns (S_xy, S_xx) of the
+    range against the odometric distance when a long enough run ends, else None."""
+
+    def __init__(self, cfg: HeadingFixConfig, sign: float) -> None:
+        self.cfg, self.sign = cfg, sign
+        self.pts: list[tuple[float, float]] = []  # (odometric distance, range)
+        self.s = self.th = 0.0
+        self.skips = 0
+
+    def add(self, ds: float, dth: float, r: float, ok: bool) -> tuple[float, float] | None:
+        cfg = self.cfg
+        ok = ok and ds >= 0.0
+        if self.pts:
+            self.s += ds
+            self.th += dth
+            if abs(self.th) > cfg.scale_turn:
+                return self._close()
+            if ok:
+                s0, r0 = self.pts[-1]
+                if abs(r - (r0 + self.sign * (self.s - s0))) < cfg.scale_jump:
+                    self.pts.append((self.s, r))
+                    self.skips = 0
+                    return None
+            self.skips += 1
+            return self._close() if self.skips > cfg.scale_skip else None
+        if ok:
+            self.s = self.th = 0.0
+            self.skips = 0
+            self.pts = [(0.0, r)]
+        return None
+
+    def _close(self) -> tuple[float, float] | None:
+        run, self.pts = self.pts, []
+        if len(run) < 8 or run[-1][0] - run[0][0] < self.cfg.scale_min_run:
+            return None
+        n = len(run)
+        ms = sum(p[0] for p in run) / n
+        mr = sum(p[1] for p in run) / n
+        sxx = sum((p[0] - ms) ** 2 for p in run)
+        sxy = sum((p[0] - ms) * (p[1] - mr) for p in run)
+        return sxy, sxx
+
+
 class HeadingCorrector:
     def __init__(
         self,
@@ -171,57 +216,34 @@ class HeadingCorrector:
         self.drift = 0.0  # estimated heading drift, rad per metre (removed from each step)
         self._p = (1e-6, 0.0, self.cfg.drift_sigma**2)  # covariance (hh, hd, dd)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
-        self._run: list[tuple[float, float]] = []  # (odometric distance, range)
-        self._run_s = self._run_th = 0.0
-        self._skips = 0
+        self._front = _ScaleRun(self.cfg, -1.0)
+        self._rear = _ScaleRun(self.cfg, 1.0)
 
     def observe_front(self, a: float, b: float) -> None:
         """Ranges of the +-10 deg discs after the last update() (see HeadingFixConfig)."""
+        self._observe_pair(self._front, a, b)
+
+    def observe_rear(self, a: float, b: float) -> None:
+        """Ranges of the +-170 deg discs: a square surface behind recedes by the true
+        distance travelled, which measures the scale as a surface ahead does."""
+        self._observe_pair(self._rear, a, b)
+
+    def _observe_pair(self, run: _ScaleRun, a: float, b: float) -> None:
         cfg = self.cfg
         if not cfg.scale_fix:
             return
-        ds, dth = self.last_fwd, self.last_dth
         lo, hi = cfg.scale_range
         r = 0.5 * (a + b)
         ok = abs(a - b) < cfg.scale_agree[0] + cfg.scale_agree[1] * r and lo < a < hi
-        ok = ok and lo < b < hi and ds >= 0.0
-        if self._run:
-            self._run_s += ds
-            self._run_th += dth
-            if abs(self._run_th) > cfg.scale_turn:
-                self._close_run()
-            elif ok:
-                s0, r0 = self._run[-1]
-                if abs(r - (r0 - (self._run_s - s0))) < cfg.scale_jump:
-                    self._run.append((self._run_s, r))
-                    self._skips = 0
-                    return
-                ok = False
-            if self._run:
-                self._skips += 1
-                if self._skips > cfg.scale_skip:
-                    self._close_run()
-                return
-        if ok:
-            self._run_s = self._run_th = 0.0
-            self._skips = 0
-            self._run = [(0.0, r)]
-
-    def _close_run(self) -> None:
-        run, self._run = self._run, []
-        if len(run) < 8 or run[-1][0] - run[0][0] < self.cfg.scale_min_run:
-            return
-        n = len(run)
-        ms = sum(p[0] for p in run) / n
-        mr = sum(p[1] for p in run) / n
-        sxx = sum((p[0] - ms) ** 2 for p in run)
-        sxy = sum((p[0] - ms) * (p[1] - mr) for p in run)
-        self._num += -sxy  # slope -dr/ds times Sxx
-        self._den += sxx
-        p = self.cfg.scale_prior
-        lo, hi = self.cfg.scale_bounds
-        self.scale = min(max((self._num + p) / (self._den + p), lo), hi)
-        self._scaled()
+        done = run.add(self.last_fwd, self.last_dth, r, ok and lo < b < hi)
+        if done is not None:
+            sxy, sxx = done
+            self._num += run.sign * sxy  # slope (-dr/ds ahead, +dr/ds behind) times Sxx
+            self._den += sxx
+            p = cfg.scale_prior
+            lo, hi = cfg.scale_bounds
+            self.scale = min(max((self._num + p) / (self._den + p), lo), hi)
+            self._scaled()
 
     def update(self, odom: Pose) -> Pose:
         """Re-integrate the odometry increment with the corrected heading."""

@@ -66,6 +66,7 @@ class NavigatorConfig:
     stuck_dist: float = 0.05  # m, odometric travel below this over stuck_time is no progress
     escape_time: float = 2.0  # s
     escape_w: float = 0.6  # rad/s
+    stuck_again: float = 0.5  # m: stuck again this close to the last spot -> a longer turn
     # a goal direction that leads into a remembered dead end takes GS out of the fusion
     # while a wall or corridor controller is active (extension, README)
     dead_end_gs_off: bool = True
@@ -100,6 +101,16 @@ class StepDiagnostics:
     free_arc: float = math.inf  # m, governor's free arc length (minus stop margin)
 
 
+def _pair(poses: Sequence[SonarPoseLike], direction: float) -> tuple[int, int] | None:
+    """The discs nearest ``direction`` on its left and on its right (within 30 deg)."""
+    off = [math.remainder(p.heading - direction, math.tau) for p in poses]
+    left = [i for i, a in enumerate(off) if 0.0 < a < math.radians(30.0)]
+    right = [i for i, a in enumerate(off) if -math.radians(30.0) < a < 0.0]
+    if not left or not right:
+        return None
+    return min(left, key=lambda i: off[i]), max(right, key=lambda i: off[i])
+
+
 class FusedNavigator:
     def __init__(
         self, config: NavigatorConfig | None = None, *, sonar_poses: Sequence[SonarPoseLike]
@@ -119,6 +130,12 @@ class FusedNavigator:
         self._fuzzy_inputs = tuple(cfg.rules.inputs)
         self.supervisor = Supervisor(self.names, cfg.supervisor)
         self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses)
+        # the disc pairs either side of straight ahead and straight behind (distance scale)
+        front = _pair(sonar_poses, 0.0)
+        if front is None:
+            raise ValueError("the sonar ring needs discs either side of straight ahead")
+        self._front = front
+        self._rear = _pair(sonar_poses, math.pi)
         self.memory = DeadEndMemory(cfg.memory)
         self.safety = SafetyGovernor(self.perception, cfg.governor)
         self.dif_u = InformationFilter(len(self.names), cfg.q_u)
@@ -139,6 +156,8 @@ class FusedNavigator:
         self._track.clear()
         self._escape_left = 0.0
         self._escape_side = 1.0
+        self._stuck_at: tuple[float, float] | None = None
+        self._stuck_count = 0
         self.localizer.reset()
         self.memory.reset()
         self.safety.reset()
@@ -150,7 +169,10 @@ class FusedNavigator:
         self.t += dt
         odom = pose
         self.localizer.update(odom)
-        self.localizer.observe_front(float(ranges[3]), float(ranges[4]))  # +-10 deg discs
+        loc = self.localizer
+        loc.observe_front(float(ranges[self._front[0]]), float(ranges[self._front[1]]))
+        if self._rear is not None:
+            loc.observe_rear(float(ranges[self._rear[0]]), float(ranges[self._rear[1]]))
         pose = self.localizer.pose
         f = self.perception.features(ranges, pose[2])
         if f.wall_l or f.wall_r:
@@ -242,8 +264,14 @@ class FusedNavigator:
             return w
         x, y, th = pose
         self.memory.add(x + 0.5 * math.cos(th), y + 0.5 * math.sin(th))  # the spot ahead
-        self._escape_side = self.perception.freer_side(f.r)
-        self._escape_left = cfg.escape_time
+        last = self._stuck_at
+        if last is not None and math.hypot(x - last[0], y - last[1]) < cfg.stuck_again:
+            self._stuck_count += 1  # stuck here again: turn further, the same way
+        else:
+            self._stuck_count = 0
+            self._escape_side = self.perception.freer_side(f.r)
+        self._stuck_at = (x, y)
+        self._escape_left = cfg.escape_time * (1 + self._stuck_count)
         tr.clear()
         return cfg.escape_w * self._escape_side
 

@@ -30,6 +30,25 @@ def test_distance_scale_from_a_wall_ahead() -> None:
     assert abs(hc.pose[0] - x_odom / k) < 0.03  # the path is rescaled about the start
 
 
+def test_distance_scale_from_a_wall_behind() -> None:
+    """Leaving a wall behind (the start of most runs): the +-170 deg discs see it recede by
+    the true distance, which gives the scale as a wall ahead does."""
+    rng = random.Random(2)
+    hc = HeadingCorrector()
+    k = 0.975  # odometry reports 2.5 % too little distance
+    x_odom = 0.0
+    hc.update((0.0, 0.0, 0.0))
+    while x_odom < 3.8:
+        x_odom += 0.03
+        hc.update((x_odom, 0.0, 0.0))
+        r = 0.6 + x_odom / k
+        hc.observe_rear(r + rng.gauss(0, 0.02), r + rng.gauss(0, 0.02))
+        hc.observe_front(5.0, 5.0)  # nothing ahead
+    hc.update((x_odom, 0.0, 0.5))  # a turn ends the run
+    hc.observe_rear(5.0, 5.0)
+    assert abs(hc.scale - 1 / k) < 0.006
+
+
 def test_no_scale_without_a_square_surface() -> None:
     hc = HeadingCorrector()
     for i in range(200):

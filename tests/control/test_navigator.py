@@ -1,0 +1,66 @@
+"""FusedNavigator extensions beyond the paper (control/README.md): the goal seeker leaves the
+fusion toward a known dead end; repeated stuck escapes turn further."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from control.navigator import FusedNavigator, NavigatorConfig
+from protocol import params_for
+from sim_firmware.sonar import SonarModel, SonarNoise
+from sim_firmware.world import World
+
+POSES = params_for("p2dx").sonars
+
+
+def _sweep(walls: list[tuple[float, float, float, float]]) -> list[float]:
+    sonar = SonarModel(params_for("p2dx"), SonarNoise())
+    return [float(r) for r in sonar.sweep(World(np.array(walls, dtype=float)), 0.0, 0.0, 0.0)]
+
+
+CORRIDOR = [(-10.0, 0.6, 10.0, 0.6), (-10.0, -0.6, 10.0, -0.6)]
+
+
+def test_goal_seeker_leaves_the_fusion_toward_a_remembered_dead_end() -> None:
+    """In a corridor with the goal straight ahead, GS is active; with a dead end remembered
+    on the goal bearing it is not, while the corridor controller stays active."""
+    ranges = _sweep(CORRIDOR)
+    active = {}
+    for remembered in (False, True):
+        nav = FusedNavigator(sonar_poses=POSES)
+        nav.reset()
+        if remembered:
+            nav.memory.add(3.0, 0.0)
+        for _ in range(3):
+            _, _, diag = nav.step(ranges, (0.0, 0.0, 0.0), (6.0, 0.0), 0.1)
+        active[remembered] = {n: c.active for n, c in diag.controllers.items()}
+    assert active[False]["GS"] and active[False]["CN"]
+    assert not active[True]["GS"] and active[True]["CN"] and active[True]["OA"]
+    off = FusedNavigator(NavigatorConfig(dead_end_gs_off=False), sonar_poses=POSES)
+    off.reset()
+    off.memory.add(3.0, 0.0)
+    _, _, diag = off.step(ranges, (0.0, 0.0, 0.0), (6.0, 0.0), 0.1)
+    assert diag.controllers["GS"].active
+
+
+def test_stuck_again_at_the_same_spot_turns_twice_as_long() -> None:
+    """Odometry frozen in front of a wall 0.35 m ahead: after 3 s the escape turns for
+    escape_time (2 s); stuck again at the same spot, for twice that."""
+    ranges = _sweep([*CORRIDOR, (0.55, -0.6, 0.55, 0.6)])
+    cfg = NavigatorConfig()
+    nav = FusedNavigator(cfg, sonar_poses=POSES)
+    nav.reset()
+    w = [nav.step(ranges, (0.0, 0.0, 0.0), (6.0, 0.0), 0.1)[1] for _ in range(150)]
+    runs: list[int] = []
+    k = 0
+    for v in [*w, 0.0]:
+        if abs(abs(v) - cfg.escape_w) < 1e-12:
+            k += 1
+        elif k:
+            runs.append(k)
+            k = 0
+    n = round(cfg.escape_time / 0.1)
+    assert runs[:2] == [1 + n, 1 + 2 * n]  # the detecting step turns too
+    assert math.isclose(nav.memory.points[0][0], 0.5)
