@@ -74,15 +74,27 @@ class HeadingFixConfig:
     innovation_gate: float = 3.0  # a fix further than this many std from the estimate is dropped
 
 
+_Disc = tuple[int, float, float, float, tuple[float, float], tuple[float, float]]
+
+
 class WallFit:
     """Wall angle on one side from every disc that sees it (``HeadingFixConfig.wall_fit``)."""
 
     def __init__(self, sonar_poses: Sequence[SonarPoseLike], config: HeadingFixConfig) -> None:
         self.cfg = config
         lo, hi = config.fit_bearing
+        cone = config.fit_cone
+        # per disc: index, position, heading, (cos, sin) of its two cone edges
         self.discs = {
             side: tuple(
-                (i, p.x, p.y, p.heading)
+                (
+                    i,
+                    p.x,
+                    p.y,
+                    p.heading,
+                    (math.cos(p.heading + cone), math.sin(p.heading + cone)),
+                    (math.cos(p.heading - cone), math.sin(p.heading - cone)),
+                )
                 for i, p in enumerate(sonar_poses)
                 if lo <= side * p.heading <= hi
             )
@@ -103,7 +115,7 @@ class WallFit:
         return got
 
     def _fit(
-        self, seen: list[tuple[float, tuple[int, float, float, float]]], side: int, phi: float
+        self, seen: list[tuple[float, _Disc]], side: int, phi: float
     ) -> tuple[float, float] | None:
         """Weighted least squares y = a + t x through the echo points (robot frame)."""
         cfg = self.cfg
@@ -112,11 +124,16 @@ class WallFit:
         cone = cfg.fit_cone
         cp, sp = math.cos(phi), -math.sin(phi)  # wall direction psi = -phi
         normal = side * 0.5 * math.pi - phi
+        cn, sn = -side * sp, side * cp  # (cos, sin) of the wall normal
         pts = []
         sw = swx = swy = swxx = swxy = 0.0
-        for r, (_, x, y, h) in seen:
-            d = h + min(max(_wrap(normal - h), -cone), cone)  # the ray closest to the normal
-            c, s = math.cos(d), math.sin(d)
+        for r, (_, x, y, h, edge_p, edge_m) in seen:
+            off = normal - h  # the ray closest to the normal: the normal or a cone edge
+            if off > math.pi:
+                off -= 2.0 * math.pi
+            elif off < -math.pi:
+                off += 2.0 * math.pi
+            c, s = edge_p if off > cone else edge_m if off < -cone else (cn, sn)
             across = (rs0 + rs1 * r) * max(abs(s * cp - c * sp), 0.2)  # sigma across the wall
             w = 1.0 / (across * across)
             px, py = x + r * c, y + r * s
@@ -216,6 +233,7 @@ class HeadingCorrector:
         self.drift = 0.0  # estimated heading drift, rad per metre (removed from each step)
         self._p = (1e-6, 0.0, self.cfg.drift_sigma**2)  # covariance (hh, hd, dd)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
+        self._turn = False  # which side WallFit tries first (observe_walls)
         self._front = _ScaleRun(self.cfg, -1.0)
         self._rear = _ScaleRun(self.cfg, 1.0)
 
@@ -280,22 +298,20 @@ class HeadingCorrector:
         return self.pose
 
     def observe_walls(self, ranges: Sequence[float], walls: Sequence[tuple[int, float]]) -> None:
-        """Walls perception tracks, as (side, phi) with side +1 left / -1 right: each side's
-        angle refined by ``WallFit`` where it can be, fused by inverse variance, one fix."""
+        """Walls perception tracks, as (side, phi) with side +1 left / -1 right: one fix, from
+        the first side ``WallFit`` refines (the sides take turns going first: a fit carries
+        ~30x a lateral pair's information), else from the lateral pairs' mean."""
         if not walls:
             return
         fit = self.wall_fit
-        r0 = self.cfg.wall_sigma**2
-        info = num = 0.0
-        for side, phi in walls:
-            got = fit.fit(ranges, side, phi) if fit is not None else None
-            p, v = got if got is not None else (phi, r0)
-            info += 1.0 / v
-            num += p / v
-        if fit is None:  # the lateral pairs' mean, as one measurement of wall_sigma
-            self.observe_wall(num / info)
-        else:
-            self.observe_wall(num / info, 1.0 / info)
+        if fit is not None:
+            self._turn = not self._turn
+            for side, phi in walls[::-1] if self._turn else walls:
+                got = fit.fit(ranges, side, phi)
+                if got is not None:
+                    self.observe_wall(*got)
+                    return
+        self.observe_wall(sum(p for _, p in walls) / len(walls))
 
     def observe_wall(self, phi: float, var: float | None = None) -> None:
         """A straight wall at heading phi relative to the robot (phi > 0: robot turned left of
