@@ -5,6 +5,11 @@ Fig. 10). Here the odometry increments are re-integrated with a heading that is 
 the nearest multiple of 90 deg (relative to the start heading) of the sonar-measured wall
 direction, whenever a straight wall is tracked: indoor walls are mostly rectilinear
 ("Manhattan world"). Walls more than ``snap_tol`` off any such direction are ignored.
+The wall angle comes from every disc that sees the wall (``WallFit``: echo points where a
+cone returns them, least squares), the heading error and its drift per metre from a 2-state
+Kalman filter with an innovation gate, and the distance scale from straight runs towards or
+away from a square surface (the +-10 and +-170 deg disc pairs). control/README.md, fourth
+round, has the numbers.
 """
 
 from __future__ import annotations
