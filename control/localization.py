@@ -17,18 +17,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+
+from .perception import SonarPoseLike
 
 Pose = tuple[float, float, float]
-
-
-class SonarPoseLike(Protocol):
-    @property
-    def x(self) -> float: ...
-    @property
-    def y(self) -> float: ...
-    @property
-    def heading(self) -> float: ...
 
 
 def _wrap(a: float) -> float:

@@ -7,6 +7,7 @@ import random
 from collections.abc import Sequence
 
 import numpy as np
+import pytest
 
 from control.localization import HeadingCorrector, HeadingFixConfig, WallFit
 from control.perception import Perception, PerceptionConfig
@@ -15,38 +16,23 @@ from sim_firmware.sonar import SonarModel, SonarNoise
 from sim_firmware.world import World
 
 
-def test_distance_scale_from_a_wall_ahead() -> None:
+@pytest.mark.parametrize(("behind", "k"), [(False, 1.03), (True, 0.975)])
+def test_distance_scale_from_a_wall_ahead_or_behind(behind: bool, k: float) -> None:
+    """Odometry reports k times the true distance. A wall 4.2 m ahead approaches (+-10 deg
+    discs), or one 0.6 m behind recedes (+-170 deg discs: the start of most runs), by the
+    true distance: either gives the scale, and the path is rescaled about the start."""
     rng = random.Random(1)
     hc = HeadingCorrector()
-    k = 1.03  # odometry reports 3 % too much distance
     x_odom = 0.0
     hc.update((0.0, 0.0, 0.0))
     while x_odom < 4.5:
         x_odom += 0.03
         hc.update((x_odom, 0.0, 0.0))
-        r = 4.2 - x_odom / k  # wall 4.2 m ahead of the front discs (true distance)
-        hc.observe_front(r + rng.gauss(0, 0.02), r + rng.gauss(0, 0.02))
+        r = 0.6 + x_odom / k if behind else 4.2 - x_odom / k
+        pair = (r + rng.gauss(0, 0.02), r + rng.gauss(0, 0.02))
+        (hc.observe_rear if behind else hc.observe_front)(*pair)
     assert abs(hc.scale - 1 / k) < 0.006
-    assert abs(hc.pose[0] - x_odom / k) < 0.03  # the path is rescaled about the start
-
-
-def test_distance_scale_from_a_wall_behind() -> None:
-    """Leaving a wall behind (the start of most runs): the +-170 deg discs see it recede by
-    the true distance, which gives the scale as a wall ahead does."""
-    rng = random.Random(2)
-    hc = HeadingCorrector()
-    k = 0.975  # odometry reports 2.5 % too little distance
-    x_odom = 0.0
-    hc.update((0.0, 0.0, 0.0))
-    while x_odom < 3.8:
-        x_odom += 0.03
-        hc.update((x_odom, 0.0, 0.0))
-        r = 0.6 + x_odom / k
-        hc.observe_rear(r + rng.gauss(0, 0.02), r + rng.gauss(0, 0.02))
-        hc.observe_front(5.0, 5.0)  # nothing ahead
-    hc.update((x_odom, 0.0, 0.5))  # a turn ends the run
-    hc.observe_rear(5.0, 5.0)
-    assert abs(hc.scale - 1 / k) < 0.006
+    assert abs(hc.pose[0] - x_odom / k) < 0.03
 
 
 def test_no_scale_without_a_square_surface() -> None:
