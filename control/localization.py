@@ -132,7 +132,7 @@ class WallFit:
                 off += 2.0 * math.pi
             c, s = edge_p if off > cone else edge_m if off < -cone else (cn, sn)
             across = (rs0 + rs1 * r) * max(abs(s * cp - c * sp), 0.2)  # sigma across the wall
-            w = 1.0 / (across * across)
+            w = 1.0 / max(across * across, 1e-12)
             px, py = x + r * c, y + r * s
             pts.append((px, py, w, g0 + g1 * r))
             sw += w
@@ -142,6 +142,8 @@ class WallFit:
             swxy += w * px * py
         while True:
             sxx = swxx - swx * swx / sw
+            if sxx < 1e-9:  # no baseline along the wall (cannot happen on a real ring)
+                return None
             t = (swxy - swx * swy / sw) / sxx
             a = (swy - t * swx) / sw
             worst, excess = -1, 0.0
@@ -215,8 +217,9 @@ class HeadingCorrector:
         sonar_poses: Sequence[SonarPoseLike] | None = None,
     ) -> None:
         self.cfg = config or HeadingFixConfig()
-        fit = self.cfg.wall_fit and sonar_poses is not None
-        self.wall_fit = WallFit(sonar_poses, self.cfg) if fit and sonar_poses else None
+        self.wall_fit: WallFit | None = None
+        if self.cfg.wall_fit and sonar_poses is not None:
+            self.wall_fit = WallFit(sonar_poses, self.cfg)
         self.reset()
 
     def reset(self) -> None:
