@@ -67,6 +67,7 @@ class NavigatorConfig:
     escape_time: float = 2.0  # s
     escape_w: float = 0.6  # rad/s
     stuck_again: float = 0.5  # m: stuck again this close to the last spot -> a longer turn
+    stuck_turns: int = 3  # ... of at most this many escape_times (6 s x 0.6 rad/s: 206 deg)
     # a goal direction that leads into a remembered dead end takes GS out of the fusion
     # while a wall or corridor controller is active (extension, README)
     dead_end_gs_off: bool = True
@@ -168,18 +169,18 @@ class FusedNavigator:
         cfg = self.cfg
         self.t += dt
         odom = pose
-        self.localizer.update(odom)
         loc = self.localizer
+        loc.update(odom)
         loc.observe_front(float(ranges[self._front[0]]), float(ranges[self._front[1]]))
         if self._rear is not None:
             loc.observe_rear(float(ranges[self._rear[0]]), float(ranges[self._rear[1]]))
-        pose = self.localizer.pose
+        pose = loc.pose
         f = self.perception.features(ranges, pose[2])
         if f.wall_l or f.wall_r:
             walls = [(1, f.phi_l)] if f.wall_l else []
             if f.wall_r:
                 walls.append((-1, f.phi_r))
-            self.localizer.observe_walls(ranges, walls)
+            loc.observe_walls(ranges, walls)
         rho, alpha = goal_polar(pose, goal)
         # clearance toward the goal with peak hold (released at goal_hold_rate m/s), so an
         # opening on the goal side stays "seen" while the robot turns into it (PROPOSAL)
@@ -248,7 +249,7 @@ class FusedNavigator:
     ) -> float:
         """Stuck detection and escape turn (see NavigatorConfig.stuck_time); returns w."""
         cfg = self.cfg
-        if self._escape_left > 0.0:
+        if self._escape_left > 0.5 * dt:  # (half a step: no float residue turns one more)
             self._escape_left -= dt
             return cfg.escape_w * self._escape_side
         tr = self._track
@@ -266,7 +267,8 @@ class FusedNavigator:
         self.memory.add(x + 0.5 * math.cos(th), y + 0.5 * math.sin(th))  # the spot ahead
         last = self._stuck_at
         if last is not None and math.hypot(x - last[0], y - last[1]) < cfg.stuck_again:
-            self._stuck_count += 1  # stuck here again: turn further, the same way
+            # stuck here again: turn further (up to stuck_turns x escape_time), the same way
+            self._stuck_count = min(self._stuck_count + 1, cfg.stuck_turns - 1)
         else:
             self._stuck_count = 0
             self._escape_side = self.perception.freer_side(f.r)

@@ -45,14 +45,14 @@ def test_goal_seeker_leaves_the_fusion_toward_a_remembered_dead_end() -> None:
     assert diag.controllers["GS"].active
 
 
-def test_stuck_again_at_the_same_spot_turns_twice_as_long() -> None:
+def test_stuck_again_at_the_same_spot_turns_longer_up_to_a_cap() -> None:
     """Odometry frozen in front of a wall 0.35 m ahead: after 3 s the escape turns for
-    escape_time (2 s); stuck again at the same spot, for twice that."""
+    escape_time (2 s); stuck again at the same spot, for 2x, then 3x, then 3x again."""
     ranges = _sweep([*CORRIDOR, (0.55, -0.6, 0.55, 0.6)])
     cfg = NavigatorConfig()
     nav = FusedNavigator(cfg, sonar_poses=POSES)
     nav.reset()
-    w = [nav.step(ranges, (0.0, 0.0, 0.0), (6.0, 0.0), 0.1)[1] for _ in range(150)]
+    w = [nav.step(ranges, (0.0, 0.0, 0.0), (6.0, 0.0), 0.1)[1] for _ in range(400)]
     runs: list[int] = []
     k = 0
     for v in [*w, 0.0]:
@@ -62,5 +62,6 @@ def test_stuck_again_at_the_same_spot_turns_twice_as_long() -> None:
             runs.append(k)
             k = 0
     n = round(cfg.escape_time / 0.1)
-    assert runs[:2] == [1 + n, 1 + 2 * n]  # the detecting step turns too
+    assert cfg.stuck_turns == 3
+    assert runs[:4] == [1 + n, 1 + 2 * n, 1 + 3 * n, 1 + 3 * n]  # the detecting step turns too
     assert math.isclose(nav.memory.points[0][0], 0.5)
