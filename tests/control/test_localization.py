@@ -6,14 +6,14 @@ import math
 import random
 from collections.abc import Sequence
 
-import numpy as np
 import pytest
 
 from control.localization import HeadingCorrector, HeadingFixConfig, WallFit
 from control.perception import Perception, PerceptionConfig
-from protocol import RobotParams, params_for
-from sim_firmware.sonar import SonarModel, SonarNoise
+from protocol import params_for
 from sim_firmware.world import World
+
+from .conftest import Segment, emulator_sonar, walls_world
 
 
 @pytest.mark.parametrize(("behind", "k"), [(False, 1.03), (True, 0.975)])
@@ -74,25 +74,20 @@ def test_heading_drift_is_learned_from_wall_fixes_and_removed_between_walls() ->
     assert err_kf < 0.6 * err_cf
 
 
-def _corridor(extra: Sequence[tuple[float, float, float, float]] = ()) -> World:
-    walls = [(-10.0, 0.6, 10.0, 0.6), (-10.0, -0.9, 10.0, -0.9), *extra]
-    return World(np.array(walls, dtype=float))
+SONARS = params_for("p2dx").sonars
 
 
-def _sonar(seed: int | None) -> tuple[RobotParams, SonarModel]:
-    p = params_for("p2dx")
-    if seed is None:
-        return p, SonarModel(p, SonarNoise())
-    return p, SonarModel(p, SonarNoise.realistic(), np.random.default_rng(seed))
+def _corridor(extra: Sequence[Segment] = ()) -> World:
+    return walls_world([(-10.0, 0.6, 10.0, 0.6), (-10.0, -0.9, 10.0, -0.9), *extra])
 
 
 def test_wall_fit_places_echoes_where_a_cone_returns_them() -> None:
     """Noise-free sweeps beside two walls: the fit over the 90/50/130 deg discs gives the
     true angle on both sides, where the lateral pair alone is biased beyond the cone half
     angle (its echo points are put on the disc axes)."""
-    params, sonar = _sonar(None)
-    fit = WallFit(params.sonars, HeadingFixConfig())
-    per = Perception(params.sonars, PerceptionConfig())
+    sonar = emulator_sonar()
+    fit = WallFit(SONARS, HeadingFixConfig())
+    per = Perception(SONARS, PerceptionConfig())
     world = _corridor()
     for deg in (-20.0, -10.0, -4.0, 0.0, 3.0, 10.0, 20.0):
         th = math.radians(deg)
@@ -111,9 +106,9 @@ def test_wall_fit_places_echoes_where_a_cone_returns_them() -> None:
 def test_wall_fit_drops_a_disc_that_sees_something_else() -> None:
     """A box face 25 cm off the left wall, in front of the 50 deg disc only: the fit drops
     that echo and keeps the wall's angle (or gives none), never a blend of the two."""
-    params, sonar = _sonar(None)
-    fit = WallFit(params.sonars, HeadingFixConfig())
-    per = Perception(params.sonars, PerceptionConfig())
+    sonar = emulator_sonar()
+    fit = WallFit(SONARS, HeadingFixConfig())
+    per = Perception(SONARS, PerceptionConfig())
     world = _corridor([(0.25, 0.35, 0.8, 0.35)])
     for deg in (-5.0, 0.0, 5.0):
         th = math.radians(deg)
@@ -126,9 +121,9 @@ def test_wall_fit_drops_a_disc_that_sees_something_else() -> None:
 def test_wall_fit_is_tighter_than_the_lateral_pair_under_sonar_noise() -> None:
     """Realistic sonar noise (1 cm + 1 %, dropouts), 400 seeded sweeps within +-10 deg of
     the walls: the fit's rms angle error is under half the lateral pair's (~5 deg)."""
-    params, sonar = _sonar(11)
-    fit = WallFit(params.sonars, HeadingFixConfig())
-    per = Perception(params.sonars, PerceptionConfig())
+    sonar = emulator_sonar(11)
+    fit = WallFit(SONARS, HeadingFixConfig())
+    per = Perception(SONARS, PerceptionConfig())
     world = _corridor()
     rng = random.Random(5)
     e_fit: list[float] = []

@@ -5,19 +5,16 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from control.navigator import FusedNavigator, NavigatorConfig
 from protocol import params_for
-from sim_firmware.sonar import SonarModel, SonarNoise
-from sim_firmware.world import World
+
+from .conftest import Segment, emulator_sonar, walls_world
 
 POSES = params_for("p2dx").sonars
 
 
-def _sweep(walls: list[tuple[float, float, float, float]]) -> list[float]:
-    sonar = SonarModel(params_for("p2dx"), SonarNoise())
-    return [float(r) for r in sonar.sweep(World(np.array(walls, dtype=float)), 0.0, 0.0, 0.0)]
+def _sweep(walls: list[Segment]) -> list[float]:
+    return emulator_sonar().sweep(walls_world(walls), 0.0, 0.0, 0.0).tolist()
 
 
 CORRIDOR = [(-10.0, 0.6, 10.0, 0.6), (-10.0, -0.6, 10.0, -0.6)]
