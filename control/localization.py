@@ -69,6 +69,11 @@ class HeadingFixConfig:
     range_sigma: tuple[float, float] = (0.01, 0.01)  # m + fraction of range (sonar noise)
     fit_min_sigma: float = math.radians(1.0)  # floor on a fit's angle std (model error)
     innovation_gate: float = 3.0  # a fix further than this many std from the estimate is dropped
+    # pose covariance (docs/localization.md): odometry's random error per metre travelled
+    # (m^2/m, along and across the motion) and the wheel-scale error's prior sd (systematic: it
+    # grows with the displacement from the start, shrunk by the scale fix's evidence)
+    walk_var: float = 0.003**2
+    scale_sigma: float = 0.015
 
 
 _Disc = tuple[int, float, float, float, tuple[float, float], tuple[float, float]]
@@ -236,6 +241,24 @@ class HeadingCorrector:
         self._turn = False  # which side WallFit tries first (observe_walls)
         self._front = _ScaleRun(self.cfg, -1.0)
         self._rear = _ScaleRun(self.cfg, 1.0)
+        # covariance of the random part of (x, y, theta) (row-major 3x3, theta var = hh)
+        self._cov = [[1e-8, 0.0, 0.0], [0.0, 1e-8, 0.0], [0.0, 0.0, self._p[0]]]
+
+    @property
+    def covariance(self) -> tuple[tuple[float, float, float], ...]:
+        """3x3 covariance of the pose estimate (x, y, theta): the random part carried by
+        ``update``/``observe_wall`` plus the systematic wheel-scale part, which grows with the
+        displacement from the start (the scale is one factor for the whole path)."""
+        c = self._cov
+        x0, y0 = self.start
+        dx, dy = self.pose[0] - x0, self.pose[1] - y0
+        p = self.cfg.scale_prior
+        vs = self.cfg.scale_sigma**2 * (p / (self._den + p) if self.cfg.scale_fix else 1.0)
+        return (
+            (c[0][0] + vs * dx * dx, c[0][1] + vs * dx * dy, c[0][2]),
+            (c[1][0] + vs * dx * dy, c[1][1] + vs * dy * dy, c[1][2]),
+            (c[2][0], c[2][1], c[2][2]),
+        )
 
     def observe_front(self, a: float, b: float) -> None:
         """Ranges of the +-10 deg discs after the last update() (see HeadingFixConfig)."""
@@ -285,9 +308,37 @@ class HeadingCorrector:
         if self.cfg.drift_cal:
             self._predict(dth, fwd)
             dth -= self.drift * fwd
+        else:
+            hh, hd, dd = self._p
+            self._p = (hh + self.cfg.turn_q * abs(dth) + self.cfg.heading_q * abs(fwd), hd, dd)
+        self._propagate(cc * fwd - sc * lat, sc * fwd + cc * lat, abs(fwd) + abs(lat))
         self.raw = (x + cc * fwd - sc * lat, y + sc * fwd + cc * lat, _wrap(th + dth))
         self.prev = odom
         return self._scaled()
+
+    def _propagate(self, gx: float, gy: float, ds: float) -> None:
+        """EKF prediction of the random covariance for a step (gx, gy) in the world frame:
+        F = d(pose')/d(pose) carries the heading variance into position; Q adds the odometry
+        walk. The heading variance itself is the heading filter's (``_p[0]``)."""
+        c = self._cov
+        # F = [[1, 0, -gy], [0, 1, gx], [0, 0, 1]]
+        c02, c12, c22 = c[0][2], c[1][2], c[2][2]
+        xx = c[0][0] - 2.0 * gy * c02 + gy * gy * c22
+        xy = c[0][1] - gy * c12 + gx * c02 - gx * gy * c22
+        yy = c[1][1] + 2.0 * gx * c12 + gx * gx * c22
+        x2 = c02 - gy * c22
+        y2 = c12 + gx * c22
+        q = self.cfg.walk_var * ds
+        h = self._p[0]
+        self._cov = [[xx + q, xy, x2], [xy, yy + q, y2], [x2, y2, h]]
+
+    def _heading_fixed(self, r: float) -> None:
+        """Kalman update of the covariance for a heading measurement of variance r."""
+        c = self._cov
+        s = c[2][2] + r
+        col = (c[0][2], c[1][2], c[2][2])
+        self._cov = [[c[i][j] - col[i] * col[j] / s for j in range(3)] for i in range(3)]
+        self._cov[2][2] = self._p[0]
 
     def _scaled(self) -> Pose:
         """The heading-corrected path rescaled about the start (constant wheel-scale error)."""
@@ -326,8 +377,11 @@ class HeadingCorrector:
         e = _wrap(snapped - psi)
         if abs(e) > cfg.snap_tol:
             return
+        r = cfg.wall_sigma**2 if var is None else var
         if cfg.drift_cal:
-            e = -self._update(-e, cfg.wall_sigma**2 if var is None else var)
+            e = -self._update(-e, r)
+            if e:
+                self._heading_fixed(r)
         else:
             e *= cfg.gain
         self.raw = (x, y, _wrap(th + e))

@@ -100,6 +100,7 @@ class StepDiagnostics:
     pose: Pose = (0.0, 0.0, 0.0)  # pose used (odometry after heading correction)
     u_fused: float = 0.0  # u before the safety governor
     free_arc: float = math.inf  # m, governor's free arc length (minus stop margin)
+    pose_cov: tuple[tuple[float, float, float], ...] | None = None  # 3x3 of pose (x, y, theta)
 
 
 def _pair(poses: Sequence[SonarPoseLike], direction: float) -> tuple[int, int] | None:
@@ -241,6 +242,7 @@ class FusedNavigator:
             pose=pose,
             u_fused=u_fused,
             free_arc=self.safety.free,
+            pose_cov=loc.covariance,
         )
         return u, w, diag
 
