@@ -1,12 +1,13 @@
 """When a goal has been reached, and how sure we are (docs/localization.md, "Goal outcomes").
 
-One rule for the daemon (bridge/modes.py) and the lab harness, so a benchmark scores exactly what
-a user is told. The goal ends once the pose *estimate* is within ``approach`` x tolerance of the
-goal (the robot keeps closing in until then; the navigator itself stops 3 cm short). The outcome is
-``reached`` only if the estimate's own uncertainty supports it: the distance plus ``k_sigma``
-position standard deviations fits in the tolerance. Otherwise ``reached_uncertain``, carrying the
-estimated error. The paper widens the acceptance circle with the distance travelled (Sec. V,
-Fig. 10); that is opt-in here (``grow_with_path`` > 0) and the radius in force is always stated.
+One rule for the daemon (bridge/modes.py) and the lab harness, so a benchmark scores exactly
+what a user is told. The goal ends once the pose *estimate* is within ``approach`` x tolerance
+of the goal, or within ``settle`` (the robot keeps closing in until then; the navigator stops
+3 cm short). The outcome is ``reached`` only if the estimate's own uncertainty supports it: the
+distance plus ``k_sigma`` position standard deviations fits in the tolerance. Otherwise
+``reached_uncertain``, carrying the estimated error. The paper widens the acceptance circle
+with the distance travelled (Sec. V, Fig. 10); that is opt-in here (``grow_with_path`` > 0) and
+the radius in force is always stated.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ Cov3 = Sequence[Sequence[float]]  # 3x3 covariance of (x, y, theta), row-major
 @dataclass(frozen=True, slots=True)
 class ArrivalConfig:
     approach: float = 0.5  # the goal ends when the estimate is this fraction of tolerance away
+    settle: float = 0.05  # m, ... or this close (> the navigator's 3 cm stop: a goal always ends)
     k_sigma: float = 2.0  # distance + k_sigma * position sd must fit in the tolerance
     grow_with_path: float = 0.0  # paper Sec. V: radius = max(tol, this x path); 0 = off
 
@@ -62,7 +64,7 @@ def judge_arrival(
     cfg = cfg or ArrivalConfig()
     radius = acceptance_radius(tolerance, travelled, cfg)
     grown = radius > tolerance
-    if distance > (radius if grown else cfg.approach * tolerance):
+    if distance > (radius if grown else max(cfg.approach * tolerance, cfg.settle)):
         return None
     sigma = position_sigma(cov) if cov is not None else math.inf
     bound = distance + cfg.k_sigma * sigma
