@@ -73,6 +73,22 @@ class NavigatorConfig:
     dead_end_gs_off: bool = True
     controllers: tuple[str, ...] = NAMES
 
+    @classmethod
+    def paper(cls) -> NavigatorConfig:
+        """The paper's architecture only (Fig. 7): the five controllers, the fuzzy covariances
+        (our reconstructed rule base, control/README.md), the supervisor and the two DIFs, on
+        raw odometry. Every extension is off: localisation corrections, dead-end memory,
+        safety governor, stuck escape, the goal-opening phase trigger and GS keep."""
+        return cls(
+            heading_fix=HeadingFixConfig(enabled=False, scale_fix=False),
+            memory=MemoryConfig(enabled=False),
+            governor=GovernorConfig(enabled=False),
+            goal_open=(0.0, 0.9),
+            goal_keep=0.0,
+            stuck_time=0.0,
+            dead_end_gs_off=False,
+        )
+
 
 @dataclass(slots=True)
 class ControllerDiag:
