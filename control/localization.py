@@ -1,15 +1,18 @@
-"""Dead-reckoning heading correction from walls (PROPOSAL, not in the paper).
+"""Odometry corrections from walls (PROPOSAL, not in the paper; docs/localization.md).
 
 The paper compensates odometric error with a tolerance circle around the goal (Sec. V,
-Fig. 10). Here the odometry increments are re-integrated with a heading that is pulled towards
-the nearest multiple of 90 deg (relative to the start heading) of the sonar-measured wall
-direction, whenever a straight wall is tracked: indoor walls are mostly rectilinear
-("Manhattan world"). Walls more than ``snap_tol`` off any such direction are ignored.
-The wall angle comes from every disc that sees the wall (``WallFit``: echo points where a
-cone returns them, least squares), the heading error and its drift per metre from a 2-state
-Kalman filter with an innovation gate, and the distance scale from straight runs towards or
-away from a square surface (the +-10 and +-170 deg disc pairs). control/README.md, fourth
-round, has the numbers.
+Fig. 10). Here the odometry increments are re-integrated with a heading corrected from the
+directions of straight walls: indoor walls mostly run along a few directions (a "Manhattan
+world", modulo ``grid`` = 90 deg). Nothing is assumed about the start heading: the building's
+directions are *learned* as landmarks (``_Direction``): a direction is established only after
+``dir_fits`` consistent wall fits over ``dir_travel`` metres, and its reference value carries
+the heading uncertainty of the moment it was established. Later fits of a wall within
+``snap_tol`` of an established direction correct the heading through a 2-state Kalman filter
+(heading error, drift per metre) with an innovation gate against odometry's own uncertainty
+(the guard: a correction the odometry model calls implausible is dropped). The wall angle
+comes from every disc that sees the wall (``WallFit``); the distance scale from straight runs
+towards or away from a square surface (the +-10 and +-170 deg disc pairs). Every correction
+has a switch in ``HeadingFixConfig``; the pose covariance (x, y, theta) is carried throughout.
 """
 
 from __future__ import annotations
@@ -30,7 +33,15 @@ def _wrap(a: float) -> float:
 @dataclass(frozen=True, slots=True)
 class HeadingFixConfig:
     enabled: bool = True
-    snap_tol: float = math.radians(12.0)  # wall direction must be this close to a grid axis
+    snap_tol: float = math.radians(12.0)  # a wall this close to an established direction fixes
+    # learned building directions (docs/localization.md): a candidate direction (mod grid)
+    # becomes a reference after dir_fits fits within dir_tol of its mean over dir_travel m
+    dir_fits: int = 6
+    dir_tol: float = math.radians(4.0)
+    dir_travel: float = 0.5  # m of odometric travel between the first and the last fit ...
+    dir_turn: float = math.radians(20.0)  # ... or this much turning (the wall seen by other discs)
+    dir_expire: float = 4.0  # m: a candidate not established within this is dropped
+    dir_max: int = 4  # established directions kept (the first ones: smallest variance)
     gain: float = 0.05  # complementary-filter gain per wall measurement (drift_cal off)
     # heading drift calibration (PROPOSAL, README): a 2-state Kalman filter on (heading
     # error, heading drift per metre) fed by the wall fixes; the drift estimate is removed from
@@ -38,8 +49,12 @@ class HeadingFixConfig:
     drift_cal: bool = True
     wall_sigma: float = math.radians(6.0)  # rad, wall-direction noise (measured: ~5-6 deg)
     heading_q: float = 1e-4  # rad^2 per m travelled (README: 9.2e-4 before wall_fit)
-    turn_q: float = 2e-4  # rad^2 per rad turned (random walk; README)
+    turn_q: float = 5e-5  # rad^2 per rad turned (random walk; the systematic part: rot_sigma)
     drift_sigma: float = math.radians(0.5)  # rad/m, prior std of the heading drift
+    # rotation scale (wheelbase error): every turn dth adds k * dth to the heading error; k is
+    # a third state of the heading filter (prior sd rot_sigma), learned from the fixes
+    rot_sigma: float = 0.025
+    rot_bounds: float = 0.08
     drift_bounds: float = math.radians(3.0)  # rad/m
     grid: float = 0.5 * math.pi
     # distance scale from a surface ahead (PROPOSAL): while the two +-10 deg discs agree on
@@ -69,6 +84,19 @@ class HeadingFixConfig:
     range_sigma: tuple[float, float] = (0.01, 0.01)  # m + fraction of range (sonar noise)
     fit_min_sigma: float = math.radians(1.0)  # floor on a fit's angle std (model error)
     innovation_gate: float = 3.0  # a fix further than this many std from the estimate is dropped
+    # fits are honest only near the robot's heading (docs/localization.md): a wall at phi
+    # has its variance scaled by 1 + (phi / fit_phi)^6 (measured: sd 0.7 deg up to 25 deg,
+    # 2 deg at 30-40 deg) and none past fit_phi_max; none while turning faster than fit_turn
+    # (a real ring fires its discs in sequence)
+    fit_phi: float = math.radians(25.0)
+    fit_phi_max: float = math.radians(40.0)
+    fit_turn: float = 0.8  # rad/s
+    # the guard: a fix may not take the heading further from raw odometry's than guard_k
+    # standard deviations of odometry's own heading error (docs/localization.md)
+    guard_k: float = 3.0
+    front_fit: bool = True  # also fit a wall ahead (the +-10/30/50 deg discs) when no side fits
+    dir_info: float = math.radians(1.0)  # a reference needs the fits' combined sd below this
+    scale_floor: float = 0.004  # sd of the scale after any number of runs (model error)
     # pose covariance (docs/localization.md): odometry's random error per metre travelled
     # (m^2/m, along and across the motion) and the wheel-scale error's prior sd (systematic: it
     # grows with the displacement from the start, shrunk by the scale fix's evidence)
@@ -77,6 +105,57 @@ class HeadingFixConfig:
 
 
 _Disc = tuple[int, float, float, float, tuple[float, float], tuple[float, float]]
+
+
+def _wrap_grid(a: float, grid: float) -> float:
+    """``a`` wrapped into [-grid/2, grid/2)."""
+    return (a + 0.5 * grid) % grid - 0.5 * grid
+
+
+class _Direction:
+    """A building direction (mod grid) in the estimate frame: a candidate until enough
+    consistent fits confirm it, then a fixed reference with the variance it was set with."""
+
+    __slots__ = ("beta", "established", "fits", "s0", "s1", "shared", "th0", "turn", "var")
+
+    def __init__(self, psi: float, r: float, hh: float, s: float, th: float) -> None:
+        # (direction, fit variance, heading variance at the fit)
+        self.fits: list[tuple[float, float, float]] = [(psi, r, hh)]
+        self.beta = psi
+        self.var = r + hh
+        self.shared = hh  # heading variance the reference inherits (a floor for the heading's)
+        self.s0 = self.s1 = s
+        self.th0 = th  # heading at the first fit
+        self.turn = 0.0  # rad, largest heading change since the first fit
+        self.established = False
+
+    def add(self, psi: float, r: float, hh: float, s: float, th: float, grid: float) -> None:
+        # unwrap next to the current mean, then the inverse-variance weighted mean
+        self.fits.append((self.beta + _wrap_grid(psi - self.beta, grid), r, hh))
+        self._mean()
+        self.s1 = s
+        self.turn = max(self.turn, abs(_wrap(th - self.th0)))
+
+    def _mean(self) -> None:
+        w = [1.0 / (r + h) for _, r, h in self.fits]
+        self.beta = sum(p * wi for (p, _, _), wi in zip(self.fits, w, strict=True)) / sum(w)
+
+    def establish(self) -> None:
+        """Fix the reference. Its variance: the fits' noise averages out, the heading error
+        they share does not (the smallest heading variance among them stays)."""
+        self.shared = min(h for _, _, h in self.fits)
+        self.var = 1.0 / sum(1.0 / r for _, r, _ in self.fits) + self.shared
+        self.established = True
+        self.fits = []
+
+    def prune(self, tol: float) -> bool:
+        """Drop fits further than ``tol`` from the mean; True if any were dropped."""
+        keep = [f for f in self.fits if abs(f[0] - self.beta) <= tol]
+        if len(keep) == len(self.fits):
+            return False
+        self.fits = keep or self.fits[-1:]
+        self._mean()
+        return True
 
 
 class WallFit:
@@ -170,6 +249,19 @@ class WallFit:
         return -math.atan(t), max(var, cfg.fit_min_sigma**2)
 
 
+@dataclass(frozen=True, slots=True)
+class _Pose:
+    x: float
+    y: float
+    heading: float
+
+
+def _turned_left(poses: Sequence[SonarPoseLike]) -> list[_Pose]:
+    """The ring in a frame turned +90 deg: a wall ahead of the robot is on that frame's right,
+    so ``WallFit`` on side -1 fits it; its angle is the wall's modulo 90 deg."""
+    return [_Pose(p.y, -p.x, p.heading - 0.5 * math.pi) for p in poses]
+
+
 class _ScaleRun:
     """One straight run of ranges to a square surface (ahead: sign -1, behind: +1): the
     range changes by ``sign`` times the true distance; ``add`` returns (S_xy, S_xx) of the
@@ -223,26 +315,37 @@ class HeadingCorrector:
     ) -> None:
         self.cfg = config or HeadingFixConfig()
         self.wall_fit: WallFit | None = None
+        self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)
         if self.cfg.wall_fit and sonar_poses is not None:
             self.wall_fit = WallFit(sonar_poses, self.cfg)
+            if self.cfg.front_fit:
+                self.front_fit = WallFit(_turned_left(sonar_poses), self.cfg)
         self.reset()
 
     def reset(self) -> None:
         self.prev: Pose | None = None
         self.pose: Pose = (0.0, 0.0, 0.0)
-        self.axis0 = 0.0
+        self.dirs: list[_Direction] = []  # learned building directions (observe_wall)
+        self.travel = 0.0  # m, odometric path length
+        self.odom_th = 0.0  # rad, raw odometry's heading change since the start (unwrapped)
+        self.start_th = 0.0
+        self._turned = 0.0  # rad, sum of |dth|
+        self.rejected = 0  # fixes the guard refused
         self.raw: Pose = (0.0, 0.0, 0.0)  # heading-corrected, unscaled
         self.start = (0.0, 0.0)
         self.last_fwd = self.last_dth = 0.0
         self.scale = 1.0
         self.drift = 0.0  # estimated heading drift, rad per metre (removed from each step)
-        self._p = (1e-6, 0.0, self.cfg.drift_sigma**2)  # covariance (hh, hd, dd)
+        # heading filter (h: heading error, d: drift per metre, k: rotation scale error)
+        cfg = self.cfg
+        self._P = [[1e-6, 0.0, 0.0], [0.0, cfg.drift_sigma**2, 0.0], [0.0, 0.0, cfg.rot_sigma**2]]
+        self.rot = 0.0  # estimated rotation scale error (removed from each turn)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
         self._front = _ScaleRun(self.cfg, -1.0)
         self._rear = _ScaleRun(self.cfg, 1.0)
         # covariance of the random part of (x, y, theta) (row-major 3x3, theta var = hh)
-        self._cov = [[1e-8, 0.0, 0.0], [0.0, 1e-8, 0.0], [0.0, 0.0, self._p[0]]]
+        self._cov = [[1e-8, 0.0, 0.0], [0.0, 1e-8, 0.0], [0.0, 0.0, self._P[0][0]]]
 
     @property
     def covariance(self) -> tuple[tuple[float, float, float], ...]:
@@ -254,6 +357,7 @@ class HeadingCorrector:
         dx, dy = self.pose[0] - x0, self.pose[1] - y0
         p = self.cfg.scale_prior
         vs = self.cfg.scale_sigma**2 * (p / (self._den + p) if self.cfg.scale_fix else 1.0)
+        vs = max(vs, self.cfg.scale_floor**2)
         return (
             (c[0][0] + vs * dx * dx, c[0][1] + vs * dx * dy, c[0][2]),
             (c[1][0] + vs * dx * dy, c[1][1] + vs * dy * dy, c[1][2]),
@@ -293,7 +397,7 @@ class HeadingCorrector:
             self.prev = odom
             self.pose = self.raw = odom
             self.start = (odom[0], odom[1])
-            self.axis0 = odom[2]
+            self.start_th = odom[2]
             return odom
         px, py, pth = self.prev
         dx, dy = odom[0] - px, odom[1] - py
@@ -301,16 +405,16 @@ class HeadingCorrector:
         fwd, lat = c * dx + s * dy, -s * dx + c * dy  # increment in the odometry robot frame
         dth = _wrap(odom[2] - pth)
         self.last_fwd, self.last_dth = fwd, dth
+        self.travel += math.hypot(fwd, lat)
+        self.odom_th += dth
+        self._turned += abs(dth)
         x, y, th = self.raw
         # rotate the increment by the heading correction (corrected - odometric)
         corr = _wrap(th - pth)
         cc, sc = math.cos(pth + corr), math.sin(pth + corr)
+        self._predict(dth, fwd)
         if self.cfg.drift_cal:
-            self._predict(dth, fwd)
-            dth -= self.drift * fwd
-        else:
-            hh, hd, dd = self._p
-            self._p = (hh + self.cfg.turn_q * abs(dth) + self.cfg.heading_q * abs(fwd), hd, dd)
+            dth -= self.drift * fwd + self.rot * dth
         self._propagate(cc * fwd - sc * lat, sc * fwd + cc * lat, abs(fwd) + abs(lat))
         self.raw = (x + cc * fwd - sc * lat, y + sc * fwd + cc * lat, _wrap(th + dth))
         self.prev = odom
@@ -319,7 +423,7 @@ class HeadingCorrector:
     def _propagate(self, gx: float, gy: float, ds: float) -> None:
         """EKF prediction of the random covariance for a step (gx, gy) in the world frame:
         F = d(pose')/d(pose) carries the heading variance into position; Q adds the odometry
-        walk. The heading variance itself is the heading filter's (``_p[0]``)."""
+        walk. The heading variance itself is the heading filter's (``_P[0][0]``)."""
         c = self._cov
         # F = [[1, 0, -gy], [0, 1, gx], [0, 0, 1]]
         c02, c12, c22 = c[0][2], c[1][2], c[2][2]
@@ -329,7 +433,7 @@ class HeadingCorrector:
         x2 = c02 - gy * c22
         y2 = c12 + gx * c22
         q = self.cfg.walk_var * ds
-        h = self._p[0]
+        h = self._P[0][0]
         self._cov = [[xx + q, xy, x2], [xy, yy + q, y2], [x2, y2, h]]
 
     def _heading_fixed(self, r: float) -> None:
@@ -338,7 +442,7 @@ class HeadingCorrector:
         s = c[2][2] + r
         col = (c[0][2], c[1][2], c[2][2])
         self._cov = [[c[i][j] - col[i] * col[j] / s for j in range(3)] for i in range(3)]
-        self._cov[2][2] = self._p[0]
+        self._cov[2][2] = self._P[0][0]
 
     def _scaled(self) -> Pose:
         """The heading-corrected path rescaled about the start (constant wheel-scale error)."""
@@ -348,11 +452,16 @@ class HeadingCorrector:
         self.pose = (x0 + k * (x - x0), y0 + k * (y - y0), th)
         return self.pose
 
-    def observe_walls(self, ranges: Sequence[float], walls: Sequence[tuple[int, float]]) -> None:
+    def observe_walls(
+        self, ranges: Sequence[float], walls: Sequence[tuple[int, float]], turn_rate: float = 0.0
+    ) -> None:
         """Walls perception tracks, as (side, phi) with side +1 left / -1 right: one fix, from
         the first side ``WallFit`` refines (the sides take turns going first: a fit carries
-        ~30x a lateral pair's information), else from the lateral pairs' mean."""
-        if not walls:
+        ~30x a lateral pair's information), else from the lateral pairs' mean. ``turn_rate``
+        (rad/s): no fix while turning faster than ``fit_turn``."""
+        cfg = self.cfg
+        walls = [w for w in walls if abs(w[1]) <= cfg.fit_phi_max]
+        if abs(turn_rate) > cfg.fit_turn:
             return
         fit = self.wall_fit
         if fit is not None:
@@ -360,49 +469,119 @@ class HeadingCorrector:
             for side, phi in walls[::-1] if self._turn else walls:
                 got = fit.fit(ranges, side, phi)
                 if got is not None:
-                    self.observe_wall(*got)
+                    self.observe_wall(got[0], got[1] * (1.0 + (got[0] / cfg.fit_phi) ** 6))
                     return
-        self.observe_wall(sum(p for _, p in walls) / len(walls))
+            front = self.front_fit
+            if front is not None and (got := front.fit(ranges, -1, 0.0)) is not None:
+                if abs(got[0]) <= cfg.fit_phi_max:
+                    self.observe_wall(got[0], got[1] * (1.0 + (got[0] / cfg.fit_phi) ** 6))
+                return
+        if walls:
+            self.observe_wall(sum(p for _, p in walls) / len(walls))
 
     def observe_wall(self, phi: float, var: float | None = None) -> None:
         """A straight wall at heading phi relative to the robot (phi > 0: robot turned left of
-        the wall direction): pull the heading towards the grid direction nearest the wall.
+        the wall direction). A wall along an established building direction pulls the heading
+        towards it; otherwise the fit is evidence for a candidate direction.
         ``var``: the measurement's variance (rad^2; default wall_sigma^2)."""
         cfg = self.cfg
         if not cfg.enabled:
             return
-        x, y, th = self.raw
-        psi = th - phi - self.axis0  # wall direction in the start frame
-        snapped = round(psi / cfg.grid) * cfg.grid
-        e = _wrap(snapped - psi)
-        if abs(e) > cfg.snap_tol:
-            return
         r = cfg.wall_sigma**2 if var is None else var
+        x, y, th = self.raw
+        psi = th - phi  # wall direction in the estimate frame
+        grid = cfg.grid
+        ref, err = None, cfg.snap_tol
+        for d in self.dirs:
+            if d.established and abs(e := _wrap_grid(psi - d.beta, grid)) <= err:
+                ref, err = d, abs(e)
+        if ref is None:
+            self._candidate(psi, th, r)
+            return
+        z = _wrap_grid(psi - ref.beta, grid)  # heading error: estimate minus the reference
+        if not self._plausible(th - z):
+            self.rejected += 1
+            return
         if cfg.drift_cal:
-            e = -self._update(-e, r)
+            e = -self._update(z, r + ref.var, ref.shared)
             if e:
-                self._heading_fixed(r)
+                self._heading_fixed(r + ref.var)
         else:
-            e *= cfg.gain
+            e = -cfg.gain * z
         self.raw = (x, y, _wrap(th + e))
         self._scaled()
 
-    def _predict(self, dth: float, ds: float) -> None:
-        """The heading error h grows by d * ds (d: residual drift) and a random walk."""
-        hh, hd, dd = self._p
+    def odometry_heading_var(self) -> float:
+        """Variance of raw odometry's own heading error (no fixes): the random walk, the
+        wheelbase (rotation scale) error on the net rotation, the drift per metre."""
         cfg = self.cfg
-        hh += 2.0 * ds * hd + ds * ds * dd + cfg.turn_q * abs(dth) + cfg.heading_q * abs(ds)
-        self._p = (hh, hd + ds * dd, dd)
+        return (
+            cfg.heading_q * self.travel
+            + cfg.turn_q * self._turned
+            + (cfg.rot_sigma * self.odom_th) ** 2
+            + (cfg.drift_sigma * self.travel) ** 2
+            + 1e-6
+        )
 
-    def _update(self, z: float, r: float) -> float:
-        """Wall fix z = heading error (estimate - wall grid): returns the heading error to
-        remove; the drift estimate takes its share (Kalman gain of the 2-state filter)."""
-        hh, hd, dd = self._p
-        sv = hh + r
+    def _plausible(self, th: float) -> bool:
+        """The guard: a corrected heading ``th`` within guard_k sd of raw odometry's."""
+        odo = self.start_th + self.odom_th
+        k = self.cfg.guard_k
+        return _wrap(th - odo) ** 2 <= k * k * self.odometry_heading_var()
+
+    def _candidate(self, psi: float, th: float, r: float) -> None:
+        """Evidence for a building direction that is not yet a reference (dir_* settings)."""
+        cfg = self.cfg
+        s, grid, hh = self.travel, cfg.grid, self._P[0][0]
+        self.dirs = [d for d in self.dirs if d.established or s - d.s0 <= cfg.dir_expire]
+        near = [d for d in self.dirs if abs(_wrap_grid(psi - d.beta, grid)) <= cfg.dir_tol]
+        if not near:
+            self.dirs.append(_Direction(psi, r, hh, s, th))
+            return
+        d = near[0]
+        if d.established:
+            return  # within dir_tol but past snap_tol cannot happen; nothing to learn
+        d.add(psi, r, hh, s, th, grid)
+        if len(d.fits) < cfg.dir_fits or (
+            d.s1 - d.s0 < cfg.dir_travel and d.turn < cfg.dir_turn
+        ):
+            return
+        if d.prune(cfg.dir_tol):
+            return  # not yet consistent: outliers dropped, the rest wait for more
+        if sum(1.0 / r for _, r, _ in d.fits) < cfg.dir_info**-2:
+            return  # not yet precise enough
+        if sum(e.established for e in self.dirs) < cfg.dir_max:
+            d.establish()
+
+    def _predict(self, dth: float, ds: float) -> None:
+        """The heading error h grows by d * ds + k * dth (the residual drift and rotation
+        scale errors) and a random walk: P = F P F^T + Q, F = [[1, ds, dth], [0, 1, 0],
+        [0, 0, 1]]."""
+        cfg = self.cfg
+        P = self._P
+        r0 = [P[0][0] + ds * P[1][0] + dth * P[2][0], P[0][1] + ds * P[1][1] + dth * P[2][1]]
+        r0.append(P[0][2] + ds * P[1][2] + dth * P[2][2])
+        hh = r0[0] + ds * r0[1] + dth * r0[2] + cfg.turn_q * abs(dth) + cfg.heading_q * abs(ds)
+        P[0][0] = hh
+        P[0][1] = P[1][0] = r0[1]
+        P[0][2] = P[2][0] = r0[2]
+
+    def _update(self, z: float, r: float, floor: float = 0.0) -> float:
+        """Wall fix z = heading error (estimate - reference direction): returns the heading
+        error to remove; the drift and rotation-scale estimates take their share (Kalman
+        gain of the 3-state filter). ``floor``: the reference's own heading variance, which
+        every fix against it shares, so the heading variance never falls below it."""
+        P = self._P
+        sv = P[0][0] + r
         if z * z > self.cfg.innovation_gate**2 * sv:
             return 0.0
-        kh, kd = hh / sv, hd / sv
-        self._p = ((1.0 - kh) * hh, (1.0 - kh) * hd, dd - kd * hd)
-        lim = self.cfg.drift_bounds
-        self.drift = min(max(self.drift + kd * z, -lim), lim)
-        return kh * z
+        col = (P[0][0], P[1][0], P[2][0])
+        k = [c / sv for c in col]
+        self._P = [[P[i][j] - k[i] * col[j] for j in range(3)] for i in range(3)]
+        self._P[0][0] = max(self._P[0][0], floor)
+        cfg = self.cfg
+        lim = cfg.drift_bounds
+        self.drift = min(max(self.drift + k[1] * z, -lim), lim)
+        lim = cfg.rot_bounds
+        self.rot = min(max(self.rot + k[2] * z, -lim), lim)
+        return k[0] * z

@@ -193,11 +193,10 @@ class FusedNavigator:
             loc.observe_rear(float(ranges[self._rear[0]]), float(ranges[self._rear[1]]))
         pose = loc.pose
         f = self.perception.features(ranges, pose[2])
-        if f.wall_l or f.wall_r:
-            walls = [(1, f.phi_l)] if f.wall_l else []
-            if f.wall_r:
-                walls.append((-1, f.phi_r))
-            loc.observe_walls(ranges, walls)
+        walls = [(1, f.phi_l)] if f.wall_l else []
+        if f.wall_r:
+            walls.append((-1, f.phi_r))
+        loc.observe_walls(ranges, walls, loc.last_dth / dt if dt > 0.0 else 0.0)
         rho, alpha = goal_polar(pose, goal)
         # clearance toward the goal with peak hold (released at goal_hold_rate m/s), so an
         # opening on the goal side stays "seen" while the robot turns into it (PROPOSAL)
