@@ -12,6 +12,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
+from control.sonar_beam import MODELS as SONAR_MODELS
 from protocol.errors import ProtocolError
 from protocol.geometry import params_for
 from protocol.packets import SyncReply
@@ -89,6 +90,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", choices=ROBOTS, default="p3dx-sh", help="robot model")
     p.add_argument("--noise", choices=("on", "off"), default="on", help="sensor/odometry noise")
     p.add_argument(
+        "--sonar-model",
+        choices=SONAR_MODELS,
+        default="cone",
+        help="sonar beam model: cone (15 deg, 5 rays, default), ray (one axis ray, as MobileSim), "
+        "polaroid (Polaroid 6500 lobe, specular loss, corners); see docs/sonar-models.md",
+    )
+    p.add_argument(
         "--sip-period",
         type=_positive,
         default=0.1,
@@ -165,7 +173,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from .robot import SimRobot  # import here: numpy-heavy, not needed for --help
 
-    robot = SimRobot(world, params, seed=args.seed, noise=args.noise == "on")
+    robot = SimRobot(
+        world, params, seed=args.seed, noise=args.noise == "on", sonar_model=args.sonar_model
+    )
     tcp = args.tcp is not None
     name = args.identity_name or ("MobileSim" if tcp else "pioneer-sim")
     clock = SimClock(args.time_scale)
@@ -201,9 +211,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 1
         ready = f"PTY {where}"
     logging.getLogger("sim_firmware").info(
-        "world %s, robot %s, identity %r (%s layout), time scale %g, seed %d",
+        "world %s, robot %s, sonar model %s, identity %r (%s layout), time scale %g, seed %d",
         world.name,
         params.name,
+        args.sonar_model,
         name,
         "MobileSim" if fw.mobilesim else "ARCOS",
         args.time_scale,

@@ -36,7 +36,12 @@ class BatteryModel:
 
 
 class SimRobot:
-    """Simulated robot. Setpoints via `command`, time via `step`; all quantities SI."""
+    """Simulated robot. Setpoints via `command`, time via `step`; all quantities SI.
+
+    `sonar_model` picks the beam model (`cone`, `ray`, `polaroid`; docs/sonar-models.md);
+    `noise=True` turns on that model's realistic sonar noise and the odometry error;
+    `rays_per_cone` (None: the model's own count) resamples the cone or polaroid lobe.
+    """
 
     def __init__(
         self,
@@ -49,8 +54,9 @@ class SimRobot:
         sonar_noise: SonarNoise | None = None,
         odometry_noise: OdometryNoise | None = None,
         battery: BatteryModel | None = None,
-        rays_per_cone: int = 5,
+        rays_per_cone: int | None = None,
         max_dt: float = 0.1,
+        sonar_model: str = "cone",
     ) -> None:
         self.world = world
         self.params = params
@@ -58,12 +64,16 @@ class SimRobot:
         self.max_dt = max_dt
         self.battery = battery if battery is not None else BatteryModel()
         if sonar_noise is None:
-            sonar_noise = SonarNoise.realistic() if noise else SonarNoise()
+            sonar_noise = SonarNoise.realistic(sonar_model) if noise else SonarNoise()
         if odometry_noise is None:
             odometry_noise = OdometryNoise.realistic() if noise else OdometryNoise()
         sonar_seq, odo_seq = np.random.SeedSequence(seed).spawn(2)  # independent streams
         self.sonar = SonarModel(
-            params, sonar_noise, np.random.default_rng(sonar_seq), rays_per_cone=rays_per_cone
+            params,
+            sonar_noise,
+            np.random.default_rng(sonar_seq),
+            rays_per_cone=rays_per_cone,
+            model=sonar_model,
         )
         x, y, th = world.start
         self.odometry = OdometryError(

@@ -1,19 +1,23 @@
-"""Sonar ring model: each disc is a cone (15 deg, §6.2/control notes §1.5) of several rays.
+"""Sonar ring: casts every disc's beam rays into the world; the beam model makes the readings.
 
-A reading is the minimum over the cone's rays, measured from the transducer (poses §6.3), and
-`sonar_max_range` (5 m) when nothing echoes. Optional seeded noise: Gaussian range error, random
-dropouts (no echo) and specular misses (a ray whose angle between beam and wall normal exceeds a
-threshold reflects away and returns nothing).
+The beam descriptions (ray offsets, lobe, echo rule, noise defaults) live in the pure module
+`control.sonar_beam`, shared with mapping and localisation; this module only does the geometry
+against a `World`: per ray the distance from the transducer (poses §6.3), |cos| of the angle
+between beam and wall normal, whether the hit lies at a segment end (corner or edge), and, for
+multipath, the length of the path via one more specular reflection. Models (`cone` is the
+default and the original emulator model): `docs/sonar-models.md`. Readings are
+`sonar_max_range` (5 m) when nothing echoes.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+
+from control.sonar_beam import MODELS, BeamModel, BeamNoise, beam_model
 
 if TYPE_CHECKING:
     from protocol.geometry import RobotParams
@@ -21,58 +25,58 @@ if TYPE_CHECKING:
     from .world import World
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
 
-
-@dataclass(frozen=True)
-class SonarNoise:
-    """Noise settings; the default (all off) gives exact geometric ranges."""
-
-    range_sigma: float = 0.0  # m, constant part of the Gaussian range error
-    range_sigma_rel: float = 0.0  # additional fraction of the range
-    dropout: float = 0.0  # probability that a reading has no echo
-    specular_angle: float | None = None  # rad; incidence beyond it loses the ray's echo
-
-    @property
-    def enabled(self) -> bool:
-        return bool(self.range_sigma or self.range_sigma_rel or self.dropout or self.specular_angle)
-
-    @classmethod
-    def realistic(cls) -> SonarNoise:
-        """Plausible Polaroid-ring values: 1 cm + 1 %, 1 % dropouts, specular beyond 70 deg."""
-        return cls(
-            range_sigma=0.01, range_sigma_rel=0.01, dropout=0.01, specular_angle=math.radians(70)
-        )
+SonarNoise = BeamNoise  # the emulator's historical name; one class
+SONAR_MODELS = MODELS
+_NUDGE = 1e-6  # m, a reflected ray starts this far off the wall it leaves
 
 
 class SonarModel:
-    """Simulated sonar ring for one robot class; `sweep` fires all discs at a true pose."""
+    """Simulated sonar ring for one robot class; `sweep` fires all discs at a true pose.
+
+    `model` is a name from `SONAR_MODELS` or a `BeamModel`; `rays_per_cone` overrides the
+    model's ray count (None: the model's own, 5 for the cone). The cone spans the robot class's
+    `sonar_fov`.
+    """
 
     def __init__(
         self,
         params: RobotParams,
         noise: SonarNoise | None = None,
         rng: np.random.Generator | None = None,
-        rays_per_cone: int = 5,
+        rays_per_cone: int | None = None,
+        *,
+        model: str | BeamModel = "cone",
     ) -> None:
-        if rays_per_cone < 1:
+        if rays_per_cone is not None and rays_per_cone < 1:
             raise ValueError("rays_per_cone must be >= 1")
+        if isinstance(model, BeamModel):
+            self.beam = model
+        elif model == "cone":
+            self.beam = beam_model("cone", rays=rays_per_cone, half_angle=params.sonar_fov / 2)
+        elif model == "ray":
+            self.beam = beam_model("ray")
+        else:
+            self.beam = beam_model(model, rays=rays_per_cone)
         self.noise = noise if noise is not None else SonarNoise()
         if self.noise.enabled and rng is None:
             raise ValueError("SonarModel with noise needs a seeded rng")
         self.rng = rng
         self.n = len(params.sonars)
-        self.rays = rays_per_cone
+        self.rays = self.beam.rays
         self.max_range = params.sonar_max_range
-        if rays_per_cone == 1:
-            offsets = np.zeros(1)
-        else:  # evenly over the cone, edges included (odd counts include the axis)
-            offsets = np.linspace(-params.sonar_fov / 2, params.sonar_fov / 2, rays_per_cone)
-        self._lx = np.repeat([s.x for s in params.sonars], rays_per_cone)
-        self._ly = np.repeat([s.y for s in params.sonars], rays_per_cone)
+        offsets = self.beam.offsets
+        self._lx = np.repeat([s.x for s in params.sonars], self.rays)
+        self._ly = np.repeat([s.y for s in params.sonars], self.rays)
         self._la = (np.array([s.heading for s in params.sonars])[:, None] + offsets).ravel()
-        spec = self.noise.specular_angle
-        self._cos_spec = math.cos(spec) if spec is not None else None
-        self._origins = np.empty((self.n * rays_per_cone, 2))
+        self._cos_crit = self.beam.cos_critical(self.noise)
+        self._origins = np.empty((self.n * self.rays, 2))
+
+    @property
+    def model(self) -> str:
+        return self.beam.name
 
     def sweep(self, world: World, x: float, y: float, theta: float) -> FloatArray:
         """Ranges (n_sonars,) in metres from a true pose; max_range where there is no echo."""
@@ -83,27 +87,92 @@ class SonarModel:
         o[:, 1] = y + s * self._lx + c * self._ly
         angles = self._la + theta
         dist, seg = world.raycast_ex(o, angles, self.max_range)
-        if self._cos_spec is not None:
-            hit = seg >= 0
-            e = world.segments[seg[hit]]
-            ex = e[:, 2] - e[:, 0]
-            ey = e[:, 3] - e[:, 1]
-            a = angles[hit]
-            # |cos(incidence)| = |beam x wall| / |wall|
-            cos_inc = np.abs(np.cos(a) * ey - np.sin(a) * ex) / np.hypot(ex, ey)
-            lost = np.flatnonzero(hit)[cos_inc < self._cos_spec]
-            dist[lost] = np.inf
-        ranges = dist.reshape(self.n, self.rays).min(axis=1)
-        if self.noise.enabled:
-            ranges = self._add_noise(ranges)
-        return np.minimum(ranges, self.max_range)
+        shape = (self.n, self.rays)
+        cos_inc = vertex = None
+        if self._cos_crit is not None:
+            cos_inc, vertex = self._surface(world, o, angles, dist, seg)
+        multipath = None
+        if self.noise.multipath and cos_inc is not None:
+            ci, vx = cos_inc, vertex
 
-    def _add_noise(self, ranges: FloatArray) -> FloatArray:
-        assert self.rng is not None
-        nz = self.noise
-        # Always draw the same amount per sweep: a seed gives one sequence whatever the world.
-        gauss = self.rng.standard_normal(self.n)
-        drop = self.rng.random(self.n) < nz.dropout
-        echo = np.isfinite(ranges)
-        noisy = ranges + gauss * (nz.range_sigma + nz.range_sigma_rel * np.where(echo, ranges, 0))
-        return np.where(echo & ~drop, np.maximum(noisy, 0.0), np.inf)
+            def multipath(mask: BoolArray) -> FloatArray:
+                return self._multipath(world, o, angles, dist, seg, ci, vx, mask)
+
+        return self.beam.reading(
+            dist.reshape(shape),
+            None if cos_inc is None else cos_inc.reshape(shape),
+            max_range=self.max_range,
+            vertex=None if vertex is None else vertex.reshape(shape),
+            noise=self.noise,
+            rng=self.rng,
+            multipath=multipath,
+        )
+
+    # ------------------------------------------------------------------ geometry
+    def _surface(
+        self, world: World, o: FloatArray, angles: FloatArray, dist: FloatArray, seg: IntArray
+    ) -> tuple[FloatArray, BoolArray | None]:
+        """|cos incidence| and the vertex flag per ray. Hits on anything but a wall segment
+        (e.g. another robot's round body) echo like a normal-incidence surface."""
+        cos_inc = np.ones(dist.shape[0])
+        hit = (seg >= 0) & (seg < world.n_segments) & np.isfinite(dist)
+        e = world.segments[seg[hit]]
+        ex = e[:, 2] - e[:, 0]
+        ey = e[:, 3] - e[:, 1]
+        a = angles[hit]
+        # |cos(incidence)| = |beam x wall| / |wall|
+        cos_inc[hit] = np.abs(np.cos(a) * ey - np.sin(a) * ex) / np.hypot(ex, ey)
+        if self.beam.vertex_radius <= 0.0:
+            return cos_inc, None
+        d = dist[hit]
+        hx = o[hit, 0] + d * np.cos(a)
+        hy = o[hit, 1] + d * np.sin(a)
+        to_a = np.hypot(hx - e[:, 0], hy - e[:, 1])
+        to_end = np.minimum(to_a, np.hypot(hx - e[:, 2], hy - e[:, 3]))
+        vertex = np.zeros(dist.shape[0], dtype=bool)
+        vertex[hit] = to_end <= self.beam.vertex_tolerance(d)
+        return cos_inc, vertex
+
+    def _multipath(
+        self,
+        world: World,
+        o: FloatArray,
+        angles: FloatArray,
+        dist: FloatArray,
+        seg: IntArray,
+        cos_inc: FloatArray,
+        vertex: BoolArray | None,
+        readings: BoolArray,
+    ) -> FloatArray:
+        """Per reading in `readings`: the shortest path via one more specular reflection whose
+        second surface echoes back the same way (np.inf if none within range)."""
+        assert self._cos_crit is not None
+        out = np.full(self.n, np.inf)
+        on_wall = (seg >= 0) & (seg < world.n_segments) & np.isfinite(dist)
+        lost = on_wall & (cos_inc < self._cos_crit)
+        if vertex is not None:
+            lost &= ~vertex
+        rays = np.flatnonzero(lost & np.repeat(readings, self.rays))
+        if rays.size == 0:
+            return out
+        e = world.segments[seg[rays]]
+        ex = e[:, 2] - e[:, 0]
+        ey = e[:, 3] - e[:, 1]
+        length = np.hypot(ex, ey)
+        ux = ex / length
+        uy = ey / length
+        a = angles[rays]
+        d = dist[rays]
+        dx = np.cos(a)
+        dy = np.sin(a)
+        dot = dx * ux + dy * uy
+        rx = 2.0 * dot * ux - dx  # mirror the beam about the wall
+        ry = 2.0 * dot * uy - dy
+        start = np.c_[o[rays, 0] + d * dx + _NUDGE * rx, o[rays, 1] + d * dy + _NUDGE * ry]
+        ang2 = np.arctan2(ry, rx)
+        d2, seg2 = world.raycast_ex(start, ang2, self.max_range)
+        cos2, vert2 = self._surface(world, start, ang2, d2, seg2)
+        echo2 = self.beam.echoes(cos2, vert2, self.noise)
+        total = np.where(echo2 & np.isfinite(d2), d + _NUDGE + d2, np.inf)
+        np.minimum.at(out, rays // self.rays, total)
+        return out

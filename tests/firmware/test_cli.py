@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from .conftest import REPO, TIMEOUT
+from .conftest import REPO, TIMEOUT, start_sim
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -30,6 +31,10 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
         (("--world", "empty", "--pty", "--time-scale", "0"), "must be > 0"),
         (("--world", "empty", "--pty", "--robot", "amigo"), "invalid choice"),
         (("--world", "empty", "--pty", "--sonar-schedule", "some"), "invalid choice"),
+        (
+            ("--world", "empty", "--pty", "--sonar-model", "sonic"),
+            "argument --sonar-model: invalid choice: 'sonic'",
+        ),
     ],
 )
 def test_bad_arguments_exit_2_with_message(args: tuple[str, ...], message: str) -> None:
@@ -37,6 +42,24 @@ def test_bad_arguments_exit_2_with_message(args: tuple[str, ...], message: str) 
     assert r.returncode == 2
     assert message in r.stderr
     assert r.stdout == ""
+
+
+def test_sonar_model_parses_and_defaults_to_cone() -> None:
+    from sim_firmware.cli import build_parser
+
+    base = ["--world", "empty", "--pty"]
+    assert build_parser().parse_args(base).sonar_model == "cone"
+    for model in ("cone", "ray", "polaroid"):
+        assert build_parser().parse_args([*base, "--sonar-model", model]).sonar_model == model
+
+
+def test_sonar_model_reaches_the_running_emulator(tmp_path: Path) -> None:
+    sim = start_sim(tmp_path, "--world", "office", "--tcp", "127.0.0.1:0", "--sonar-model", "ray")
+    try:
+        assert sim.ready.startswith("TCP ")
+        assert "sonar model ray" in sim.stderr()
+    finally:
+        assert sim.stop() == 0
 
 
 def test_help_mentions_unplug() -> None:
