@@ -6,7 +6,9 @@ Full 16-disc sweeps (5 rays per 15 deg cone = 80 rays) per second in random worl
 1 000 and 10 000 segments (20 m arena), with the uniform-grid index and with brute force (which
 `World` picks by itself below 200 segments); then `SimRobot.step`
 rates with a sonar sweep every 0.1 s of simulated time. Target: >= 500 sweeps/s at 10 000
-segments with the index.
+segments with the index. Then the per-sweep cost of each sonar beam model (cone, ray,
+polaroid; `docs/sonar-models.md`) with its realistic noise on, in the office and at 10 000
+segments.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from bench.common import Figure, Stats, base_parser, emit, print_header
 from protocol import params_for
 from sim_firmware.grid import auto_cell_size
 from sim_firmware.robot import SimRobot
-from sim_firmware.sonar import SonarModel
+from sim_firmware.sonar import SONAR_MODELS, SonarModel, SonarNoise
 from sim_firmware.world import World, load_world
 
 ARENA = 20.0  # m, square arena side
@@ -50,6 +52,20 @@ def sweep_rates(world: World, poses: np.ndarray, repeats: int) -> list[float]:
             model.sweep(world, x, y, th)
         rates.append(len(poses) / (time.perf_counter() - t0))
     return rates
+
+
+def sweep_costs(world: World, poses: np.ndarray, repeats: int, model: str) -> list[float]:
+    """Per-sweep wall time (us) of `model` with its realistic noise, every pose timed alone."""
+    m = SonarModel(
+        params_for("p3dx-sh"), SonarNoise.realistic(model), np.random.default_rng(0), model=model
+    )
+    costs = []
+    for _ in range(repeats):
+        for x, y, th in poses:
+            t0 = time.perf_counter()
+            m.sweep(world, x, y, th)
+            costs.append((time.perf_counter() - t0) * 1e6)
+    return costs
 
 
 def step_rates(world: World, dt: float, seconds: float, repeats: int) -> list[float]:
@@ -110,9 +126,25 @@ def main() -> None:
                 stats=slow,
             )
         )
-    seconds = 10.0 if args.quick else 30.0
     office = load_world("office")
     dense = World(random_segments(10_000, seed=10_000), name="random10000")
+    # Poses inside the office's free space (start corridor) and anywhere in the dense arena.
+    orng = np.random.default_rng(1)
+    office_poses = np.c_[
+        orng.uniform(-0.5, 1.5, 200), orng.uniform(-0.4, 0.4, 200), orng.uniform(-3.1, 3.1, 200)
+    ]
+    for model in SONAR_MODELS:
+        for world, where in ((office, office_poses), (dense, poses)):
+            emit(
+                Figure(
+                    key=f"sonar.cost.{model}.{world.name}",
+                    name=f"sweep cost, {model} model, {world.name}, noise on",
+                    unit="us",
+                    stats=Stats.of(sweep_costs(world, where, repeats, model)),
+                    note=f"rays per disc: {SonarModel(params_for('p3dx-sh'), model=model).rays}",
+                )
+            )
+    seconds = 10.0 if args.quick else 30.0
     for world, dt in ((office, 0.01), (office, 0.1), (dense, 0.01)):
         emit(
             Figure(

@@ -3,7 +3,8 @@
 The beam descriptions (ray offsets, lobe, echo rule, noise defaults) live in the pure module
 `control.sonar_beam`, shared with mapping and localisation; this module only does the geometry
 against a `World`: per ray the distance from the transducer (poses §6.3), |cos| of the angle
-between beam and wall normal, whether the hit lies at a segment end (corner or edge), and, for
+between beam and wall normal, whether the hit lies at a segment end that is a corner or a free
+edge (not a straight joint between two pieces of one wall), and, for
 multipath, the length of the path via one more specular reflection. Models (`cone` is the
 default and the original emulator model): `docs/sonar-models.md`. Readings are
 `sonar_max_range` (5 m) when nothing echoes.
@@ -31,6 +32,33 @@ IntArray = NDArray[np.int64]
 SonarNoise = BeamNoise  # the emulator's historical name; one class
 SONAR_MODELS = MODELS
 _NUDGE = 1e-6  # m, a reflected ray starts this far off the wall it leaves
+_JOIN = 1e-6  # m, segment ends closer than this (after rounding) are one joint
+
+
+def real_vertices(segments: FloatArray) -> BoolArray:
+    """(N, 2) flags per segment start / end: a corner or a free end (an edge), False only where
+    exactly two segments meet in a straight line (a wall drawn in pieces has no corner there)."""
+    n = segments.shape[0]
+    if n == 0:
+        return np.zeros((0, 2), dtype=bool)
+    ends = np.r_[segments[:, :2], segments[:, 2:]]  # row k < n: start of k; else end of k - n
+    d = segments[:, 2:] - segments[:, :2]
+    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    away = np.r_[u, -u]  # from each end point into its own segment
+    key = np.round(ends / _JOIN).astype(np.int64)
+    _, inv, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    real = count[inv] != 2
+    order = np.argsort(inv, kind="stable")
+    pairs = order[count[inv[order]] == 2]  # consecutive rows share one joint
+    a, b = pairs[0::2], pairs[1::2]
+    cross = away[a, 0] * away[b, 1] - away[a, 1] * away[b, 0]
+    dot = (away[a] * away[b]).sum(axis=1)
+    straight = (np.abs(cross) < 1e-9) & (dot < 0.0)
+    real[a] = ~straight
+    real[b] = ~straight
+    out: BoolArray = real.reshape(2, n).T.copy()
+    return out
 
 
 class SonarModel:
@@ -73,6 +101,7 @@ class SonarModel:
         self._la = (np.array([s.heading for s in params.sonars])[:, None] + offsets).ravel()
         self._cos_crit = self.beam.cos_critical(self.noise)
         self._origins = np.empty((self.n * self.rays, 2))
+        self._vertices: tuple[World, BoolArray] | None = None  # real_vertices of the last world
 
     @property
     def model(self) -> str:
@@ -127,10 +156,14 @@ class SonarModel:
         d = dist[hit]
         hx = o[hit, 0] + d * np.cos(a)
         hy = o[hit, 1] + d * np.sin(a)
-        to_a = np.hypot(hx - e[:, 0], hy - e[:, 1])
-        to_end = np.minimum(to_a, np.hypot(hx - e[:, 2], hy - e[:, 3]))
+        if self._vertices is None or self._vertices[0] is not world:
+            self._vertices = (world, real_vertices(world.segments))
+        real = self._vertices[1][seg[hit]]
+        tol = self.beam.vertex_tolerance(d)
+        near_a = real[:, 0] & (np.hypot(hx - e[:, 0], hy - e[:, 1]) <= tol)
+        near_b = real[:, 1] & (np.hypot(hx - e[:, 2], hy - e[:, 3]) <= tol)
         vertex = np.zeros(dist.shape[0], dtype=bool)
-        vertex[hit] = to_end <= self.beam.vertex_tolerance(d)
+        vertex[hit] = near_a | near_b
         return cos_inc, vertex
 
     def _multipath(

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from control.sonar_beam import MODELS, POLAROID_HALF_ANGLE, BeamNoise, beam_model
 from protocol import params_for
 from sim_firmware.robot import SimRobot
-from sim_firmware.sonar import SonarModel
+from sim_firmware.sonar import SonarModel, real_vertices
 from sim_firmware.world import World, load_world
 
 PARAMS = params_for("p3dx-sh")
@@ -116,6 +116,19 @@ def test_polaroid_corner_reflector_echoes_near_the_vertex() -> None:
     assert SonarModel(PARAMS, model=no_vertex).sweep(CORNER, 0.0, 0.0, 0.0)[DISC] == MAX
     # The centre ray alone hits the lower wall 1.45 m out, well short of the corner.
     assert reading(CORNER, "ray") == pytest.approx(V[0] - V[1] / math.tan(_A))
+
+
+def test_straight_joint_in_a_wall_is_no_corner() -> None:
+    # OBLIQUE drawn in two pieces meeting where the centre ray hits it (2, 0): still specular.
+    a = math.radians(-60.0)
+    n = np.array([math.cos(a), math.sin(a)])
+    t = np.array([-n[1], n[0]])
+    j = np.array([2.0, 0.0])  # on the wall: j . n = 1
+    split = disc_world((*(j - 10 * t), *j), (*j, *(j + 10 * t)))
+    assert reading(split, "polaroid") == MAX
+    flags = real_vertices(split.segments)
+    np.testing.assert_array_equal(flags, [[True, False], [False, True]])  # free ends are edges
+    np.testing.assert_array_equal(real_vertices(CORNER.segments), [[True, True], [True, True]])
 
 
 def _second_wall() -> tuple[World, float]:
