@@ -1,8 +1,18 @@
 """Seeded odometry error model: true motion increments -> reported (dead-reckoned) odometry.
 
-Systematic errors are drawn once at start (wheel-scale error on distance and rotation, heading
-drift per metre, as from unequal wheel diameters); a small random walk grows with the square root
-of the motion. With `OdometryNoise()` (all zero) the reported odometry equals the true motion.
+Two parts, as in Borenstein and Feng's analysis of differential-drive odometry (UMBmark, 1996):
+
+* systematic, drawn once per run (one normal deviate each, scaled by the `OdometryNoise` field):
+  - `distance_scale`: error of the mean wheel diameter; every reported distance is scaled by it;
+  - `rotation_scale`: wheelbase error; the firmware divides the wheel difference by the nominal
+    wheelbase, so every reported rotation is the true one times b_true / b_nominal;
+  - `drift`: unequal wheel diameters (ratio 1 + e): driving straight, the encoders report a
+    turn of about e / b rad per metre; this is that heading drift per metre of travel;
+* random: a walk on distance and on heading that grows with the square root of the motion.
+
+First order only: the small translation that unequal wheels report while turning on the spot is
+left out. With `OdometryNoise()` (all zero) the reported odometry equals the true motion. Values
+and derivation: docs/odometry-model.md.
 """
 
 from __future__ import annotations
@@ -22,9 +32,9 @@ _BUFFER = 4096  # normal deviates drawn per refill (keeps per-step cost low)
 class OdometryNoise:
     """Error magnitudes (standard deviations); zero everywhere means perfect odometry."""
 
-    distance_scale: float = 0.0  # relative wheel-scale error on distance (e.g. 0.01 = 1 %)
-    rotation_scale: float = 0.0  # relative error on rotation
-    drift: float = 0.0  # heading drift per metre travelled (rad/m)
+    distance_scale: float = 0.0  # mean wheel-diameter error, relative (0.01 = 1 % on distance)
+    rotation_scale: float = 0.0  # wheelbase error, relative (scales every reported rotation)
+    drift: float = 0.0  # unequal wheel diameters: heading drift per metre travelled (rad/m)
     distance_walk: float = 0.0  # random walk on distance, m per sqrt(m)
     rotation_walk: float = 0.0  # random walk on heading, rad per sqrt(rad)
 
@@ -43,7 +53,8 @@ class OdometryNoise:
 
     @classmethod
     def realistic(cls) -> OdometryNoise:
-        """Plausible Pioneer values: ~1 % distance, ~2 % rotation, ~0.3 deg/m drift."""
+        """Plausible Pioneer values: 1 % mean wheel diameter, 2 % wheelbase (7 mm on 357 mm),
+        0.3 deg/m drift (wheel diameters ~0.2 % apart); standard deviations."""
         return cls(
             distance_scale=0.01,
             rotation_scale=0.02,
