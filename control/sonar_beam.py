@@ -112,6 +112,11 @@ class BeamModel:
     vertex_radius: float = 0.0
     noise: BeamNoise = field(default_factory=BeamNoise)
 
+    def __post_init__(self) -> None:
+        offsets = np.array(self.offsets, dtype=np.float64).reshape(-1)
+        offsets.setflags(write=False)  # shared by every user of the model
+        object.__setattr__(self, "offsets", offsets)
+
     @property
     def rays(self) -> int:
         return int(self.offsets.shape[0])

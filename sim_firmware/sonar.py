@@ -84,8 +84,6 @@ class SonarModel:
             self.beam = model
         elif model == "cone":
             self.beam = beam_model("cone", rays=rays_per_cone, half_angle=params.sonar_fov / 2)
-        elif model == "ray":
-            self.beam = beam_model("ray")
         else:
             self.beam = beam_model(model, rays=rays_per_cone)
         self.noise = noise if noise is not None else SonarNoise()

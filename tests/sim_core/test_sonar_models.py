@@ -199,6 +199,9 @@ def test_simrobot_sonar_model_keyword() -> None:
         assert robot.sonar_ranges().shape == (16,)
     with pytest.raises(ValueError, match="unknown sonar model 'sonic'"):
         SimRobot(office, PARAMS, sonar_model="sonic")
+    with pytest.raises(ValueError, match="exactly one ray"):
+        SimRobot(office, PARAMS, sonar_model="ray", rays_per_cone=5)
+    assert SimRobot(office, PARAMS, sonar_model="polaroid", rays_per_cone=5).sonar.rays == 5
 
 
 def test_beam_model_descriptions() -> None:
