@@ -31,8 +31,9 @@ A `BeamModel` ``m`` has
 * ``m.reading(dist, cos_inc, max_range=..., vertex=..., noise=..., rng=..., multipath=...)``
   -> (n,) readings from (n, k) per-ray distances (np.inf: nothing within range) and
   |cos incidence|; readings are in [0, max_range], max_range meaning no echo;
-* ``m.range_sigma(r, noise)``: standard deviation of the range error at true range r (for a
-  forward likelihood; the uniform part enters with its variance).
+* ``m.range_sigma(r, noise=m.noise)``: standard deviation of the range error at true range r
+  (for a forward likelihood; the uniform part enters with its variance). Note the default: the
+  realistic noise here, while `reading` and `echoes` without ``noise`` mean noise off.
 
 Seeding: `reading` draws a fixed number of deviates per call from ``rng`` (n normals, n
 uniforms for dropouts, plus n each for the uniform error and for multipath when the noise has
