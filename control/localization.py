@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from .perception import SonarPoseLike
+from .sonar_beam import beam_model
 
 Pose = tuple[float, float, float]
 
@@ -76,7 +77,8 @@ class HeadingFixConfig:
     # fitted by least squares. The oblique +-50/130 deg discs widen the baseline from 0.23 m
     # to about 1 m. Off: the lateral pair's angle (perception) with wall_sigma.
     wall_fit: bool = True
-    fit_cone: float = math.radians(7.5)  # half-angle of a disc's cone (the emulator's 15 deg)
+    # half-angle of the lobe an echo can come from; None: the sonar model's (control/sonar_beam)
+    fit_cone: float | None = None
     fit_bearing: tuple[float, float] = (math.radians(40.0), math.radians(140.0))  # |disc heading|
     fit_range: float = 2.0  # m, longer returns are not used
     fit_gate: float = 0.035  # m, + fit_gate_rel * range: residual beyond which a point is dropped
@@ -164,7 +166,8 @@ class WallFit:
     def __init__(self, sonar_poses: Sequence[SonarPoseLike], config: HeadingFixConfig) -> None:
         self.cfg = config
         lo, hi = config.fit_bearing
-        cone = config.fit_cone
+        cone = config.fit_cone if config.fit_cone is not None else beam_model("cone").half_angle
+        self.cone = cone
         # per disc: index, position, heading, (cos, sin) of its two cone edges
         self.discs = {
             side: tuple(
@@ -191,7 +194,7 @@ class WallFit:
         if len(seen) < 3:
             return None
         got = self._fit(seen, side, phi)
-        if got is not None and abs(got[0] - phi) > cfg.fit_cone:
+        if got is not None and abs(got[0] - phi) > self.cone:
             got = self._fit(seen, side, got[0])  # echo directions depend on phi: redo
         return got
 
@@ -202,7 +205,7 @@ class WallFit:
         cfg = self.cfg
         rs0, rs1 = cfg.range_sigma
         g0, g1 = cfg.fit_gate, cfg.fit_gate_rel
-        cone = cfg.fit_cone
+        cone = self.cone
         cp, sp = math.cos(phi), -math.sin(phi)  # wall direction psi = -phi
         normal = side * 0.5 * math.pi - phi
         cn, sn = -side * sp, side * cp  # (cos, sin) of the wall normal
@@ -312,8 +315,12 @@ class HeadingCorrector:
         self,
         config: HeadingFixConfig | None = None,
         sonar_poses: Sequence[SonarPoseLike] | None = None,
+        sonar_model: str = "cone",
     ) -> None:
-        self.cfg = config or HeadingFixConfig()
+        cfg = config or HeadingFixConfig()
+        if cfg.fit_cone is None:
+            cfg = replace(cfg, fit_cone=beam_model(sonar_model).half_angle)
+        self.cfg = cfg
         self.wall_fit: WallFit | None = None
         self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)
         if self.cfg.wall_fit and sonar_poses is not None:

@@ -50,6 +50,8 @@ class NavigatorConfig:
     u_max: float = 0.3
     w_max: float = 1.0
     heading_fix: HeadingFixConfig = field(default_factory=HeadingFixConfig)
+    # the ring's physics (control/sonar_beam.py: cone, ray, polaroid): where echoes come from
+    sonar_model: str = "cone"
     memory: MemoryConfig = field(default_factory=MemoryConfig)
     governor: GovernorConfig = field(default_factory=GovernorConfig)  # after the DIFs
     goal_hold_rate: float = 1.0  # m/s, release rate of the goal-direction clearance hold
@@ -147,7 +149,7 @@ class FusedNavigator:
         self.fuzzy = FuzzyCovariance(cfg.rules)
         self._fuzzy_inputs = tuple(cfg.rules.inputs)
         self.supervisor = Supervisor(self.names, cfg.supervisor)
-        self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses)
+        self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses, cfg.sonar_model)
         # the disc pairs either side of straight ahead and straight behind (distance scale)
         front = _pair(sonar_poses, 0.0)
         if front is None:
