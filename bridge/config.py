@@ -97,6 +97,14 @@ class TeleopSection(_Section):
     )
 
 
+def _loc(target: str, default: bool, description: str) -> Any:
+    """A localisation switch: the NavSection field sets ``HeadingFixConfig.<target>`` of the
+    daemon's navigator (``localization_fields``); adding one is one field line."""
+    return Field(
+        default=default, description=description, json_schema_extra={"heading_fix": target}
+    )
+
+
 class NavSection(_Section):
     tolerance: float = Field(default=0.25, gt=0.0, le=5.0, description="default goal tolerance (m)")
     goal_timeout: float = Field(
@@ -106,7 +114,24 @@ class NavSection(_Section):
         default=100.0, gt=0.0, le=10000.0, description="reject goals farther from (0, 0) (m)"
     )
     odometry_error: float = Field(
-        default=0.02, ge=0.0, le=0.2, description="goal radius grows by this x distance travelled"
+        default=0.0,
+        ge=0.0,
+        le=0.2,
+        description="opt-in (paper Sec. V): acceptance radius = max(tolerance, this x path "
+        "travelled); 0 = the tolerance",
+    )
+    k_sigma: float = Field(
+        default=2.0,
+        ge=0.0,
+        le=10.0,
+        description="reached only if distance + k_sigma x position sd of the estimate fits in "
+        "the radius; else reached_uncertain",
+    )
+    approach: float = Field(
+        default=0.5,
+        gt=0.0,
+        le=1.0,
+        description="a goal ends once the estimate is this fraction of the tolerance away",
     )
     contact_timeout: float = Field(
         default=2.0, ge=0.0, le=60.0, description="bumper/stall contact ends a goal after (s)"
@@ -124,6 +149,22 @@ class NavSection(_Section):
         le=100.0,
         description="odometry jump across a reconnect that means it was reset (m)",
     )
+    # localisation corrections (control/localization.py, HeadingFixConfig); each can be turned
+    # off; the lead may add more, one line each
+    heading_fix: bool = _loc("enabled", True, "localisation: heading fixed on sonar walls")
+    wall_fit: bool = _loc("wall_fit", True, "localisation: wall angle fitted on all discs")
+    drift_cal: bool = _loc("drift_cal", True, "localisation: heading drift per m estimated")
+    scale_fix: bool = _loc("scale_fix", True, "localisation: wheel scale estimated on walls")
+
+
+def localization_fields(nav: NavSection) -> dict[str, Any]:
+    """``HeadingFixConfig`` keyword arguments from the localisation switches of ``nav``."""
+    out: dict[str, Any] = {}
+    for name, info in NavSection.model_fields.items():
+        extra = info.json_schema_extra
+        if isinstance(extra, dict) and "heading_fix" in extra:
+            out[str(extra["heading_fix"])] = getattr(nav, name)
+    return out
 
 
 class ZenohSection(_Section):

@@ -189,7 +189,8 @@ def run_demo(
     goal_t0 = rec.nav[0].t if rec.nav else rec.odom[0].t
     odo = [o for o in rec.odom if o.t >= goal_t0]
     mins = [m for t, m in rec.sonar_min if t >= goal_t0]
-    success = outcome == "reached"
+    # arrived by the estimate; reached_uncertain says its uncertainty exceeds the tolerance
+    success = outcome in ("reached", "reached_uncertain")
     odo_metrics = compute_metrics(
         [o.t - goal_t0 for o in odo],
         [(o.x, o.y, o.theta) for o in odo],
@@ -209,7 +210,7 @@ def run_demo(
             final_goal_distance=math.hypot(true[-1][1] - GOAL[0], true[-1][2] - GOAL[1]),
         )
     _report(truth, odo_metrics, outcome, rec, true, out, goal_t0, seed)
-    return 0 if outcome == "reached" else 1
+    return 0 if success else 1
 
 
 def _enqueue(
@@ -263,7 +264,9 @@ def _drive(
                 if key == "nav":
                     outcome = follower.feed(rec.nav[-1])
                     if outcome is not None:
-                        print(f"\ngoal {reply.id}: {outcome}")
+                        res = follower.result
+                        why = f" ({res.detail})" if res is not None and res.detail else ""
+                        print(f"\ngoal {reply.id}: {outcome}{why}")
                         return rec, 0, outcome
             print("\ndemo timed out", file=sys.stderr)
             return rec, 1, ""

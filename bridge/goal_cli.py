@@ -1,6 +1,7 @@
 """`pioneer-goal X Y`: submit a goal to the daemon's queryable and follow it to the end.
 
-Exit status: 0 reached, 1 ended otherwise (unreachable, cancelled, ...), 2 rejected,
+Exit status: 0 reached, 1 ended otherwise (reached_uncertain: arrived by the estimate, but its
+uncertainty does not support the tolerance; unreachable, cancelled, ...), 2 rejected,
 3 no daemon answered, 4 the daemon went away, 5 gave up waiting (--wait).
 """
 
@@ -17,7 +18,7 @@ from typing import TextIO
 import zenoh
 
 from .client_auth import add_client_flags, client_setup
-from .messages import GoalReply, Nav
+from .messages import GoalReply, GoalResult, Nav
 
 EXIT_REACHED, EXIT_ENDED, EXIT_REJECTED, EXIT_NO_DAEMON, EXIT_GONE, EXIT_WAIT = range(6)
 
@@ -54,12 +55,14 @@ class Follower:
         self.goal_id = goal_id
         self.out = out
         self.start_distance: float | None = None
+        self.result: GoalResult | None = None  # how the goal ended
         self._last_line = 0.0
         self._tty = out.isatty()
 
     def feed(self, nav: Nav) -> str | None:
         res = nav.last_result
         if res is not None and res.id == self.goal_id:
+            self.result = res
             return res.outcome
         if nav.goal is None or nav.goal.id != self.goal_id or nav.distance is None:
             return None
@@ -103,7 +106,8 @@ def follow(
         if not reply.accepted or reply.id is None:
             print(f"goal rejected: {reply.reason}", file=sys.stderr)
             return EXIT_REJECTED
-        print(f"goal {reply.id} accepted: ({x:g}, {y:g})", file=out, flush=True)
+        rule = f"tolerance {reply.tolerance:g} m" if reply.tolerance is not None else ""
+        print(f"goal {reply.id} accepted: ({x:g}, {y:g}) {rule}".rstrip(), file=out, flush=True)
         f = Follower(reply.id, out)
         deadline = None if wait is None else time.monotonic() + wait
         while deadline is None or time.monotonic() < deadline:
@@ -116,7 +120,8 @@ def follow(
                 continue
             outcome = f.feed(Nav.model_validate_json(raw))
             if outcome is not None:
-                print(f"\ngoal {reply.id}: {outcome}", file=out, flush=True)
+                why = f" ({f.result.detail})" if f.result is not None and f.result.detail else ""
+                print(f"\ngoal {reply.id}: {outcome}{why}", file=out, flush=True)
                 return EXIT_REACHED if outcome == "reached" else EXIT_ENDED
         print("\ngave up waiting", file=sys.stderr)
         return EXIT_WAIT

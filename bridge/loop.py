@@ -12,16 +12,17 @@ import math
 import platform
 import threading
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import metadata
 from typing import Any
 
 from control.navigator import FusedNavigator, NavigatorConfig
+from control.outcome import ArrivalConfig, position_sigma
 from protocol import RobotState, commands_si
 
 from .api import EstopRequest, GoalRequest, Request, StopRequest, VelRequest, ZenohApi
 from .clock import ScaledClock
-from .config import BridgeConfig
+from .config import BridgeConfig, NavSection, localization_fields
 from .limits import VelocityLimiter
 from .link import LinkSettings, LinkState, RobotLink
 from .messages import (
@@ -41,7 +42,7 @@ from .messages import (
     Status,
     Versions,
 )
-from .modes import ModeMachine, Output
+from .modes import Decision, ModeMachine, Output
 from .reflector import Reflector
 from .schedule import Schedule
 from .sdnotify import Notifier
@@ -60,6 +61,19 @@ def _version(dist: str) -> str:
         return metadata.version(dist)
     except metadata.PackageNotFoundError:
         return "unknown"
+
+
+def navigator_config(nav: NavSection) -> NavigatorConfig:
+    """The daemon's navigator: defaults, with the localisation switches of ``[nav]``."""
+    base = NavigatorConfig()
+    return replace(base, heading_fix=replace(base.heading_fix, **localization_fields(nav)))
+
+
+def arrival_config(nav: NavSection) -> ArrivalConfig:
+    """When a goal counts as reached (control/outcome.py), from ``[nav]``."""
+    return ArrivalConfig(
+        approach=nav.approach, k_sigma=nav.k_sigma, grow_with_path=nav.odometry_error
+    )
 
 
 class _NoNavigator:
@@ -99,10 +113,11 @@ class Daemon:
             deadman=cfg.teleop.deadman,
             geofence=cfg.nav.geofence,
             contact_timeout=cfg.nav.contact_timeout,
-            odom_error=cfg.nav.odometry_error,
+            arrival=arrival_config(cfg.nav),
             on_link_loss=cfg.nav.on_link_loss,
             resume_within=cfg.nav.resume_within,
         )
+        self.nav_config = navigator_config(cfg.nav)
         self.period = 1.0 / cfg.loop.rate
         # stop commanding motion once the newest SIP is this old (§2.4); loss at sip_timeout
         self._stale_after = min(0.5, cfg.link.sip_timeout / 2)
@@ -174,9 +189,7 @@ class Daemon:
             params = self.link.params
             assert params is not None
             if self._nav_geometry != params.name:
-                self.machine.navigator = FusedNavigator(
-                    NavigatorConfig(), sonar_poses=params.sonars
-                )
+                self.machine.navigator = FusedNavigator(self.nav_config, sonar_poses=params.sonars)
                 self._nav_geometry = params.name
             self.ring = SonarRing(len(params.sonars), params.sonar_max_range)
             self.reflector.reset()
@@ -242,14 +255,22 @@ class Daemon:
             d = m.request_goal(
                 c.x, c.y, c.tolerance, now, self.link.connected and self.robot is not None
             )
+            a = m.arrival
             if d.accepted:
-                log.info("goal %s accepted: (%.2f, %.2f)", d.id, c.x, c.y)
+                grow = f", growing by {a.grow_with_path:g} x path" if a.grow_with_path else ""
+                log.info(
+                    "goal %s accepted: (%.2f, %.2f), tolerance %.3f m, radius %.3f m%s",
+                    d.id,
+                    c.x,
+                    c.y,
+                    d.tolerance,
+                    d.radius,
+                    grow,
+                )
             else:
                 log.info("goal (%.2f, %.2f) rejected: %s", c.x, c.y, d.reason)
             if req.query is not None and self.api is not None:
-                self.api.reply_goal(
-                    req.query, GoalReply(accepted=d.accepted, id=d.id, reason=d.reason)
-                )
+                self.api.reply_goal(req.query, self.goal_reply(d))
         elif isinstance(req, VelRequest):
             d = m.request_vel(req.cmd.v, req.cmd.w, now, self.link.connected)
             if not d.accepted:
@@ -264,6 +285,20 @@ class Daemon:
             else:
                 log.warning("e-stop cleared")
                 m.clear_estop()
+
+    def goal_reply(self, d: Decision) -> GoalReply:
+        """The answer on ``<p>/goal``: an accepted goal states the acceptance rule in force."""
+        if not d.accepted:
+            return GoalReply(accepted=False, id=d.id, reason=d.reason)
+        a = self.machine.arrival
+        return GoalReply(
+            accepted=True,
+            id=d.id,
+            tolerance=d.tolerance,
+            radius=d.radius,
+            radius_growth=a.grow_with_path,
+            k_sigma=a.k_sigma,
+        )
 
     # --- the cycle ----------------------------------------------------------------------------
 
@@ -390,16 +425,26 @@ class Daemon:
         g = m.goal
         diag = out.nav_diag
         res = m.last_result
+        cov = m.nav_cov if g else None
         return Nav(
             t=now,
             state="idle" if g is None else "paused" if m.mode == "paused" else "navigating",
             goal=GoalMsg(
-                id=g.id, x=g.x, y=g.y, tolerance=g.tolerance, radius=g.radius, travelled=g.travelled
+                id=g.id,
+                x=g.x,
+                y=g.y,
+                tolerance=g.tolerance,
+                radius=g.radius,
+                travelled=g.travelled,
+                radius_growth=g.arrival.grow_with_path,
+                k_sigma=g.arrival.k_sigma,
             )
             if g
             else None,
             distance=m.goal_distance if g else None,
             pose=list(m.nav_pose) if g and m.nav_pose else None,
+            pose_cov=[[float(v) for v in row] for row in cov] if cov is not None else None,
+            pose_sigma=position_sigma(cov) if cov is not None else None,
             u=out.nav_u,
             w=out.nav_w,
             controllers=[
@@ -421,7 +466,14 @@ class Daemon:
             phase_change=bool(diag.phase_change) if diag is not None and g else False,
             elapsed=now - g.started if g else None,
             last_result=GoalResult(
-                id=res.id, outcome=res.outcome, t=res.t, distance=res.distance, detail=res.detail
+                id=res.id,
+                outcome=res.outcome,
+                t=res.t,
+                distance=res.distance,
+                detail=res.detail,
+                sigma=res.sigma,
+                error_bound=res.error_bound,
+                radius=res.radius,
             )
             if res
             else None,

@@ -11,12 +11,17 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-SCHEMA_VERSION = "1.1"  # 1.1: link "refused", mode/nav "paused", "odometry_reset"
+# 1.1: link "refused", mode/nav "paused", "odometry_reset"
+# 1.2: honest goal outcomes: "reached_uncertain"; GoalResult sigma/error_bound/radius; Nav
+#      pose_cov/pose_sigma (the estimate's uncertainty); GoalReply/GoalMsg state the acceptance
+#      rule (tolerance, radius, radius_growth, k_sigma)
+SCHEMA_VERSION = "1.2"
 
 LinkState = Literal["disconnected", "connecting", "connected", "refused"]
 Mode = Literal["idle", "navigating", "paused", "teleop", "stopped", "estop"]
 GoalOutcome = Literal[
-    "reached",
+    "reached",  # the estimate is within the radius and its uncertainty supports it
+    "reached_uncertain",  # the estimate arrived, but distance + k_sigma x sigma > radius
     "unreachable",
     "cancelled",
     "preempted",
@@ -128,16 +133,25 @@ class GoalMsg(_Msg):
     x: float
     y: float
     tolerance: float  # as requested (or the default)
-    radius: float  # acceptance radius now: tolerance widened with the path travelled
+    radius: float  # acceptance radius in force now (the tolerance unless radius_growth > 0)
     travelled: float  # m of odometry path since the goal started
+    radius_growth: float = 0.0  # opt-in (nav.odometry_error): radius = max(tol, this x path)
+    k_sigma: float = 2.0  # "reached" needs distance + k_sigma x pose_sigma <= radius
 
 
 class GoalResult(_Msg):
+    """How a goal ended. For "reached"/"reached_uncertain": ``distance`` from the pose estimate
+    to the goal, ``sigma`` the estimate's position sd (m, worst direction), ``error_bound`` =
+    distance + k_sigma x sigma (how far off the robot may truly be), ``radius`` in force."""
+
     id: str
     outcome: GoalOutcome
     t: float
     distance: float | None = None
     detail: str = ""
+    sigma: float | None = None
+    error_bound: float | None = None
+    radius: float | None = None
 
 
 class Nav(_Msg):
@@ -145,7 +159,10 @@ class Nav(_Msg):
     state: Literal["idle", "navigating", "paused"]
     goal: GoalMsg | None = None
     distance: float | None = None
-    pose: list[float] | None = None  # [x, y, theta] the navigator steers by (corrected odometry)
+    # the navigator's pose estimate while a goal is active (odom stays raw odometry):
+    pose: list[float] | None = None  # [x, y, theta] it steers by (corrected odometry)
+    pose_cov: list[list[float]] | None = None  # 3x3 covariance of (x, y, theta), m^2 / rad^2
+    pose_sigma: float | None = None  # m, position sd in the worst direction (error ellipse)
     u: float = 0.0  # fused command before limits
     w: float = 0.0
     controllers: list[ControllerMsg] = Field(default_factory=list)
@@ -167,9 +184,15 @@ class GoalCmd(_Msg):
 
 
 class GoalReply(_Msg):
+    """Accepted goals state the acceptance rule in force (see GoalMsg)."""
+
     accepted: bool
     id: str | None = None
     reason: str | None = None
+    tolerance: float | None = None
+    radius: float | None = None
+    radius_growth: float | None = None
+    k_sigma: float | None = None
 
 
 class VelCmd(_Msg):

@@ -6,11 +6,18 @@ any -> estop (latched until clear) ; navigating -> paused (link lost, ``on_link_
 odometry reset across the reconnect: odometry_reset). The output is a velocity *target*; limits
 are applied afterwards by the loop. While a bumper is pressed only motion away from it is
 accepted; while the motors report a stall no motion is accepted (§4.1 stall/bumper flags).
+
+A goal ends by ``control.outcome.judge_arrival`` on the navigator's pose estimate and its
+covariance (``StepDiagnostics.pose``/``pose_cov``): ``reached`` only when the estimate is within
+the requested tolerance and its uncertainty supports it, else ``reached_uncertain`` with the
+estimated error; the lab harness scores runs with the same rule. Every outcome and every
+pause/resume is logged at INFO.
 """
 
 from __future__ import annotations
 
 import itertools
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -18,7 +25,11 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
+from control.outcome import ArrivalConfig, ArrivalJudgement, acceptance_radius, judge_arrival
+
 from .messages import GoalOutcome, Mode
+
+log = logging.getLogger(__name__)
 
 
 class Navigator(Protocol):
@@ -42,14 +53,13 @@ class Goal:
     started: float
     travelled: float = 0.0  # m of odometry path since the goal started
     last_pose: tuple[float, float] | None = None
-    odom_error: float = 0.0  # fraction of ``travelled``
+    arrival: ArrivalConfig = field(default_factory=ArrivalConfig)
 
     @property
     def radius(self) -> float:
-        """Acceptance radius: the tolerance, widened with the distance travelled to absorb
-        odometric error (paper Sec. V, Fig. 10: "radius defined as a function of the distance
-        traveled")."""
-        return max(self.tolerance, self.odom_error * self.travelled)
+        """Acceptance radius in force: the tolerance; widened with the distance travelled only
+        when opted in (paper Sec. V, Fig. 10, ``ArrivalConfig.grow_with_path``)."""
+        return acceptance_radius(self.tolerance, self.travelled, self.arrival)
 
 
 @dataclass
@@ -59,6 +69,9 @@ class Result:
     t: float
     distance: float | None
     detail: str = ""
+    sigma: float | None = None  # m, position sd of the estimate at arrival (None: unknown)
+    error_bound: float | None = None  # m, distance + k_sigma x sigma
+    radius: float | None = None  # m, acceptance radius in force at the end
 
 
 @dataclass
@@ -66,6 +79,8 @@ class Decision:
     accepted: bool
     id: str | None = None
     reason: str | None = None
+    tolerance: float | None = None  # accepted: the tolerance and radius in force
+    radius: float | None = None
 
 
 @dataclass
@@ -90,7 +105,7 @@ class ModeMachine:
     deadman: float
     geofence: float = math.inf  # m, radius around the odometry origin
     contact_timeout: float = 2.0  # s of front bumper/stall contact before a goal is "blocked"
-    odom_error: float = 0.0  # acceptance radius grows by this fraction of the path travelled
+    arrival: ArrivalConfig = field(default_factory=ArrivalConfig)  # when a goal is reached
     on_link_loss: Literal["end", "resume"] = "end"
     resume_within: float = 30.0  # s a paused goal waits for the link
     mode: Mode = "idle"
@@ -99,6 +114,7 @@ class ModeMachine:
     last_result: Result | None = None
     goal_distance: float | None = None
     nav_pose: tuple[float, float, float] | None = None  # pose the navigator used last
+    nav_cov: tuple[tuple[float, ...], ...] | None = None  # ... and its 3x3 covariance
     _teleop: tuple[float, float] = (0.0, 0.0)
     _teleop_t: float = -math.inf
     _pending_stop: bool = False
@@ -128,12 +144,13 @@ class ModeMachine:
             self._end_goal("preempted", now, "replaced by a new goal")
         gid = f"g{next(self._ids)}"
         tol = tolerance or self.default_tolerance
-        self.goal = Goal(gid, x, y, tol, now, odom_error=self.odom_error)
+        self.goal = Goal(gid, x, y, tol, now, arrival=self.arrival)
         self.goal_distance = None
+        self.nav_pose = self.nav_cov = None
         self.navigator.reset()
         self._contact_since = None
         self._set("navigating", f"goal {gid}")
-        return Decision(True, id=gid)
+        return Decision(True, id=gid, tolerance=tol, radius=self.goal.radius)
 
     def request_vel(self, v: float, w: float, now: float, link_ok: bool = True) -> Decision:
         if self.mode == "estop":
@@ -209,6 +226,7 @@ class ModeMachine:
                     f"goal {self.goal.id} paused: {reason}; resumes if the link is back "
                     f"within {self.resume_within:g} s",
                 )
+                log.info("%s", self.detail)
             return
         if self.goal is not None:
             self._end_goal("link_lost", now, reason)
@@ -236,6 +254,7 @@ class ModeMachine:
         g.last_pose = None  # no path "travelled" across the outage
         self._contact_since = None  # the navigator keeps its state: same odometry frame
         self._set("navigating", f"goal {g.id} resumed after {now - since:.1f} s")
+        log.info("%s", self.detail)
 
     # --- per cycle --------------------------------------------------------------------------
 
@@ -257,15 +276,19 @@ class ModeMachine:
                 g.travelled += math.hypot(pose[0] - g.last_pose[0], pose[1] - g.last_pose[1])
             g.last_pose = (pose[0], pose[1])
             u, w, diag = self.navigator.step(ranges.tolist(), pose, (g.x, g.y), dt)
-            # judge arrival with the pose the navigator steers by (it may correct the
-            # odometry heading), falling back to raw odometry
+            # judge arrival with the pose estimate the navigator steers by and its
+            # covariance; a navigator without them falls back to raw odometry with unknown
+            # uncertainty, so its goals end reached_uncertain at best
             npose = getattr(diag, "pose", None) or pose
+            cov = getattr(diag, "pose_cov", None)
             self.nav_pose = (float(npose[0]), float(npose[1]), float(npose[2]))
+            self.nav_cov = cov
             dist = math.hypot(g.x - npose[0], g.y - npose[1])
             self.goal_distance = dist
-            if dist <= g.radius:
-                self._end_goal("reached", now)
-                self._set("idle", f"goal {g.id} reached")
+            j = judge_arrival(dist, cov, g.tolerance, g.travelled, self.arrival)
+            if j is not None:
+                self._end_goal(j.outcome, now, _arrival_text(j, g.tolerance), j)
+                self._set("idle", f"goal {g.id} {j.outcome}")
             elif now - g.started > self.goal_timeout:
                 self._end_goal("unreachable", now, f"not reached within {self.goal_timeout:g} s")
                 self._set("idle", f"goal {g.id} unreachable")
@@ -276,10 +299,35 @@ class ModeMachine:
                 out.nav_diag, out.nav_u, out.nav_w = diag, float(u), float(w)
         return out
 
-    def _end_goal(self, outcome: GoalOutcome, now: float, detail: str = "") -> None:
+    def _end_goal(
+        self,
+        outcome: GoalOutcome,
+        now: float,
+        detail: str = "",
+        judgement: ArrivalJudgement | None = None,
+    ) -> None:
         g = self.goal
         if g is None:
             return
-        self.last_result = Result(g.id, outcome, now, self.goal_distance, detail)
+        res = Result(g.id, outcome, now, self.goal_distance, detail, radius=g.radius)
+        if judgement is not None and math.isfinite(judgement.sigma):
+            res.sigma, res.error_bound = judgement.sigma, judgement.error_bound
+        self.last_result = res
         self.goal = None
         self._paused_since = None
+        where = ""
+        if judgement is None and self.goal_distance is not None:
+            where = f" ({self.goal_distance:.2f} m from the goal by the estimate)"
+        log.info("goal %s %s: %s%s", g.id, outcome, detail or "-", where)
+
+
+def _arrival_text(j: ArrivalJudgement, tolerance: float) -> str:
+    """Why an arrival is (or is not) trusted, for the result's detail and the log."""
+    head = f"estimate {j.distance:.3f} m from the goal"
+    grown = f" (grown from {tolerance:g} m with the path)" if j.radius > tolerance else ""
+    if not math.isfinite(j.sigma):
+        return f"{head}; its uncertainty is unknown (the navigator reports no covariance)"
+    err = f"sigma {j.sigma:.3f} m, error bound {j.error_bound:.3f} m"
+    if j.outcome == "reached":
+        return f"{head}, {err} <= radius {j.radius:.3f} m{grown}"
+    return f"{head}, but {err} > radius {j.radius:.3f} m{grown}: the robot may be that far off"

@@ -61,7 +61,13 @@ def _read_ready_line(p: subprocess.Popen[bytes], timeout: float) -> str:
 
 
 def start_sim(
-    tmp: Path, *, mode: str, scale: float, seed: int = 1, extra: tuple[str, ...] = ()
+    tmp: Path,
+    *,
+    mode: str,
+    scale: float,
+    seed: int = 1,
+    extra: tuple[str, ...] = (),
+    world: str = "office",
 ) -> tuple[Proc, str]:
     """Start the emulator; returns it and the port URL for the daemon."""
     log = tmp / f"sim-{mode}.log"
@@ -71,7 +77,7 @@ def start_sim(
         "-m",
         "sim_firmware",
         "--world",
-        "office",
+        world,
         *where,
         "--time-scale",
         str(scale),

@@ -109,7 +109,7 @@ def test_schema_command_lists_every_message() -> None:
     )
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
-    assert doc["schema_version"] == "1.1"
+    assert doc["schema_version"] == "1.2"
     models = set(doc["models"])
     assert {
         "Odom",
@@ -124,6 +124,15 @@ def test_schema_command_lists_every_message() -> None:
     } <= models
     assert doc["keys"]["goal"]["role"].startswith("query")
     assert doc["models"]["Odom"]["required"] == ["t", "x", "y", "theta", "v", "w"]
+    # 1.2: honest goal outcomes and the pose estimate with its covariance
+    nav = doc["models"]["Nav"]
+    assert {"pose", "pose_cov", "pose_sigma"} <= set(nav["properties"])
+    defs = nav["$defs"]
+    assert "reached_uncertain" in defs["GoalResult"]["properties"]["outcome"]["enum"]
+    assert {"sigma", "error_bound", "radius"} <= set(defs["GoalResult"]["properties"])
+    assert {"radius_growth", "k_sigma"} <= set(defs["GoalMsg"]["properties"])
+    reply = doc["models"]["GoalReply"]["properties"]
+    assert {"tolerance", "radius", "radius_growth", "k_sigma"} <= set(reply)
 
 
 def test_journald_logging_has_no_timestamps(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -158,3 +167,43 @@ def test_env_baud_literals_coerced() -> None:
     assert (c.robot.baud, c.robot.switch_baud) == (38400, 0)
     with pytest.raises(ConfigError, match=r"robot\.baud"):
         load_config(None, environ={"PIONEER_BRIDGE_ROBOT_BAUD": "1234"})
+
+
+def test_nav_keys_reach_the_navigator_and_the_arrival_rule(tmp_path: Path) -> None:
+    """Each localisation switch turns its correction off in the navigator the daemon builds;
+    odometry_error (opt-in growing radius), k_sigma and approach set the arrival rule, and an
+    accepted goal's reply states the tolerance and radius in force."""
+    from bridge.loop import Daemon
+    from control.navigator import NavigatorConfig
+
+    default = Daemon(load_config(environ={}))
+    assert default.nav_config == NavigatorConfig()  # all corrections on, the navigator's defaults
+    assert default.machine.arrival.grow_with_path == 0.0
+    p = write(
+        tmp_path,
+        "[nav]\nheading_fix = false\ndrift_cal = false\nscale_fix = false\n"
+        "odometry_error = 0.02\nk_sigma = 3\napproach = 0.8\n",
+    )
+    cfg = load_config(p, environ={"PIONEER_BRIDGE_NAV_WALL_FIT": "false"})
+    d = Daemon(cfg)
+    hf = d.nav_config.heading_fix
+    assert (hf.enabled, hf.wall_fit, hf.drift_cal, hf.scale_fix) == (False,) * 4
+    assert hf.gain == NavigatorConfig().heading_fix.gain  # the rest stays at its default
+    a = d.machine.arrival
+    assert (a.grow_with_path, a.k_sigma, a.approach) == (0.02, 3.0, 0.8)
+    dec = d.machine.request_goal(2.0, 1.0, 0.3, 0.0, link_ok=True)
+    reply = d.goal_reply(dec)
+    assert reply.accepted and reply.id == "g1"
+    assert (reply.tolerance, reply.radius, reply.radius_growth, reply.k_sigma) == (
+        0.3,
+        0.3,
+        0.02,
+        3.0,
+    )
+    g = d.machine.goal
+    assert g is not None
+    g.travelled = 20.0  # the radius in force grows with the path (paper Sec. V)
+    nav = d.nav(1.0)
+    assert nav.goal is not None and nav.goal.radius == pytest.approx(0.4)
+    assert nav.goal.radius_growth == 0.02 and nav.goal.k_sigma == 3.0
+    assert d.goal_reply(d.machine.request_goal(1e9, 0, None, 1.0, True)).reason

@@ -7,7 +7,9 @@ converted, with generous margins; never fixed sleeps for synchronisation.
 from __future__ import annotations
 
 import itertools
+import math
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -127,7 +129,7 @@ def test_telemetry_rate_info_and_sd_notify(rig_factory, tmp_path: Path) -> None:
 
     replies = list(w.session.get("pioneer/t1/info", timeout=5.0))
     info = Info.model_validate_json(replies[0].ok.payload.to_bytes())
-    assert info.schema_version == "1.1" and info.robot_params == "p3dx-sh"
+    assert info.schema_version == "1.2" and info.robot_params == "p3dx-sh"
     assert info.keys["goal"] == "pioneer/t1/goal"
     alive = [r.ok for r in w.session.liveliness().get("pioneer/t1/alive", timeout=2.0) if r.ok]
     assert len(alive) == 1
@@ -181,8 +183,19 @@ def test_goal_reached_in_office_tcp(rig_factory) -> None:  # type: ignore[no-unt
         "goal ended",
     )
     res = w.nav.last_result
-    assert res is not None and res.outcome == "reached", res
     assert w.status.loop.overruns <= 2 and w.status.errors.link_losses == 0
+    # honest outcome (schema 1.2): "reached" exactly when the estimate's error bound (distance +
+    # k_sigma x sd) fits in the tolerance. ~7.4 m from the start the sd is ~9 cm (mostly the
+    # wheel-scale prior), which does not support 0.25 m: this run ends reached_uncertain
+    assert res is not None and res.outcome in ("reached", "reached_uncertain"), res
+    assert res.error_bound is not None and res.radius == 0.25
+    assert (res.outcome == "reached") == (res.error_bound <= res.radius), res
+    # ... and the stated error bound holds against the emulator's ground truth
+    w.wait_for(lambda w: abs(w.odom.v) < 0.005, 10, "robot stopped")
+    n = len(true_poses(rig.sim.text()))
+    w.wait_for(lambda _: len(true_poses(rig.sim.text())) >= n + 2, 10, "fresh true poses")
+    _, x, y = true_poses(rig.sim.text())[-1]
+    assert math.hypot(x - 5.0, y - 5.5) <= res.error_bound, (x, y, res)
 
 
 @pytest.mark.parametrize(
@@ -331,7 +344,9 @@ def test_demo_reaches_goal_and_writes_table(tmp_path: Path) -> None:
         timeout=120,
     )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    assert "goal g1: reached" in r.stdout and "Traveled Distance" in r.stdout
+    # arrived (reached, or reached_uncertain with the estimated error: see test_outcomes)
+    assert re.search(r"goal g1: reached(_uncertain)? \(estimate ", r.stdout), r.stdout[-2000:]
+    assert "Traveled Distance" in r.stdout
     for name in ("fig8_energy.png", "fig9_states.png", "fig10_path.png", "table_i.txt"):
         assert (out / name).stat().st_size > 0, name
 

@@ -2,32 +2,50 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import socket
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 from bridge.limits import VelocityLimiter
 from bridge.modes import ModeMachine
 from bridge.schedule import Schedule
 from bridge.sdnotify import Notifier, notify, watchdog_interval
 from bridge.sonar_ring import SonarRing
+from control.outcome import ArrivalConfig
+
+
+@dataclass
+class Diag:
+    """The two StepDiagnostics fields the mode machine judges arrival by."""
+
+    pose: tuple[float, float, float]
+    pose_cov: tuple[tuple[float, float, float], ...] | None
+
+
+def cov(sigma: float) -> tuple[tuple[float, float, float], ...]:
+    return ((sigma**2, 0.0, 0.0), (0.0, sigma**2, 0.0), (0.0, 0.0, 1e-4))
 
 
 class StraightNav:
-    """Drives at 0.3 m/s towards the goal heading; enough to test the mode machine."""
+    """Drives at 0.3 m/s; reports the odometry as its estimate with an isotropic position sd
+    ``sigma`` (None: no diagnostics at all). Enough to test the mode machine."""
 
-    def __init__(self) -> None:
+    def __init__(self, sigma: float | None = 0.01) -> None:
         self.resets = 0
+        self.sigma = sigma
 
     def step(
         self, ranges: Sequence[float], pose: tuple[float, float, float], goal: Any, dt: float
     ) -> tuple[float, float, Any]:
-        return 0.3, 0.1, None
+        return 0.3, 0.1, None if self.sigma is None else Diag(pose, cov(self.sigma))
 
     def reset(self) -> None:
         self.resets += 1
@@ -46,9 +64,14 @@ def test_goal_reached_and_timeout() -> None:
     assert d.accepted and d.id == "g1" and m.mode == "navigating"
     out = m.step(0.1, 0.1, (0.0, 0.0, 0.0), R)
     assert out.motion and out.v == 0.3
-    m.step(0.2, 0.1, (0.85, 0.0, 0.0), R)
+    m.step(0.2, 0.1, (0.85, 0.0, 0.0), R)  # 0.15 m left: inside the tolerance, not yet ended
+    assert m.mode == "navigating" and m.goal_distance == pytest.approx(0.15)
+    m.step(0.3, 0.1, (0.92, 0.0, 0.0), R)  # 0.08 m <= approach 0.5 x 0.2 m
     assert m.mode == "idle" and m.last_result is not None
-    assert m.last_result.outcome == "reached" and m.last_result.id == "g1"
+    res = m.last_result
+    assert res.outcome == "reached" and res.id == "g1" and m.detail == "goal g1 reached"
+    assert res.sigma == pytest.approx(0.01) and res.error_bound == pytest.approx(0.10)
+    assert res.radius == 0.2 and res.distance == pytest.approx(0.08)
     d = m.request_goal(5.0, 0.0, 0.5, 1.0, link_ok=True)
     m.step(11.5, 0.1, (0.0, 0.0, 0.0), R)
     assert m.last_result.outcome == "unreachable" and m.last_result.id == d.id
@@ -211,15 +234,106 @@ def test_contact_stops_teleop_and_goals_but_allows_backing_away() -> None:
     assert m.request_vel(0.1, 0.0, 3.0).reason == "motor stall"
 
 
-def test_goal_radius_grows_with_distance_travelled() -> None:
-    m = machine()
-    m.odom_error = 0.02
+def _drive_19_65(m: ModeMachine) -> None:
     m.request_goal(20.0, 0.0, 0.1, 0.0, link_ok=True)
     for k in range(196):  # drive 19.5 m along x in 0.1 m steps
         m.step(0.01 * k, 0.1, (0.1 * k, 0.0, 0.0), R)
-    assert m.mode == "navigating"  # 0.5 m left, radius 0.39 m
-    m.step(2.0, 0.1, (19.65, 0.0, 0.0), R)  # 0.35 m left < 0.02 x 19.65 m
-    assert m.last_result is not None and m.last_result.outcome == "reached"
+    assert m.mode == "navigating"  # 0.5 m left
+    m.step(2.0, 0.1, (19.65, 0.0, 0.0), R)  # 0.35 m left
+
+
+def test_goal_radius_grows_with_distance_travelled_only_when_opted_in() -> None:
+    m = machine()
+    assert m.arrival.grow_with_path == 0.0  # default: the radius is the tolerance
+    _drive_19_65(m)
+    assert m.mode == "navigating" and m.goal is not None and m.goal.radius == 0.1
+    m = machine()
+    m.arrival = ArrivalConfig(grow_with_path=0.02)  # paper Sec. V
+    _drive_19_65(m)  # 0.35 m left < 0.02 x 19.65 m; 0.35 + 2 x 0.01 <= 0.393
+    res = m.last_result
+    assert res is not None and res.outcome == "reached"
+    assert res.radius == pytest.approx(0.393) and "grown from 0.1 m" in res.detail
+
+
+def test_reached_only_when_the_uncertainty_supports_the_tolerance() -> None:
+    nav = StraightNav(sigma=0.1)
+    m = ModeMachine(nav, default_tolerance=0.2, goal_timeout=10.0, deadman=0.5)
+    d = m.request_goal(1.0, 0.0, None, 0.0, link_ok=True)
+    assert (d.tolerance, d.radius) == (0.2, 0.2)
+    m.step(0.1, 0.1, (0.95, 0.0, 0.0), R)  # estimate 5 cm off, but sd 10 cm
+    res = m.last_result
+    assert res is not None and res.outcome == "reached_uncertain" and m.mode == "idle"
+    assert res.sigma == pytest.approx(0.1) and res.error_bound == pytest.approx(0.25)
+    assert "0.250 m > radius 0.200 m" in res.detail
+    # a larger k_sigma makes the same evidence uncertain; a smaller one makes it reached
+    nav.sigma = 0.03
+    m.arrival = ArrivalConfig(k_sigma=6.0)
+    m.request_goal(2.0, 0.0, None, 1.0, link_ok=True)
+    m.step(1.1, 0.1, (1.95, 0.0, 0.0), R)
+    assert m.last_result.outcome == "reached_uncertain"  # 0.05 + 6 x 0.03 > 0.2
+    m.arrival = ArrivalConfig(k_sigma=1.0)
+    m.request_goal(3.0, 0.0, None, 2.0, link_ok=True)
+    m.step(2.1, 0.1, (2.95, 0.0, 0.0), R)
+    assert m.last_result.outcome == "reached"
+    # a navigator that reports no covariance never claims "reached"
+    nav.sigma = None
+    m.request_goal(4.0, 0.0, None, 3.0, link_ok=True)
+    m.step(3.1, 0.1, (3.99, 0.0, 0.0), R)
+    res = m.last_result
+    assert res.outcome == "reached_uncertain" and res.sigma is None and res.error_bound is None
+    assert "unknown" in res.detail
+
+
+def test_every_outcome_and_pause_is_logged_at_info(caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.INFO, logger="bridge.modes")
+    m = ModeMachine(
+        StraightNav(), 0.2, goal_timeout=10.0, deadman=0.5, on_link_loss="resume", resume_within=5
+    )
+    m.request_goal(1.0, 0.0, None, 0.0, link_ok=True)  # g1 reached
+    m.step(0.1, 0.1, (0.95, 0.0, 0.0), R)
+    m.arrival = ArrivalConfig(k_sigma=20.0)
+    m.request_goal(1.0, 0.0, None, 0.2, link_ok=True)  # g2 reached_uncertain
+    m.step(0.3, 0.1, (0.95, 0.0, 0.0), R)
+    m.request_goal(5.0, 0.0, None, 1.0, link_ok=True)  # g3 unreachable
+    m.step(11.5, 0.1, (0.0, 0.0, 0.0), R)
+    m.request_goal(5.0, 0.0, None, 12.0, link_ok=True)  # g4 preempted by g5
+    m.request_goal(5.0, 0.0, None, 12.1, link_ok=True)
+    m.request_stop(12.2)  # g5 cancelled
+    m.request_goal(5.0, 0.0, None, 12.3, link_ok=True)
+    m.engage_estop(12.4)  # g6 estop
+    m.clear_estop()
+    m.request_goal(5.0, 0.0, None, 13.0, link_ok=True)  # g7 paused, resumed, link_lost
+    m.step(13.1, 0.1, (0.0, 0.0, 0.0), R)
+    m.link_lost(13.5, "robot link lost (EOF)")
+    m.link_restored(14.0, None)
+    m.link_lost(14.5)
+    m.check_pause(20.0)
+    m.request_goal(5.0, 0.0, None, 21.0, link_ok=True)  # g8 odometry_reset
+    m.link_lost(21.5)
+    m.link_restored(22.0, "odometry restarted at (0, 0, 0)")
+    m.request_goal(5.0, 0.0, None, 23.0, link_ok=True)  # g9 blocked
+    m.sense_contact(front=True, rear=False, stall=False, now=23.1)
+    m.sense_contact(front=True, rear=False, stall=False, now=25.2)
+    lines = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
+    expect = [
+        "goal g1 reached: estimate 0.050 m from the goal, sigma 0.010 m, error bound 0.070 m",
+        "goal g2 reached_uncertain: estimate 0.050 m from the goal, but sigma 0.010 m, error "
+        "bound 0.250 m > radius 0.200 m",
+        "goal g3 unreachable: not reached within 10 s (5.00 m from the goal by the estimate)",
+        "goal g4 preempted: replaced by a new goal",
+        "goal g5 cancelled: stop requested",
+        "goal g6 estop: e-stop engaged",
+        "goal g7 paused: robot link lost (EOF)",
+        "goal g7 resumed after 0.5 s",
+        "goal g7 paused: robot link lost",
+        "goal g7 link_lost: link not back within 5 s",
+        "goal g8 paused",
+        "goal g8 odometry_reset: odometry restarted at (0, 0, 0)",
+        "goal g9 blocked: front bumper pressed for 2 s",
+    ]
+    assert len(lines) == len(expect), lines
+    for line, start in zip(lines, expect, strict=True):
+        assert line.startswith(start), (line, start)
 
 
 def test_link_loss_end_mode_ends_goal() -> None:
