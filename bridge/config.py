@@ -97,7 +97,7 @@ class TeleopSection(_Section):
     )
 
 
-def _loc(target: str, default: bool, description: str) -> Any:
+def _loc(target: str, default: bool | None, description: str) -> Any:
     """A localisation switch: the NavSection field sets ``HeadingFixConfig.<target>`` of the
     daemon's navigator (``localization_fields``); adding one is one field line."""
     return Field(
@@ -149,10 +149,17 @@ class NavSection(_Section):
         le=100.0,
         description="odometry jump across a reconnect that means it was reset (m)",
     )
+    sonar_model: Literal["cone", "ray", "polaroid"] = Field(
+        default="cone",
+        description="the ring's echo physics (docs/sonar-models.md): cone = the bundled emulator, "
+        "ray = MobileSim/AMRISim, polaroid = a real Pioneer ring",
+    )
     # localisation corrections (control/localization.py, HeadingFixConfig); each can be turned
-    # off; the lead may add more, one line each
+    # off, one line each
     heading_fix: bool = _loc("enabled", True, "localisation: heading fixed on sonar walls")
-    wall_fit: bool = _loc("wall_fit", True, "localisation: wall angle fitted on all discs")
+    wall_fit: bool | None = _loc(
+        "wall_fit", None, "localisation: wall angle fitted on all discs (unset: per sonar_model)"
+    )
     drift_cal: bool = _loc("drift_cal", True, "localisation: heading drift per m estimated")
     scale_fix: bool = _loc("scale_fix", True, "localisation: wheel scale estimated on walls")
 

@@ -65,7 +65,7 @@ def _version(dist: str) -> str:
 
 def navigator_config(nav: NavSection) -> NavigatorConfig:
     """The daemon's navigator: defaults, with the localisation switches of ``[nav]``."""
-    base = NavigatorConfig()
+    base = NavigatorConfig(sonar_model=nav.sonar_model)
     return replace(base, heading_fix=replace(base.heading_fix, **localization_fields(nav)))
 
 

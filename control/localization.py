@@ -76,7 +76,7 @@ class HeadingFixConfig:
     # cone closest to the wall normal, Leonard & Durrant-Whyte's "region of constant depth"),
     # fitted by least squares. The oblique +-50/130 deg discs widen the baseline from 0.23 m
     # to about 1 m. Off: the lateral pair's angle (perception) with wall_sigma.
-    wall_fit: bool = True
+    wall_fit: bool | None = None  # None: per sonar model (off for polaroid, _WALL_FIT)
     # half-angle of the lobe an echo can come from; None: the sonar model's (control/sonar_beam)
     fit_cone: float | None = None
     fit_bearing: tuple[float, float] = (math.radians(40.0), math.radians(140.0))  # |disc heading|
@@ -84,7 +84,9 @@ class HeadingFixConfig:
     fit_gate: float = 0.035  # m, + fit_gate_rel * range: residual beyond which a point is dropped
     fit_gate_rel: float = 0.02
     range_sigma: tuple[float, float] = (0.01, 0.01)  # m + fraction of range (sonar noise)
-    fit_min_sigma: float = math.radians(1.0)  # floor on a fit's angle std (model error)
+    # floor on a fit's angle std (model error); None: per sonar model (_FIT_SIGMA, measured on
+    # a straight wall at 0-40 deg: cone 0.7-2 deg, ray 0.02 deg, polaroid 3 deg)
+    fit_min_sigma: float | None = None
     innovation_gate: float = 3.0  # a fix further than this many std from the estimate is dropped
     # fits are honest only near the robot's heading (docs/localization.md): a wall at phi
     # has its variance scaled by 1 + (phi / fit_phi)^6 (measured: sd 0.7 deg up to 25 deg,
@@ -107,6 +109,10 @@ class HeadingFixConfig:
 
 
 _Disc = tuple[int, float, float, float, tuple[float, float], tuple[float, float]]
+# WallFit pays on cone and ray rings; on polaroid few discs echo from a wall and their fits
+# were biased (any-heading rotated suite 17: success 50 % with it, 64 % on the lateral pair)
+_WALL_FIT = {"cone": True, "ray": True, "polaroid": False}
+_FIT_SIGMA = {"cone": math.radians(1.0), "ray": math.radians(0.5), "polaroid": math.radians(3.0)}
 
 
 def _wrap_grid(a: float, grid: float) -> float:
@@ -249,7 +255,8 @@ class WallFit:
             swxx -= w * px * px
             swxy -= w * px * py
         var = 1.0 / (sxx * (1.0 + t * t) ** 2)  # var(atan t) = var(t) / (1 + t^2)^2
-        return -math.atan(t), max(var, cfg.fit_min_sigma**2)
+        floor = cfg.fit_min_sigma if cfg.fit_min_sigma is not None else _FIT_SIGMA["cone"]
+        return -math.atan(t), max(var, floor**2)
 
 
 @dataclass(frozen=True, slots=True)
@@ -320,6 +327,10 @@ class HeadingCorrector:
         cfg = config or HeadingFixConfig()
         if cfg.fit_cone is None:
             cfg = replace(cfg, fit_cone=beam_model(sonar_model).half_angle)
+        if cfg.wall_fit is None:
+            cfg = replace(cfg, wall_fit=_WALL_FIT.get(sonar_model, False))
+        if cfg.fit_min_sigma is None:
+            cfg = replace(cfg, fit_min_sigma=_FIT_SIGMA.get(sonar_model, math.radians(3.0)))
         self.cfg = cfg
         self.wall_fit: WallFit | None = None
         self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)
@@ -549,9 +560,7 @@ class HeadingCorrector:
         if d.established:
             return  # within dir_tol but past snap_tol cannot happen; nothing to learn
         d.add(psi, r, hh, s, th, grid)
-        if len(d.fits) < cfg.dir_fits or (
-            d.s1 - d.s0 < cfg.dir_travel and d.turn < cfg.dir_turn
-        ):
+        if len(d.fits) < cfg.dir_fits or (d.s1 - d.s0 < cfg.dir_travel and d.turn < cfg.dir_turn):
             return
         if d.prune(cfg.dir_tol):
             return  # not yet consistent: outliers dropped, the rest wait for more
