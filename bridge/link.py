@@ -1,10 +1,12 @@
-"""Robot link: one pyserial ``serial_for_url`` transport (device, pty, ``socket://``), the
-``protocol.ClientConnection`` handshake, optional baud switch, loss detection and reconnect.
+"""Robot link, the I/O shell around ``protocol.session.RobotSession``: one pyserial
+``serial_for_url`` port (device, pty, ``socket://``, ``sim://``, ``faulty://``), reads and writes,
+reconnect with backoff. Everything the protocol decides (handshake, geometry, SIP interpretation,
+loss detection, keep-alive, baud switch) is the session's; this module only moves bytes and
+carries out the session's ``SwitchBaud`` and ``LinkDown``.
 
-Runs on the loop thread: ``service(until)`` reads until the given (simulated) time, feeding bytes to
-the client state machine and calling ``on_sip`` for every SIP. Loss = read/write error, EOF, a
-failed handshake, or no SIP for ``sip_timeout`` (§2.4); then the port is closed and re-opened with
-exponential backoff until the robot is back.
+Runs on the loop thread: ``service(until)`` reads until the given (simulated) time and returns the
+session's events (``LinkUp``, ``Sensed``, ``LinkDown``, ...) plus ``StateChanged`` notices. After
+a loss the port is closed and re-opened with exponential backoff until the robot is back.
 """
 
 from __future__ import annotations
@@ -17,45 +19,31 @@ import os
 import select
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 import serial
 
-from protocol import (
-    ROBOT_PARAMS,
-    ClientConnection,
-    ClientState,
-    Command,
-    ConfigPacket,
-    ConfigReceived,
-    Connected,
-    Event,
-    HandshakeFailed,
-    OtherPacket,
-    ProtocolError,
-    RobotParams,
-    RobotState,
-    SipInterpreter,
-    SipReceived,
-    SyncReply,
-    commands_si,
-    encode_command,
-    params_for,
+from protocol import ConfigPacket, RobotParams, SyncReply
+from protocol.session import (
+    LinkDown,
+    LinkUp,
+    RobotSession,
+    Sensed,
+    SessionCounters,
+    SessionEvent,
+    SessionSettings,
+    SwitchBaud,
 )
 
 from .clock import ScaledClock
-from .config import BAUD_RATES
 
 log = logging.getLogger(__name__)
 
 LinkState = Literal["disconnected", "connecting", "connected", "refused"]
 READ_SLICE = 0.02  # wall seconds per blocking wait, so signals are noticed quickly
 READ_CHUNK = 4096
-BAUD_PROBE = 0.9  # §2.6: wait this long for any packet at the new rate, else go back
 DEVICE_POLL = 0.2  # s between stat() calls while the device path is absent (unplugged)
-RESET_IDS = (0xFE, 0xFF)  # §2.1: microcontroller reset notice; ARIA drops the connection
 REFUSED_MAX = 1.0  # s, backoff cap while a socket:// robot refuses connections (cheap to retry)
 
 
@@ -71,68 +59,89 @@ class LinkSettings:
     reconnect_min: float = 0.2
     reconnect_max: float = 5.0
     model: str = "auto"  # "auto" or a protocol.ROBOT_PARAMS name (forced geometry)
+    refresh: float = 0.5  # s, re-send motion commands at least this often (§2.4)
 
     @property
     def is_serial(self) -> bool:
         return "://" not in self.url  # socket://, rfc2217:// ... have no baud to switch
 
+    def session(self) -> SessionSettings:
+        return SessionSettings(
+            enable_motors=self.enable_motors,
+            sonar=self.sonar,
+            handshake_timeout=self.handshake_timeout,
+            sip_timeout=self.sip_timeout,
+            model=self.model,
+            switch_baud=self.switch_baud if self.is_serial else 0,
+            refresh=self.refresh,
+        )
 
-@dataclass
-class LinkCounters:
-    losses: int = 0
-    handshake_failures: int = 0
-    connects: int = 0
-    bad_checksum: int = 0
-    bad_length: int = 0
-    junk_bytes: int = 0
+
+@dataclass(frozen=True, slots=True)
+class StateChanged:
+    """The link state changed (for status lines; the logic reacts to LinkUp / LinkDown)."""
+
+    state: LinkState
+    detail: str
+
+
+LinkEvent = SessionEvent | StateChanged
 
 
 class RobotLink:
-    def __init__(
-        self,
-        settings: LinkSettings,
-        clock: ScaledClock,
-        on_sip: Callable[[RobotState, float], None],
-        on_state: Callable[[LinkState, str], None] | None = None,
-    ) -> None:
+    def __init__(self, settings: LinkSettings, clock: ScaledClock) -> None:
         self.s = settings
         self.clock = clock
-        self.on_sip = on_sip
-        self.on_state = on_state
+        self.session = RobotSession(settings.session())
         self.state: LinkState = "disconnected"
         self.detail = "not connected yet"
-        self.identity: SyncReply | None = None
-        self.robot_config: ConfigPacket | None = None  # CONFIGpac of this connection
-        self.params: RobotParams | None = None
-        self.baud: int | None = None
-        self.counters = LinkCounters()
-        self.last_sip = -math.inf
-        self.sip_arrived = False  # a SIP was handled since the loop last looked
         self.sip_wall = 0.0  # time.monotonic() of the newest SIP's arrival
         self._port: serial.SerialBase | None = None
         self._fd: int | None = None  # for select(); None if the URL handler has none
-        self._client: ClientConnection | None = None
-        self._interp: SipInterpreter | None = None
         self._next_attempt = -math.inf
         self._backoff = settings.reconnect_min
         self._waiting_device = False  # polling an absent device path (see _schedule_retry)
-        self.reset_notice = False  # the last loss was a controller reset notice (§2.1)
-        self._baud_probe: tuple[float, int] | None = None  # (deadline, old baud)
-        self._rx_since_switch = False
-        self._last_pulse = -math.inf
-        self._base: dict[str, int] = {}  # decoder counters of earlier connections
+        self._events: list[LinkEvent] = []
+        self._sensed = False
 
-    # --- public -----------------------------------------------------------------------------
+    # --- what the session knows ---------------------------------------------------------------
 
     @property
     def connected(self) -> bool:
         return self.state == "connected"
 
+    @property
+    def identity(self) -> SyncReply | None:
+        return self.session.identity
+
+    @property
+    def params(self) -> RobotParams | None:
+        return self.session.params
+
+    @property
+    def robot_config(self) -> ConfigPacket | None:
+        return self.session.robot_config
+
+    @property
+    def baud(self) -> int | None:
+        return self.session.baud
+
+    @property
+    def counters(self) -> SessionCounters:
+        return self.session.counters
+
+    @property
+    def last_sip(self) -> float:
+        return self.session.last_sip
+
+    # --- public -----------------------------------------------------------------------------
+
     def service(
         self, until: float, stop: threading.Event | None = None, return_on_sip: bool = False
-    ) -> None:
+    ) -> list[LinkEvent]:
         """Do link work (reconnect, handshake, reads) until simulated time ``until``, or until a
-        SIP was handled when ``return_on_sip`` (``sip_arrived`` tells; the caller clears it)."""
+        SIP was handled when ``return_on_sip``. Returns what happened, in order."""
+        self._events, self._sensed = [], False
         while stop is None or not stop.is_set():
             now = self.clock.now()
             if self.state in ("disconnected", "refused"):
@@ -147,38 +156,64 @@ class RobotLink:
                     self._open(now)
                     continue
                 if not self.clock.sleep_until(min(until, self._next_attempt), stop):
-                    return
+                    break
                 if self.clock.now() >= until:
-                    return
+                    break
                 continue
-            self._housekeeping(now)
+            self._absorb(self.session.tick(now))
             if self.state in ("disconnected", "refused"):
                 continue
+            self.flush()
             remaining = until - now
             if remaining <= 0:
-                return
+                break
             self._read(min(self.clock.to_wall(remaining), READ_SLICE))
-            if return_on_sip and self.sip_arrived:
-                return
+            if return_on_sip and self._sensed:
+                break
+        return self._events
 
-    def send(self, data: bytes) -> bool:
-        """Queue one command (only while connected) and write it out now."""
-        if self._client is None or not self.connected:
+    def flush(self) -> bool:
+        """Write what the session has queued (commands of this cycle, handshake, keep-alive)."""
+        if self._port is None:
             return False
-        self._client.send(data)
-        return self._flush()
+        data = self.session.data_to_send()
+        if not data:
+            return True
+        try:
+            self._port.write(data)
+        except (serial.SerialException, OSError) as e:
+            self._absorb(self.session.lost(f"write failed: {e}", self.clock.now()))
+            return False
+        return True
 
     def close(self, reason: str = "shutdown") -> None:
-        """Orderly: STOP + CLOSE through the client, written before the port closes."""
-        if self._client is not None and self._port is not None:
-            if self._client.state == ClientState.CONNECTED:
-                self._client.send(commands_si.vel(0.0))
-                self._client.send(commands_si.rvel(0.0))
-            self._client.close()
-            self._flush()  # write() hands every byte to the kernel; no tcdrain (it could hang)
-        self._drop(reason, count=False)
+        """Orderly: zero velocity, STOP, CLOSE through the session, written before the port
+        closes (write() hands every byte to the kernel; no tcdrain, it could hang)."""
+        self.session.close()
+        if self._port is not None:
+            with contextlib.suppress(serial.SerialException, OSError):
+                self._port.write(self.session.data_to_send())
+        self._close_port()
+        self._set_state("disconnected", reason)
 
     # --- internals --------------------------------------------------------------------------
+
+    def _absorb(self, events: list[SessionEvent]) -> None:
+        for ev in events:
+            self._events.append(ev)
+            if isinstance(ev, Sensed):
+                self._sensed = True
+            elif isinstance(ev, LinkUp):
+                self._backoff = self.s.reconnect_min
+                ident = ev.identity
+                self._set_state(
+                    "connected",
+                    f"{ident.name} ({ident.robot_class} {ident.subclass}) on {self.s.url}",
+                )
+            elif isinstance(ev, LinkDown):
+                self._drop(ev)
+            elif isinstance(ev, SwitchBaud):
+                self._switch_baud(ev)
 
     def _set_state(self, state: LinkState, detail: str) -> None:
         changed = state != self.state
@@ -186,8 +221,7 @@ class RobotLink:
         if changed:
             quiet = state in ("connecting", "connected") or detail == "shutdown"
             (log.info if quiet else log.warning)("link %s: %s", state, detail)
-            if self.on_state is not None:
-                self.on_state(state, detail)
+            self._events.append(StateChanged(state, detail))
 
     def _open(self, now: float) -> None:
         try:
@@ -205,18 +239,11 @@ class RobotLink:
             self._fd = port.fileno()
         except (AttributeError, NotImplementedError, io.UnsupportedOperation, OSError):
             self._fd = None
-        self.baud = self.s.baud if self.s.is_serial else None
-        self._baud_probe = None
-        self._client = ClientConnection(
-            enable_motors=self.s.enable_motors,
-            sonar=self.s.sonar,
-            reply_timeout=self.s.handshake_timeout,
-        )
         with contextlib.suppress(serial.SerialException, OSError):
             port.reset_input_buffer()
-        self._client.start(now)
+        self.session.open(now, self.s.baud if self.s.is_serial else None)
         self._set_state("connecting", f"syncing with {self.s.url}")
-        self._flush()
+        self.flush()
 
     def _device_absent(self) -> bool:
         """The port is a path that does not exist (cable out, pty gone, dangling symlink)."""
@@ -242,39 +269,36 @@ class RobotLink:
         self._next_attempt = now + delay
         self._backoff = min(self._backoff * 2.0, self.s.reconnect_max)
 
-    def _drop(self, reason: str, *, count: bool = True, state: LinkState = "disconnected") -> None:
-        """Best-effort STOP + CLOSE (the robot may still hear us even if we cannot hear it,
-        and our SYNC0 retries would be PULSEs feeding its watchdog), then close the port;
-        the next ``service`` retries after the backoff."""
-        was = self.state
-        if self._port is not None and reason != "shutdown":
-            with contextlib.suppress(serial.SerialException, OSError):
-                self._port.write(commands_si.stop() + commands_si.close())
-        self._update_decoder_stats()
-        self._base = {
-            n: getattr(self.counters, n) for n in ("bad_checksum", "bad_length", "junk_bytes")
-        }
+    def _close_port(self) -> None:
         if self._port is not None:
             with contextlib.suppress(serial.SerialException, OSError):
                 self._port.close()
-        self._port, self._client, self._interp, self._fd = None, None, None, None
-        if count and was == "connected":
-            self.counters.losses += 1
-        self._set_state(state, reason)
-        self._schedule_retry(self.clock.now(), reason)
+        self._port, self._fd = None, None
 
-    def _flush(self) -> bool:
-        if self._client is None or self._port is None:
-            return False
-        data = self._client.data_to_send()
-        if not data:
-            return True
+    def _drop(self, ev: LinkDown) -> None:
+        """The session gave up on this connection: write its STOP + CLOSE (best effort), close
+        the port; the next ``service`` retries after the backoff."""
+        if self._port is not None:
+            with contextlib.suppress(serial.SerialException, OSError):
+                self._port.write(self.session.data_to_send())
+        self._close_port()
+        self._set_state("refused" if ev.refused else "disconnected", ev.reason)
+        self._schedule_retry(self.clock.now(), ev.reason)
+
+    def _switch_baud(self, ev: SwitchBaud) -> None:
+        """§2.6: what is queued (HOSTBAUD) goes out at the old rate, then the port changes."""
+        port = self._port
+        if port is None or not self.flush():
+            return
         try:
-            self._port.write(data)
-        except (serial.SerialException, OSError) as e:
-            self._drop(f"write failed: {e}")
-            return False
-        return True
+            port.flush()
+            port.baudrate = ev.rate
+        except (serial.SerialException, OSError, ValueError) as e:
+            what = "restore" if ev.restore else "switch"
+            self._absorb(self.session.lost(f"baud {what} failed: {e}", self.clock.now()))
+            return
+        if not ev.restore:
+            log.info("switched to %d baud, waiting for the robot", ev.rate)
 
     def _read(self, wall_timeout: float) -> None:
         """Wait (select on the fd, port timeout stays 0) then take everything available.
@@ -294,159 +318,11 @@ class RobotLink:
                     if not data:
                         time.sleep(0.002)
         except (serial.SerialException, OSError, ValueError) as e:
-            self._drop(f"read failed: {e}")
+            self._absorb(self.session.lost(f"read failed: {e}", self.clock.now()))
             return
         if data:
-            self._receive(data)
-
-    def _receive(self, data: bytes) -> None:
-        client = self._client
-        assert client is not None
-        now = self.clock.now()
-        self._rx_since_switch = True
-        try:
-            events = client.receive_data(data, now)
-        except ProtocolError as e:  # should not happen: the decoder never raises on input
-            log.warning("protocol error: %s", e)
-            return
-        self._handle(events, now)
-        self._update_decoder_stats()
-        self._flush()
-
-    def _housekeeping(self, now: float) -> None:
-        client = self._client
-        if client is None:
-            return
-        self._handle(client.tick(now), now)
-        if self._client is None:
-            return
-        if self.state == "connected":
-            self._check_baud_probe(now)
-            if now - self.last_sip > self.s.sip_timeout:
-                self._drop(f"no SIP for {self.s.sip_timeout:g} s")
-                return
-        self._flush()
-
-    def _handle(self, events: list[Event], now: float) -> None:
-        for ev in events:
-            if self._client is None:
-                return
-            if isinstance(ev, SipReceived):
-                if self._interp is None:
-                    continue
-                state = self._interp.update(ev.sip)
-                self.last_sip = now
-                self.sip_arrived = True
+            events = self.session.receive(data, self.clock.now())
+            if any(isinstance(e, Sensed) for e in events):
                 self.sip_wall = time.monotonic()  # CLOCK_MONOTONIC stamp for telemetry latency
-                self.on_sip(state, now)
-            elif isinstance(ev, Connected):
-                self._connected(ev.identity, now)
-            elif isinstance(ev, ConfigReceived):
-                self.robot_config = ev.cfg
-                self._maybe_switch_baud(ev.cfg, now)
-            elif isinstance(ev, HandshakeFailed):
-                self.counters.handshake_failures += 1
-                self._drop(f"handshake failed: {ev.reason}", count=False)
-            elif (
-                isinstance(ev, OtherPacket)
-                and ev.packet.id in RESET_IDS
-                and self.state == "connected"
-            ):  # the robot rebooted under us: link loss, resync (§2.1)
-                self.reset_notice = True
-                self._drop(f"robot controller reset (packet {ev.packet.id:#04x})")
-
-    def _select_params(self, identity: SyncReply) -> RobotParams | str:
-        """Geometry for this robot, or the reason to refuse it (§2.2 step 3: SYNC2 carries
-        name, class, subclass). ``robot.model`` forces a geometry (warning on disagreement)."""
-        known = ", ".join(sorted(ROBOT_PARAMS))
-        cls, sub = identity.robot_class.strip(), identity.subclass.strip()
-        if self.s.model != "auto":
-            forced = params_for(self.s.model)
-            if cls.lower() != "pioneer" or sub.lower() != forced.name:
-                log.warning(
-                    "robot says class %r subclass %r; using %s geometry (robot.model)",
-                    cls,
-                    sub,
-                    forced.name,
-                )
-            return forced
-        if cls.lower() != "pioneer":
-            return f"unknown robot class {cls!r} (expected 'Pioneer'); set robot.model to override"
-        try:
-            return params_for(sub)
-        except ProtocolError:
-            return f"unknown robot subclass {sub!r} (known: {known}); set robot.model to override"
-
-    def _connected(self, identity: SyncReply, now: float) -> None:
-        self.identity = identity
-        choice = self._select_params(identity)
-        if isinstance(choice, str):  # refuse: CLOSE (in _drop), report, retry with backoff
-            self.params = None
-            self.counters.handshake_failures += 1
-            self._drop(f"refused {identity.name!r}: {choice}", count=False, state="refused")
-            return
-        params = choice
-        self.reset_notice = False
-        self.identity, self.params = identity, params
-        self.robot_config = None
-        self._interp = SipInterpreter(params)
-        self.last_sip = now  # the first SIP must come within sip_timeout
-        self._backoff = self.s.reconnect_min
-        self.counters.connects += 1
-        self._set_state(
-            "connected",
-            f"{identity.name} ({identity.robot_class} {identity.subclass}) on {self.s.url}",
-        )
-
-    # --- §2.6 baud switch: serial only, CONFIGpac AUTOBAUD == 2, higher rate configured --------
-
-    def _maybe_switch_baud(self, cfg: ConfigPacket, now: float) -> None:
-        autobaud = cfg.reset_baud
-        target = self.s.switch_baud
-        if not (self.s.is_serial and autobaud == 2 and target and self.baud and target > self.baud):
-            return
-        port = self._port
-        assert port is not None and self._client is not None
-        old = self.baud
-        self._client.send(encode_command(Command.HOSTBAUD, BAUD_RATES.index(target)))
-        if not self._flush():
-            return
-        try:
-            port.flush()
-            port.baudrate = target
-        except (serial.SerialException, OSError, ValueError) as e:
-            self._drop(f"baud switch failed: {e}")
-            return
-        self.baud = target
-        self._rx_since_switch = False
-        self._baud_probe = (now + BAUD_PROBE, old)
-        self.send(commands_si.pulse())
-        log.info("switched to %d baud, waiting for the robot", target)
-
-    def _check_baud_probe(self, now: float) -> None:
-        if self._baud_probe is None or self._port is None:
-            return
-        deadline, old = self._baud_probe
-        if self._rx_since_switch:
-            self._baud_probe = None
-            log.info("robot answers at %d baud", self.baud)
-        elif now >= deadline:
-            self._baud_probe = None
-            log.warning("no answer at %d baud, back to %d", self.baud, old)
-            try:
-                self._port.baudrate = old
-            except (serial.SerialException, OSError, ValueError) as e:
-                self._drop(f"baud restore failed: {e}")
-                return
-            self.baud = old
-            self.last_sip = now
-        elif now - self._last_pulse >= 0.1:
-            self._last_pulse = now
-            self.send(commands_si.pulse())
-
-    def _update_decoder_stats(self) -> None:
-        if self._client is None:
-            return
-        stats = self._client.decoder.stats
-        for name in ("bad_checksum", "bad_length", "junk_bytes"):
-            setattr(self.counters, name, self._base.get(name, 0) + getattr(stats, name))
+            self._absorb(events)
+            self.flush()

@@ -18,13 +18,14 @@ from typing import Any
 
 from control.navigator import FusedNavigator, NavigatorConfig
 from control.outcome import ArrivalConfig, position_sigma
-from protocol import RobotState, commands_si
+from protocol import RobotState
+from protocol.session import LinkDown, LinkUp, Sensed
 
 from .api import EstopRequest, GoalRequest, Request, StopRequest, VelRequest, ZenohApi
 from .clock import ScaledClock
 from .config import BridgeConfig, NavSection, localization_fields
 from .limits import VelocityLimiter
-from .link import LinkSettings, LinkState, RobotLink
+from .link import LinkEvent, LinkSettings, RobotLink, StateChanged
 from .messages import (
     SCHEMA_VERSION,
     ControllerMsg,
@@ -43,14 +44,11 @@ from .messages import (
     Versions,
 )
 from .modes import Decision, ModeMachine, Output
-from .reflector import Reflector
 from .schedule import Schedule
 from .sdnotify import Notifier
-from .sonar_ring import SonarRing
 
 log = logging.getLogger(__name__)
 
-SIP_PERIOD = 0.1  # s, ARCOS/MobileSim default SIP cycle (§2.5)
 SIP_LEAD = 0.002  # s, fixed schedule: tick this long after the (phase-locked) SIP arrival
 SIP_FALLBACK = 0.005  # s, SIP-triggered: wait this long for a late SIP before ticking without it
 GAP_WINDOW = 30  # SIP intervals used to spot a time-scale mismatch
@@ -105,7 +103,6 @@ class Daemon:
         self.stop_event = threading.Event()
         lim = cfg.limits
         self.limiter = VelocityLimiter(lim.max_v, lim.max_w, lim.accel, lim.rot_accel)
-        self.reflector = Reflector(cfg.link.refresh)
         self.machine = ModeMachine(
             navigator=_NoNavigator(),
             default_tolerance=cfg.nav.tolerance,
@@ -129,7 +126,6 @@ class Daemon:
         self.schedule = Schedule(self.period, lead=lead)
         self.counters = LoopCounters()
         self.robot: RobotState | None = None
-        self.ring: SonarRing | None = None
         self._sip_t = -math.inf
         self._fresh_sip = False
         self._nav_geometry: str | None = None
@@ -152,24 +148,33 @@ class Daemon:
                 reconnect_min=lk.reconnect_min,
                 reconnect_max=lk.reconnect_max,
                 model=r.model,
+                refresh=lk.refresh,
             ),
             self.clock,
-            on_sip=self._on_sip,
-            on_state=self._on_link_state,
         )
+        self.session = self.link.session
         self.api: ZenohApi | None = None
         self._last_out = Output(0.0, 0.0, motion=False)
 
-    # --- link callbacks ---------------------------------------------------------------------
+    # --- link events ------------------------------------------------------------------------
 
-    def _sip_period(self) -> float:
-        cfg = self.link.robot_config
-        if cfg is not None and cfg.sip_cycle and cfg.sip_cycle >= 20:  # ms; MS may report 10
-            return cfg.sip_cycle / 1000.0
-        return SIP_PERIOD
+    def _dispatch(self, events: list[LinkEvent]) -> bool:
+        """React to what the link reported, in order; True if a SIP arrived."""
+        sensed = False
+        for ev in events:
+            if isinstance(ev, Sensed):
+                self._on_sip(ev.state, ev.t)
+                sensed = True
+            elif isinstance(ev, LinkUp):
+                self._on_link_up(ev)
+            elif isinstance(ev, LinkDown):
+                self._on_link_down(ev)
+            elif isinstance(ev, StateChanged):
+                self.notifier.status(f"link {ev.state}: {ev.detail}")
+        return sensed
 
     def _on_sip(self, state: RobotState, t: float) -> None:
-        period = self._sip_period()
+        period = self.session.sip_period
         if self._sip_t > -math.inf:
             gap = t - self._sip_t
             if gap > 1.5 * period:
@@ -178,35 +183,28 @@ class Daemon:
         self._sip_t = t
         self.robot = state
         self._last_pose = (state.x, state.y, state.theta)
-        if self.ring is not None:
-            self.ring.update(state.sonar, t)
         self.schedule.align(t)
         self._fresh_sip = True
 
-    def _on_link_state(self, state: LinkState, detail: str) -> None:
-        now = self.clock.now()
-        if state == "connected":
-            params = self.link.params
-            assert params is not None
-            if self._nav_geometry != params.name:
-                self.machine.navigator = FusedNavigator(self.nav_config, sonar_poses=params.sonars)
-                self._nav_geometry = params.name
-            self.ring = SonarRing(len(params.sonars), params.sonar_max_range)
-            self.reflector.reset()
-            self.limiter.reset()
-            self.robot = None
-            self._sip_t = -math.inf
-            self._gaps.clear()
-            self._await_restore = self._before_loss is not None
-        elif state in ("disconnected", "refused"):
-            if self._before_loss is None or self.link.reset_notice:
-                ident = self.link.identity
-                who = f"{ident.name}/{ident.robot_class}/{ident.subclass}" if ident else ""
-                self._before_loss = (self._last_pose, who, self.link.reset_notice)
-            self.machine.link_lost(now, f"robot link lost ({detail})")
-            self.limiter.reset()
-            self.robot = None
-        self.notifier.status(f"link {state}: {detail}")
+    def _on_link_up(self, ev: LinkUp) -> None:
+        params = ev.params
+        if self._nav_geometry != params.name:
+            self.machine.navigator = FusedNavigator(self.nav_config, sonar_poses=params.sonars)
+            self._nav_geometry = params.name
+        self.limiter.reset()
+        self.robot = None
+        self._sip_t = -math.inf
+        self._gaps.clear()
+        self._await_restore = self._before_loss is not None
+
+    def _on_link_down(self, ev: LinkDown) -> None:
+        if self._before_loss is None or ev.reset_notice:
+            ident = self.session.identity
+            who = f"{ident.name}/{ident.robot_class}/{ident.subclass}" if ident else ""
+            self._before_loss = (self._last_pose, who, ev.reset_notice)
+        self.machine.link_lost(ev.t, f"robot link lost ({ev.reason})")
+        self.limiter.reset()
+        self.robot = None
 
     def _odometry_reset(self, st: RobotState) -> str | None:
         """Why the odometry of the first SIP after a reconnect is not the one a paused goal was
@@ -319,13 +317,15 @@ class Daemon:
         if self.api is not None:
             for req in self.api.drain():
                 self._handle(req, now)
-        fresh = now - self.link.last_sip <= self._stale_after
-        if self.link.connected and self.robot is not None and self.ring is not None and fresh:
+        session = self.session
+        ring = session.ring
+        fresh = now - session.last_sip <= self._stale_after
+        if self.link.connected and self.robot is not None and ring is not None and fresh:
             st = self.robot
             m.sense_contact(
                 st.bumpers_front != 0, st.bumpers_rear != 0, st.stall_left or st.stall_right, now
             )
-            out = m.step(now, dt, (st.x, st.y, st.theta), self.ring.ranges)
+            out = m.step(now, dt, (st.x, st.y, st.theta), ring.ranges)
             if out.motion:
                 v, w = self.limiter.apply(out.v, out.w, dt)  # limits applied last
             elif m.mode in ("stopped", "estop"):
@@ -334,27 +334,24 @@ class Daemon:
             else:
                 v, w = self.limiter.apply(0.0, 0.0, dt)
             if out.send_estop:
-                self.link.send(commands_si.estop())
+                session.estop()
             if out.send_stop:
-                self.link.send(commands_si.stop())
-            for cmd in self.reflector.cycle(v, w, out.motion, now):
-                if not self.link.send(cmd):
-                    break
+                session.stop()
+            session.drive(v, w, out.motion, now)
             self._last_out = out
         else:
             # no link, or SIPs stale (loss not yet declared): hold zero, keep-alive only
             self.limiter.reset()
-            if self.link.connected:
-                for cmd in self.reflector.cycle(0.0, 0.0, False, now):
-                    self.link.send(cmd)
+            session.drive(0.0, 0.0, False, now)
             self._last_out = Output(0.0, 0.0, motion=False)
+        self.link.flush()  # the command goes out before any telemetry is built
         self._publish(now)
 
     def _publish(self, now: float) -> None:
         api = self.api
         if api is None:
             return
-        st, ring, params = self.robot, self.ring, self.link.params
+        st, ring, params = self.robot, self.session.ring, self.link.params
         if self.link.connected and st is not None:
             api.publish(
                 "odom",
@@ -535,11 +532,11 @@ class Daemon:
         recent: deque[float] = deque(maxlen=max(3, round(2 * self.cfg.loop.rate) + 1))
         while not self.stop_event.is_set():
             target = self.schedule.next_tick()
-            self.link.service(target, self.stop_event, return_on_sip=self._sip_trigger)
+            events = self.link.service(target, self.stop_event, return_on_sip=self._sip_trigger)
+            fresh = self._dispatch(events)
             if self.stop_event.is_set():
                 break
             now = self.clock.now()
-            fresh, self.link.sip_arrived = self.link.sip_arrived, False
             due_by_sip = self._sip_trigger and fresh and target - now < self.period / 2
             if now < target and not due_by_sip:
                 continue  # service() returned early (schedule re-aligned); keep waiting
@@ -567,11 +564,7 @@ class Daemon:
         """Zero velocity, STOP, CLOSE (via the client), then close Zenoh."""
         self.notifier.stopping()
         try:
-            if self.link.connected:
-                self.link.send(commands_si.vel(0.0))
-                self.link.send(commands_si.rvel(0.0))
-                self.link.send(commands_si.stop())
-            self.link.close("shutdown")
+            self.link.close("shutdown")  # zero velocity, STOP, CLOSE: once, via the session
         finally:
             if self.api is not None:
                 self.api.close()

@@ -42,11 +42,9 @@ from .events import (
 )
 from .framing import Packet
 from .geometry import RobotParams, params_for
-from .packets import ENCODER_ID, SIMSTAT_ID, EncoderPacket, SimStat, SyncReply
+from .packets import ENCODER_ID, RESET_IDS, SIMSTAT_ID, EncoderPacket, SimStat, SyncReply
 from .sip import SIP_IDS, Sip
 from .stream import StreamDecoder
-
-_RESET_IDS = frozenset({0xFE, 0xFF})  # microcontroller reset notice (§2.1 notes)
 
 
 class ClientState(enum.Enum):
@@ -189,7 +187,7 @@ class ClientConnection:
             return
         if self._closing_until is not None:
             return  # draining the old session
-        if p.id in _RESET_IDS:
+        if p.id in RESET_IDS:
             self.decoder.reset()
             self._restart(now, f"controller reset packet {p.id:#04x}", events)
             return

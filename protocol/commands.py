@@ -168,6 +168,10 @@ class Command(IntEnum):
     MAINTENANCE = 255
 
 
+# §2.6: HOSTBAUD argument -> host link rate (index = code); AUX*BAUD use the same codes
+HOSTBAUD_RATES: tuple[int, ...] = (9600, 19200, 38400, 57600, 115200)
+
+
 def _check_cmd(cmd: int) -> None:
     if not 0 <= int(cmd) <= 0xFF:
         raise ValueError(f"command number {cmd} outside 0..255")

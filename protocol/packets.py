@@ -13,6 +13,7 @@ from .framing import Packet
 SYNC2_ID = 2
 ENCODER_ID = 0x90
 SIMSTAT_ID = 0x62
+RESET_IDS = frozenset({0xFE, 0xFF})  # microcontroller reset notice (§2.1 notes)
 
 
 def _expect(p: Packet, pid: int, what: str) -> None:

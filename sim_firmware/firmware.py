@@ -22,7 +22,13 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Literal
 
-from protocol.commands import Command, CommandPacket, decode_sim_set_pose, split_vel2
+from protocol.commands import (
+    HOSTBAUD_RATES,
+    Command,
+    CommandPacket,
+    decode_sim_set_pose,
+    split_vel2,
+)
 from protocol.geometry import RobotParams
 from protocol.packets import SyncReply
 from protocol.server import (
@@ -50,7 +56,6 @@ from .robot import SimRobot
 log = logging.getLogger("sim_firmware.firmware")
 
 MOBILESIM_NAMES = frozenset({"mobilesim", "amrisim"})
-HOSTBAUD_CODES = {0: 9600, 1: 19200, 2: 38400, 3: 57600, 4: 115200}  # §2.6
 MOTOR_TRANS_ACCEL = 5.0  # m/s^2: what the drive can do at most (firmware profiles are lower)
 MOTOR_ROT_ACCEL = math.radians(1000.0)  # rad/s^2
 TICKS_PER_MM = 128  # ENCODERpac scale (ARCOS TicksMM default; an assumption, §5.2)
@@ -335,7 +340,7 @@ class Firmware:
         elif c == Command.BUMPSTALL:
             self.bumpstall = mag & 3
         elif c == Command.HOSTBAUD:
-            baud = HOSTBAUD_CODES.get(mag)
+            baud = HOSTBAUD_RATES[mag] if 0 <= mag < len(HOSTBAUD_RATES) else None  # §2.6
             self.stats.host_baud = baud
             if baud is not None and self.transport == "serial":
                 self.host_baud = baud

@@ -18,8 +18,8 @@ from bridge.limits import VelocityLimiter
 from bridge.modes import ModeMachine
 from bridge.schedule import Schedule
 from bridge.sdnotify import Notifier, notify, watchdog_interval
-from bridge.sonar_ring import SonarRing
 from control.outcome import ArrivalConfig
+from protocol.sonar_ring import SonarRing
 
 
 @dataclass
@@ -198,8 +198,8 @@ def test_notify_never_blocks_when_reader_stalls(tmp_path: Path) -> None:
 
 
 def test_reflector_sends_changes_refreshes_motion_and_pulses() -> None:
-    from bridge.reflector import Reflector
     from protocol import commands_si as si
+    from protocol.reflector import Reflector
 
     r = Reflector(refresh=0.5)
     assert r.cycle(0.0, 0.0, False, 0.0) == [si.vel(0.0), si.rvel(0.0)]  # first: state

@@ -2,7 +2,7 @@
 
 Every cycle: send VEL/RVEL when their encoded value changed; while motion is active re-send both
 at least every ``refresh`` seconds; if nothing at all went out this cycle, send PULSE. The firmware
-watchdog (2 s) therefore never fires while the daemon is healthy.
+watchdog (2 s) therefore never fires while the host is healthy. ``RobotSession`` owns one.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from protocol import commands_si
+from . import commands_si
 
 
 @dataclass
