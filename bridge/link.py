@@ -45,6 +45,10 @@ READ_SLICE = 0.02  # wall seconds per blocking wait, so signals are noticed quic
 READ_CHUNK = 4096
 DEVICE_POLL = 0.2  # s between stat() calls while the device path is absent (unplugged)
 REFUSED_MAX = 1.0  # s, backoff cap while a socket:// robot refuses connections (cheap to retry)
+# URL schemes served by the lab (in-process emulator, fault injection; sim_firmware/urlhandler):
+# registered with pyserial by name only when used, so the daemon never imports the lab otherwise
+LAB_SCHEMES = ("sim", "faulty")
+LAB_HANDLERS = "sim_firmware.urlhandler"
 
 
 @dataclass
@@ -224,6 +228,9 @@ class RobotLink:
             self._events.append(StateChanged(state, detail))
 
     def _open(self, now: float) -> None:
+        scheme = self.s.url.split("://", 1)[0] if "://" in self.s.url else ""
+        if scheme in LAB_SCHEMES and LAB_HANDLERS not in serial.protocol_handler_packages:
+            serial.protocol_handler_packages.append(LAB_HANDLERS)
         try:
             port = serial.serial_for_url(
                 self.s.url, baudrate=self.s.baud, timeout=0, write_timeout=0.5, exclusive=True

@@ -1,0 +1,97 @@
+"""The daemon in this process over ``sim://`` (the firmware in-process behind pyserial's
+``serial_for_url``), with a real Zenoh session watching: the same path as the subprocess
+acceptance tests (test_e2e.py) without starting any process, so it is cheap enough to run the
+whole daemon many times."""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import pytest
+
+from bridge.config import load_config
+from bridge.loop import Daemon
+
+from .conftest import free_port
+from .procs import Watcher, watcher
+
+K = 5.0
+
+
+@dataclass
+class InProc:
+    daemon: Daemon
+    thread: threading.Thread
+    w: Watcher
+
+    def wall(self, sim_seconds: float) -> float:
+        return sim_seconds / K
+
+
+@pytest.fixture
+def inproc() -> Iterator[InProc]:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    cfg = load_config(
+        environ={},
+        cli={
+            "robot": {"port": f"sim://office?seed=1&time_scale={K:g}", "name": "t1"},
+            "zenoh": {"listen": [ep]},
+            "loop": {"time_scale": K},
+        },
+    )
+    d = Daemon(cfg)
+    t = threading.Thread(target=d.run, name="daemon", daemon=True)
+    t.start()
+    try:
+        with watcher(ep, "pioneer/t1") as w:
+            w.wait_for(
+                lambda w: w.status.link == "connected" and "odom" in w.latest, 20, "connected"
+            )
+            yield InProc(d, t, w)
+    finally:
+        d.stop_event.set()
+        t.join(10)
+    assert not t.is_alive()
+    assert d.link.state == "disconnected" and d.link.detail == "shutdown"
+
+
+def test_connects_over_sim_url_and_reports(inproc: InProc) -> None:
+    w = inproc.w
+    w.wait_for(lambda w: w.counts["odom"] >= 10, inproc.wall(3) + 5, "odometry")
+    st = w.status
+    assert st.robot is not None and st.robot.subclass == "p3dx-sh"
+    assert st.errors.link_losses == 0 and st.errors.bad_checksum == 0
+    assert st.motors_enabled and st.sonar_enabled
+    assert inproc.daemon.link.params is not None and inproc.daemon.link.params.name == "p3dx-sh"
+
+
+def test_teleop_moves_and_stop_holds_zero(inproc: InProc) -> None:
+    w = inproc.w
+
+    def driving(w: Watcher) -> bool:  # teleop at the dead-man's pace until the robot moves
+        w.put("cmd/vel", {"v": 3.0, "w": 0.0})  # far above limits.max_v = 0.5 m/s
+        return w.odom.v > 0.3
+
+    w.wait_for(driving, inproc.wall(6) + 5, "moving")
+    vmax = max(o.v for o in w.history["odom"])
+    assert 0.3 < vmax <= 0.5 + 0.02  # the limit is applied last
+    w.put("cmd/stop")
+    w.wait_for(lambda w: w.status.mode == "stopped", 5, "stopped")
+    w.wait_for(lambda w: abs(w.odom.v) < 0.01, inproc.wall(4) + 5, "standing")
+
+
+def test_goal_is_accepted_and_steered_towards(inproc: InProc) -> None:
+    w = inproc.w
+    rep = w.goal(2.0, 0.0, tolerance=0.3)
+    assert rep.accepted and rep.id
+    w.wait_for(lambda w: w.nav.state == "navigating", 5, "navigating")
+    start = w.odom
+    w.wait_for(
+        lambda w: math.hypot(w.odom.x - start.x, w.odom.y - start.y) > 0.3,
+        inproc.wall(10) + 5,
+        "progress towards the goal",
+    )
+    assert w.nav.goal is not None and w.nav.goal.id == rep.id
