@@ -9,15 +9,13 @@ from __future__ import annotations
 
 import logging
 import math
-import platform
 import threading
 from collections import deque
 from dataclasses import dataclass, replace
-from importlib import metadata
 from typing import Any
 
 from control.navigator import FusedNavigator, NavigatorConfig
-from control.outcome import ArrivalConfig, position_sigma
+from control.outcome import ArrivalConfig
 from protocol import RobotState
 from protocol.session import LinkDown, LinkUp, Sensed
 
@@ -26,39 +24,17 @@ from .clock import ScaledClock
 from .config import BridgeConfig, NavSection, localization_fields
 from .limits import VelocityLimiter
 from .link import LinkEvent, LinkSettings, RobotLink, StateChanged
-from .messages import (
-    SCHEMA_VERSION,
-    ControllerMsg,
-    ErrorCounters,
-    GoalMsg,
-    GoalReply,
-    GoalResult,
-    Info,
-    LoopStats,
-    Nav,
-    Odom,
-    RobotIdentity,
-    Sonar,
-    SonarPoseMsg,
-    Status,
-    Versions,
-)
+from .messages import GoalReply, Info, LoopStats, Nav, Status
 from .modes import Decision, ModeMachine, Output
 from .schedule import Schedule
 from .sdnotify import Notifier
+from .telemetry import info_msg, nav_msg, odom_msg, sonar_msg, status_msg
 
 log = logging.getLogger(__name__)
 
 SIP_LEAD = 0.002  # s, fixed schedule: tick this long after the (phase-locked) SIP arrival
 SIP_FALLBACK = 0.005  # s, SIP-triggered: wait this long for a late SIP before ticking without it
 GAP_WINDOW = 30  # SIP intervals used to spot a time-scale mismatch
-
-
-def _version(dist: str) -> str:
-    try:
-        return metadata.version(dist)
-    except metadata.PackageNotFoundError:
-        return "unknown"
 
 
 def navigator_config(nav: NavSection) -> NavigatorConfig:
@@ -353,52 +329,22 @@ class Daemon:
             return
         st, ring, params = self.robot, self.session.ring, self.link.params
         if self.link.connected and st is not None:
+            # CLOCK_MONOTONIC SIP arrival, for the subscriber's latency
             api.publish(
-                "odom",
-                Odom(t=self._sip_t, x=st.x, y=st.y, theta=st.theta, v=st.v, w=st.w),
-                attachment=f"t_sip={self.link.sip_wall:.6f}",  # CLOCK_MONOTONIC SIP arrival
+                "odom", odom_msg(st, self._sip_t), attachment=f"t_sip={self.link.sip_wall:.6f}"
             )
             if ring is not None and params is not None:
-                api.publish(
-                    "sonar",
-                    Sonar(
-                        t=self._sip_t,
-                        ranges=[float(r) for r in ring.ranges],
-                        stamps=[float(s) if math.isfinite(s) else -1.0 for s in ring.stamps],
-                        max_range=ring.max_range,
-                        poses=[
-                            SonarPoseMsg(x=p.x, y=p.y, heading=p.heading) for p in params.sonars
-                        ],
-                    ),
-                )
+                api.publish("sonar", sonar_msg(ring, params, self._sip_t))
         api.publish("status", self.status(now))
         api.publish("nav", self.nav(now))
 
     def status(self, now: float) -> Status:
-        st, lk = self.robot, self.link
-        ident = lk.identity
-        c = lk.counters
-        return Status(
-            t=now,
-            link=lk.state,
-            link_detail=lk.detail,
-            robot=RobotIdentity(
-                name=ident.name, robot_class=ident.robot_class, subclass=ident.subclass
-            )
-            if ident
-            else None,
-            motors_enabled=bool(st and st.motors_enabled),
-            sonar_enabled=bool(st and st.sonar_enabled),
-            battery_v=st.battery_v if st else None,
-            stall_left=bool(st and st.stall_left),
-            stall_right=bool(st and st.stall_right),
-            bumpers_front=st.bumpers_front if st else 0,
-            bumpers_rear=st.bumpers_rear if st else 0,
-            robot_estop=bool(st and st.estop),
-            estop=self.machine.mode == "estop",
-            mode=self.machine.mode,
-            mode_detail=self.machine.detail,
-            loop=LoopStats(
+        return status_msg(
+            now,
+            self.link,
+            self.robot,
+            self.machine,
+            LoopStats(
                 target_hz=self.cfg.loop.rate,
                 rate_hz=self.counters.rate_hz,
                 cycles=self.counters.cycles,
@@ -406,111 +352,14 @@ class Daemon:
                 late_sips=self.counters.late_sips,
                 sip_age_ms=1000.0 * self.counters.sip_age,
             ),
-            errors=ErrorCounters(
-                bad_checksum=c.bad_checksum,
-                bad_length=c.bad_length,
-                junk_bytes=c.junk_bytes,
-                link_losses=c.losses,
-                handshake_failures=c.handshake_failures,
-                bad_commands=self.api.bad_commands if self.api else 0,
-            ),
-            baud=lk.baud,
+            self.api.bad_commands if self.api else 0,
         )
 
     def nav(self, now: float) -> Nav:
-        m, out = self.machine, self._last_out
-        g = m.goal
-        diag = out.nav_diag
-        res = m.last_result
-        cov = m.nav_cov if g else None
-        return Nav(
-            t=now,
-            state="idle" if g is None else "paused" if m.mode == "paused" else "navigating",
-            goal=GoalMsg(
-                id=g.id,
-                x=g.x,
-                y=g.y,
-                tolerance=g.tolerance,
-                radius=g.radius,
-                travelled=g.travelled,
-                radius_growth=g.arrival.grow_with_path,
-                k_sigma=g.arrival.k_sigma,
-            )
-            if g
-            else None,
-            distance=m.goal_distance if g else None,
-            pose=list(m.nav_pose) if g and m.nav_pose else None,
-            pose_cov=[[float(v) for v in row] for row in cov] if cov is not None else None,
-            pose_sigma=position_sigma(cov) if cov is not None else None,
-            u=out.nav_u,
-            w=out.nav_w,
-            controllers=[
-                ControllerMsg(
-                    name=n,
-                    u=d.u,
-                    w=d.w,
-                    covariance_u=_fin(d.covariance_u),
-                    covariance_w=_fin(d.covariance_w),
-                    active=d.active,
-                    in_context=d.in_context,
-                    energy=_fin(d.energy),
-                )
-                for n, d in diag.controllers.items()
-            ]
-            if diag is not None and g is not None
-            else [],
-            system_energy=_fin(diag.system_energy) if diag is not None and g else None,
-            phase_change=bool(diag.phase_change) if diag is not None and g else False,
-            elapsed=now - g.started if g else None,
-            last_result=GoalResult(
-                id=res.id,
-                outcome=res.outcome,
-                t=res.t,
-                distance=res.distance,
-                detail=res.detail,
-                sigma=res.sigma,
-                error_bound=res.error_bound,
-                radius=res.radius,
-            )
-            if res
-            else None,
-        )
+        return nav_msg(now, self.machine, self._last_out)
 
     def info(self) -> Info:
-        ident, params = self.link.identity, self.link.params
-        return Info(
-            name=self.cfg.robot.name,
-            key_prefix=self.prefix,
-            robot=RobotIdentity(
-                name=ident.name, robot_class=ident.robot_class, subclass=ident.subclass
-            )
-            if ident
-            else None,
-            robot_params=params.name if params else None,
-            versions=Versions(
-                bridge=_version("pioneer-bridge"),
-                schema_version=SCHEMA_VERSION,
-                zenoh=_version("eclipse-zenoh"),
-                python=platform.python_version(),
-            ),
-            config=self.cfg.model_dump(mode="json"),
-            keys={
-                k: f"{self.prefix}/{k}"
-                for k in (
-                    "odom",
-                    "sonar",
-                    "status",
-                    "nav",
-                    "cmd/goal",
-                    "goal",
-                    "cmd/vel",
-                    "cmd/stop",
-                    "cmd/estop",
-                    "info",
-                    "alive",
-                )
-            },
-        )
+        return info_msg(self.cfg, self.prefix, self.link.identity, self.link.params)
 
     # --- run ----------------------------------------------------------------------------------
 
@@ -569,10 +418,3 @@ class Daemon:
             if self.api is not None:
                 self.api.close()
                 self.api = None
-
-
-def _fin(x: float) -> float:
-    """JSON has no inf/nan: report them as a large sentinel / zero."""
-    if math.isnan(x):
-        return 0.0
-    return x if math.isfinite(x) else 1e300 * (1 if x > 0 else -1)

@@ -19,29 +19,17 @@ from __future__ import annotations
 import itertools
 import logging
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Literal
 
 import numpy as np
 
+from control.navigator import Navigator, PoseEstimate, StepDiagnostics
 from control.outcome import ArrivalConfig, ArrivalJudgement, acceptance_radius, judge_arrival
 
 from .messages import GoalOutcome, Mode
 
 log = logging.getLogger(__name__)
-
-
-class Navigator(Protocol):
-    def step(
-        self,
-        ranges: Sequence[float],
-        pose: tuple[float, float, float],
-        goal: tuple[float, float],
-        dt: float,
-    ) -> tuple[float, float, Any]: ...
-
-    def reset(self) -> None: ...
 
 
 @dataclass
@@ -92,7 +80,7 @@ class Output:
     motion: bool  # False: no active motion (hold zero, keep-alive only)
     send_stop: bool = False  # one-shot STOP command
     send_estop: bool = False  # one-shot ESTOP command
-    nav_diag: Any = None
+    nav_diag: StepDiagnostics | None = None  # the fused navigator's, else None
     nav_u: float = 0.0
     nav_w: float = 0.0
 
@@ -279,8 +267,10 @@ class ModeMachine:
             # judge arrival with the pose estimate the navigator steers by and its
             # covariance; a navigator without them falls back to raw odometry with unknown
             # uncertainty, so its goals end reached_uncertain at best
-            npose = getattr(diag, "pose", None) or pose
-            cov = getattr(diag, "pose_cov", None)
+            fused = diag if isinstance(diag, StepDiagnostics) else None  # fast path
+            est = fused or (diag if isinstance(diag, PoseEstimate) else None)
+            npose = est.pose if est is not None else pose
+            cov = est.pose_cov if est is not None else None
             self.nav_pose = (float(npose[0]), float(npose[1]), float(npose[2]))
             self.nav_cov = cov
             dist = math.hypot(g.x - npose[0], g.y - npose[1])
@@ -296,7 +286,7 @@ class ModeMachine:
                 if self._blocked(float(u)):
                     u = 0.0  # never push into a pressed front bumper / against a stall
                 out.v, out.w, out.motion = float(u), float(w), True
-                out.nav_diag, out.nav_u, out.nav_w = diag, float(u), float(w)
+                out.nav_diag, out.nav_u, out.nav_w = fused, float(u), float(w)
         return out
 
     def _end_goal(

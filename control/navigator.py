@@ -8,6 +8,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 from .controllers import (
     Controller,
@@ -119,6 +120,31 @@ class StepDiagnostics:
     u_fused: float = 0.0  # u before the safety governor
     free_arc: float = math.inf  # m, governor's free arc length (minus stop margin)
     pose_cov: tuple[tuple[float, float, float], ...] | None = None  # 3x3 of pose (x, y, theta)
+
+
+@runtime_checkable
+class PoseEstimate(Protocol):
+    """The part of a navigator's diagnostics a goal's arrival is judged by (``StepDiagnostics``
+    has it; control/outcome.py)."""
+
+    pose: Pose
+    pose_cov: tuple[tuple[float, float, float], ...] | None
+
+
+class Navigator(Protocol):
+    """What the daemon (bridge/modes.py) and the lab harness drive. ``FusedNavigator`` and its
+    baselines return ``StepDiagnostics``; other navigators may return their own diagnostics
+    (or None), which the daemon then does not read."""
+
+    def step(
+        self,
+        ranges: Sequence[float],
+        pose: Pose,
+        goal: tuple[float, float],
+        dt: float,
+    ) -> tuple[float, float, object]: ...
+
+    def reset(self) -> None: ...
 
 
 def _pair(poses: Sequence[SonarPoseLike], direction: float) -> tuple[int, int] | None:
