@@ -381,10 +381,22 @@ class Fleet:
         return proc
 
     def linetap(
-        self, name: str, robot_pty: str, link: Path, log: Path, timeout: float = 30.0
+        self,
+        name: str,
+        robot_pty: str,
+        link: Path,
+        log: Path,
+        timeout: float = 30.0,
+        *,
+        tcp: bool = False,
     ) -> tuple[Proc, str]:
         """Start the team's timestamping relay (`sim_firmware.linetap`, no faults) in front of
-        the emulator; returns it and the host-side path to give the daemon."""
+        the emulator; returns it and the host-side port to give the daemon: a pty path, or with
+        ``tcp`` a loopback ``socket://`` URL (the relay as a TCP server, like MobileSim's)."""
+        if tcp:
+            args = ["--robot", robot_pty, "--tcp", "127.0.0.1:0", "--log", str(log)]
+            proc, line = self.module(name, "sim_firmware.linetap", args, "TCP ", timeout)
+            return proc, "socket://" + line.split(None, 1)[1].strip()
         args = ["--robot", robot_pty, "--pty", "--link", str(link), "--log", str(log)]
         proc, line = self.module(name, "sim_firmware.linetap", args, "PTY ", timeout)
         return proc, line.split(None, 1)[1].strip()
@@ -576,15 +588,19 @@ def start_stack(
     baud: int | None = None,
     sim_extra: Sequence[str] = (),
     connect: Sequence[str] = (),
+    relay: str = "pty",
 ) -> Stack:
-    """Emulator on a pty, optionally behind linetap, and a daemon listening on a free port."""
+    """Emulator on a pty, optionally behind linetap (offering the daemon a pty, or with
+    ``relay="tcp"`` a loopback TCP port), and a daemon listening on a free port."""
     sim, pty = fleet.emulator(f"sim-{name}", world=world, seed=seed, baud=baud, extra=sim_extra)
     tap_proc: Proc | None = None
     log: Path | None = None
     port = pty
     if tap:
         log = fleet.dir / f"tap-{name}.csv"
-        tap_proc, port = fleet.linetap(f"tap-{name}", pty, fleet.dir / f"robot-{name}", log)
+        tap_proc, port = fleet.linetap(
+            f"tap-{name}", pty, fleet.dir / f"robot-{name}", log, tcp=relay == "tcp"
+        )
     ep = endpoint(free_port())
     d = fleet.daemon(name, port, listen=[ep], connect=connect, rate=rate, baud=baud or 9600)
     return Stack(name, sim, d, ep, tap_proc, log)

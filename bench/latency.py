@@ -1,11 +1,13 @@
 """Sensor-to-command and telemetry latency at 10 Hz, beside the echo floor, in one run.
 
-    python -m bench.latency [--quick] [--duration S]
+    python -m bench.latency [--quick] [--duration S] [--relay pty|tcp]
 
 Two robots run at once (same noise): emulator -> linetap -> daemon (navigating the office goal),
 and emulator -> linetap -> `bench.echo_floor` (a PULSE per SIP, nothing else). linetap stamps
 every packet with CLOCK_MONOTONIC: latency = first byte of the first host->robot packet after a
-SIP minus the moment the SIP's last byte was written to the host's pty. Telemetry latency = the
+SIP minus the moment the SIP's last byte was written to the host's pty. ``--relay tcp``: linetap
+offers the daemon a loopback TCP port instead of a pty (the daemon opens ``socket://``), as a
+client of MobileSim/AMRISim sees it; the echo floor stays on the pty. Telemetry latency = the
 same SIP moment to the receipt of the odom sample it produced by a Zenoh subscriber in this
 (separate) process; an upper bound on "SIP arrival in the daemon -> subscriber" by the pty hop.
 """
@@ -84,11 +86,17 @@ def stamped_latency(odom: list[tuple[int, dict[str, object]]], t0: float, t1: fl
 def main(argv: list[str] | None = None) -> int:
     p = base_parser(__doc__)
     p.add_argument("--duration", type=float, default=None, help="measured seconds (default 60)")
+    p.add_argument(
+        "--relay", choices=("pty", "tcp"), default="pty", help="daemon's side of linetap"
+    )
     a = p.parse_args(argv)
     duration = a.duration or (8.0 if a.quick else 60.0)
-    print_header(f"latency at 10 Hz, {duration:g} s, daemon beside echo floor" + nice_note(a.nice))
+    print_header(
+        f"latency at 10 Hz, {duration:g} s, daemon ({a.relay}) beside echo floor"
+        + nice_note(a.nice)
+    )
     with Fleet(nice=a.nice) as fleet:
-        st = start_stack(fleet, "lat", rate=10.0, seed=1)
+        st = start_stack(fleet, "lat", rate=10.0, seed=1, relay=a.relay)
         _fsim, fpty = fleet.emulator("sim-floor", seed=2)
         flog = fleet.dir / "tap-floor.csv"
         ftap, fport = fleet.linetap("tap-floor", fpty, fleet.dir / "robot-floor", flog)
@@ -128,11 +136,11 @@ def main(argv: list[str] | None = None) -> int:
     emit(
         Figure(
             "latency.cmd",
-            "sensor-to-command latency, daemon, 10 Hz",
+            f"sensor-to-command latency, daemon over {a.relay}, 10 Hz",
             "ms",
             d,
-            target="p50 <= 1 ms, p99 <= 3 ms",
-            met=d.median <= 1.0 and d.p99 <= 3.0,
+            target="p50 <= 0.45 ms, p99 <= 1 ms",
+            met=d.median <= 0.45 and d.p99 <= 1.0,
             note=f"{missed} SIPs without a command; floor median {f.median:.3g} ms",
         )
     )

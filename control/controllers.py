@@ -10,15 +10,12 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
+from protocol.angles import wrap_angle as wrap
+
 from .perception import Features, Perception
 
 Pose = tuple[float, float, float]
 Point = tuple[float, float]
-
-
-def wrap(a: float) -> float:
-    """Angle to (-pi, pi]."""
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 def sat(v: float, lim: float) -> float:

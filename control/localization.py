@@ -21,14 +21,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
+from protocol.angles import wrap_angle as _wrap
+
 from .perception import SonarPoseLike
 from .sonar_beam import beam_model
 
 Pose = tuple[float, float, float]
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 @dataclass(frozen=True, slots=True)

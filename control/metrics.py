@@ -11,6 +11,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
+from protocol.angles import wrap_angle as _wrap
+
 # Table I of the paper: (obtained, ideal), SI units except smoothness in degrees.
 PAPER_TABLE_I: dict[str, tuple[float, float]] = {
     "safety": (0.142, 0.500),  # m
@@ -42,10 +44,6 @@ class RunMetrics:
 
     def as_dict(self) -> dict[str, float | int | bool]:
         return asdict(self)
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 def compute_metrics(

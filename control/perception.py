@@ -10,6 +10,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from protocol.angles import wrap_angle as _wrap
+
 
 class SonarPoseLike(Protocol):
     """Anything with x, y (m) and heading (rad), e.g. ``protocol.SonarPose``."""
@@ -119,10 +121,6 @@ def _ring(poses: Sequence[SonarPoseLike], sonars: tuple[int, ...]) -> _Ring:
         lateral_span=span,
         rays=tuple(zip(x, y, c, s, strict=True)),
     )
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 class Perception:

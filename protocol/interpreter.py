@@ -6,21 +6,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .angles import wrap_angle
 from .geometry import RobotParams
 from .sip import SIP_MOVING, Sip
 
 _MASK = 0x7FFF  # §4.1: ARIA keeps 15 bits; masking also handles MobileSim's 16-bit counter
 _HALF = 0x4000
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap to (-pi, pi]."""
-    a = math.fmod(a, 2.0 * math.pi)
-    if a <= -math.pi:
-        a += 2.0 * math.pi
-    elif a > math.pi:
-        a -= 2.0 * math.pi
-    return a
 
 
 def _signed15(raw: int) -> int:

@@ -11,20 +11,13 @@ import enum
 import math
 from dataclasses import dataclass
 
+from protocol.angles import wrap_angle
 from protocol.geometry import RobotParams
 
 _V_EPS = 0.001  # m/s: "stopped" for the ESTOP latch (§3.1 ESTOP, MS behaviour)
 _W_EPS = math.radians(0.5)
 _MOVE_DONE = 0.002  # m
 _HEAD_DONE = math.radians(0.5)
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap to (-pi, pi]."""
-    a = math.fmod(a + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
 
 
 class TransMode(enum.Enum):

@@ -20,6 +20,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from protocol.angles import wrap_angle
+
 if TYPE_CHECKING:
     from protocol.geometry import RobotParams
 
@@ -104,16 +106,6 @@ def ramp(v0: float, target: float, accel: float, decel: float, dt: float) -> tup
         v = v_next
         left -= step
     return v, integral + v * left
-
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    a = math.fmod(a, 2.0 * math.pi)
-    if a > math.pi:
-        a -= 2.0 * math.pi
-    elif a <= -math.pi:
-        a += 2.0 * math.pi
-    return a
 
 
 def bumper_bits(bearings: np.ndarray) -> tuple[int, int]:
