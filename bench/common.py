@@ -13,9 +13,7 @@ import json
 import math
 import os
 import platform
-import selectors
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -27,6 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sim_firmware.launch import free_port, read_ready_line
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -234,12 +234,6 @@ class CpuWindow:
 # --- ports, processes ----------------------------------------------------------------------------
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def endpoint(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
 
@@ -339,7 +333,7 @@ class Fleet:
             argv += ["--baud", str(baud)]
         argv += list(extra)
         proc, popen = self.spawn(name, argv)
-        line = read_line(popen, timeout, prefix="PTY ")
+        line = read_ready_line(popen, timeout, prefix="PTY ")
         if line is None:
             raise RuntimeError(f"{name} did not print 'PTY <path>':\n{proc.tail()}")
         return proc, line.split(None, 1)[1].strip()
@@ -406,36 +400,10 @@ class Fleet:
     ) -> tuple[Proc, str]:
         """Start `python -m <module> <args>`; wait for a stdout line starting with ready_prefix."""
         proc, popen = self.spawn(name, [PY, "-m", module, *args])
-        line = read_line(popen, timeout, prefix=ready_prefix)
+        line = read_ready_line(popen, timeout, prefix=ready_prefix)
         if line is None:
             raise RuntimeError(f"{name} not ready ({ready_prefix!r}):\n{proc.tail()}")
         return proc, line
-
-
-def read_line(popen: subprocess.Popen[bytes], timeout: float, prefix: str = "") -> str | None:
-    """First stdout line starting with `prefix`, or None on timeout / exit."""
-    assert popen.stdout is not None
-    sel = selectors.DefaultSelector()
-    sel.register(popen.stdout, selectors.EVENT_READ)
-    deadline = time.monotonic() + timeout
-    buf = b""
-    fd = popen.stdout.fileno()
-    try:
-        while time.monotonic() < deadline:
-            if not sel.select(max(0.0, deadline - time.monotonic())):
-                continue
-            chunk = os.read(fd, 4096)
-            if not chunk:
-                return None
-            buf += chunk
-            while b"\n" in buf:
-                raw, buf = buf.split(b"\n", 1)
-                line = raw.decode(errors="replace")
-                if line.startswith(prefix):
-                    return line
-        return None
-    finally:
-        sel.close()
 
 
 def wait_for(pred: Callable[[], bool], timeout: float, interval: float = 0.02) -> bool:

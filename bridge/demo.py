@@ -14,7 +14,6 @@ import queue
 import re
 import select
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -24,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
+
+from sim_firmware.launch import free_port
 
 from .goal_cli import Follower, submit_goal
 from .messages import Nav, Odom, Sonar, Status
@@ -53,12 +54,6 @@ class Recording:
     sonar_min: list[tuple[float, float]] = field(default_factory=list)  # (t, min range)
     nav: list[Nav] = field(default_factory=list)
     status: Status | None = None
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _ready_line(p: subprocess.Popen[bytes], timeout: float) -> str:
@@ -152,7 +147,7 @@ def run_demo(
             print(f"emulator failed to start: {line!r}; see {sim_log}", file=sys.stderr)
             return 1
         pty = line.split(" ", 1)[1]
-        ep = f"tcp/127.0.0.1:{_free_port()}"
+        ep = f"tcp/127.0.0.1:{free_port()}"
         env = {**os.environ, "PIONEER_BRIDGE_GOAL_TIMEOUT": str(timeout)}
         daemon = subprocess.Popen(
             [

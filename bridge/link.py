@@ -24,6 +24,7 @@ from typing import Literal
 
 import serial
 
+from control.clock import ScaledClock
 from protocol import ConfigPacket, RobotParams, SyncReply
 from protocol.session import (
     LinkDown,
@@ -35,8 +36,6 @@ from protocol.session import (
     SessionSettings,
     SwitchBaud,
 )
-
-from .clock import ScaledClock
 
 log = logging.getLogger(__name__)
 

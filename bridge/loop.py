@@ -14,13 +14,13 @@ from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any
 
+from control.clock import ScaledClock
 from control.navigator import FusedNavigator, NavigatorConfig
 from control.outcome import ArrivalConfig
 from protocol import RobotState
 from protocol.session import LinkDown, LinkUp, Sensed
 
 from .api import EstopRequest, GoalRequest, Request, StopRequest, VelRequest, ZenohApi
-from .clock import ScaledClock
 from .config import BridgeConfig, NavSection, localization_fields
 from .limits import VelocityLimiter
 from .link import LinkEvent, LinkSettings, RobotLink, StateChanged

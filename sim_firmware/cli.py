@@ -12,13 +12,14 @@ import logging
 import sys
 from collections.abc import Sequence
 
+from control.clock import ScaledClock
 from control.sonar_beam import MODELS as SONAR_MODELS
 from protocol.errors import ProtocolError
 from protocol.geometry import params_for
 from protocol.packets import SyncReply
 
 from .firmware import Firmware
-from .transport import PtyEndpoint, Runner, SimClock, TcpEndpoint
+from .transport import PtyEndpoint, Runner, TcpEndpoint
 from .world import BUNDLED_WORLDS, load_world
 
 DEFAULT_TCP = "127.0.0.1:8101"  # MobileSim's port (§7.1)
@@ -178,7 +179,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     tcp = args.tcp is not None
     name = args.identity_name or ("MobileSim" if tcp else "pioneer-sim")
-    clock = SimClock(args.time_scale)
+    clock = ScaledClock(args.time_scale)
     fw = Firmware(
         robot,
         params,

@@ -1,7 +1,8 @@
 """Serve a `Firmware` over a pty (like a serial port) or TCP (like MobileSim on 8101).
 
-One thread, one `select()` loop. Time is a `SimClock`: simulated seconds run `scale` times
-faster than real ones; the SIP period, watchdog and UART pacing all count simulated time.
+One thread, one `select()` loop. Time is a `control.clock.ScaledClock`: simulated seconds run
+`scale` times faster than real ones; the SIP period, watchdog and UART pacing count simulated
+time.
 
 pty facts (ecosystem §4.5): `tty.setraw` on the slave, and the slave fd stays open in this
 process so a client can close/reopen the port without the master seeing EIO.
@@ -31,8 +32,10 @@ import sys
 import termios
 import time
 import tty
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import FrameType
+
+from control.clock import ScaledClock
 
 from .firmware import Firmware
 from .pacing import UartPacer
@@ -41,20 +44,6 @@ log = logging.getLogger("sim_firmware.transport")
 
 _STALE_INPUT = 2048  # bytes unread in the pty: nobody is listening -> drop like a real line
 _MAX_WAIT = 0.5  # s real: upper bound on one select() so signals/timers are never starved
-
-
-@dataclass
-class SimClock:
-    """Simulated time = (monotonic - t0) * scale."""
-
-    scale: float = 1.0
-    t0: float = field(default_factory=time.monotonic)
-
-    def now(self) -> float:
-        return (time.monotonic() - self.t0) * self.scale
-
-    def real_delay(self, sim_dt: float) -> float:
-        return max(0.0, sim_dt / self.scale)
 
 
 class PtyEndpoint:
@@ -227,7 +216,7 @@ class Runner:
 
     firmware: Firmware
     endpoint: Endpoint
-    clock: SimClock
+    clock: ScaledClock
     paced: bool = False  # release bytes at firmware.host_baud (10 bits/byte)
     unplug_seconds: float = 3.0
     _stop: bool = False

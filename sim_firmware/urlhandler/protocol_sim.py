@@ -6,7 +6,7 @@ Query parameters (all optional): ``seed`` (1), ``time_scale`` (1), ``robot`` (p3
 MobileSim's TCP port: closing the port ends the session). ``<world>`` is a bundled world name or
 a JSON file path.
 
-A thread runs the firmware on its own ``SimClock`` (simulated seconds, ``time_scale`` times wall
+A thread runs the firmware on its own ``ScaledClock`` (simulated seconds, ``time_scale`` times wall
 time, like the emulator process) and writes its output into a pipe, so the port has a real
 ``fileno()`` that ``select()`` works on. ``write()`` hands bytes straight to the firmware.
 """
@@ -25,10 +25,10 @@ from typing import Any
 
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
+from control.clock import ScaledClock
 from protocol import SyncReply, params_for
 
 from ..firmware import Firmware
-from ..transport import SimClock
 from ..world import load_world
 
 _MAX_WAIT = 0.05  # s wall: upper bound of one firmware-thread wait
@@ -48,7 +48,7 @@ def parse_sim_url(url: str) -> tuple[str, dict[str, str]]:
     return world, opts
 
 
-def build_firmware(world_name: str, opts: dict[str, str], clock: SimClock) -> Firmware:
+def build_firmware(world_name: str, opts: dict[str, str], clock: ScaledClock) -> Firmware:
     from ..robot import SimRobot  # numpy-heavy
 
     world = load_world(world_name)
@@ -80,7 +80,7 @@ class Serial(SerialBase):
 
     is_open: bool
     firmware: Firmware
-    clock: SimClock
+    clock: ScaledClock
 
     def open(self) -> None:
         if self._port is None:
@@ -89,7 +89,7 @@ class Serial(SerialBase):
             raise SerialException("port already open")
         world, opts = parse_sim_url(str(self._port))
         try:
-            self.clock = SimClock(float(opts.get("time_scale", "1")))
+            self.clock = ScaledClock(float(opts.get("time_scale", "1")))
             self.firmware = build_firmware(world, opts, self.clock)
         except (ValueError, OSError) as e:
             raise SerialException(f"sim://: {e}") from e

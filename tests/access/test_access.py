@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import socket
 import subprocess
 import threading
 import time
@@ -34,17 +33,12 @@ from bridge.access import (
     read_users,
 )
 from bridge.zconf import session_config
+from sim_firmware.launch import free_port
 
 P = "pioneer/acl1"
 TIMEOUT = 5.0  # positive waits (returns as soon as the event fires)
 NEGATIVE_WAIT = 1.0  # bounded wait for something that must NOT happen
 USERS = {"operator": "op-Secret:1", "viewer": "view-secret", "stranger": "str-secret"}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def secret_file(path: Path, text: str) -> Path:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.bridge.conftest import free_port
+from sim_firmware.launch import free_port
 from tests.bridge.procs import Proc, start_daemon, start_sim
 
 USERS = {"operator": "op-Secret:1", "viewer": "view-secret"}

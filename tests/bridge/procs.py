@@ -7,7 +7,6 @@ import json
 import os
 import queue
 import re
-import select
 import signal
 import subprocess
 import sys
@@ -23,6 +22,7 @@ from pydantic import BaseModel
 
 from bridge.messages import GoalReply, Nav, Odom, Sonar, Status
 from bridge.zconf import client_config
+from sim_firmware.launch import read_ready_line
 
 PY = sys.executable
 
@@ -44,20 +44,6 @@ class Proc:
                 self.popen.kill()
                 self.popen.wait(5)
         return self.popen.returncode
-
-
-def _read_ready_line(p: subprocess.Popen[bytes], timeout: float) -> str:
-    assert p.stdout is not None
-    end = time.monotonic() + timeout
-    buf = b""
-    while time.monotonic() < end and b"\n" not in buf:
-        r, _, _ = select.select([p.stdout], [], [], 0.1)
-        if r:
-            chunk = os.read(p.stdout.fileno(), 256)
-            if not chunk:
-                break
-            buf += chunk
-    return buf.decode().strip()
 
 
 def start_sim(
@@ -86,7 +72,7 @@ def start_sim(
         *extra,
     ]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log.open("wb"))
-    line = _read_ready_line(p, 20.0)
+    line = read_ready_line(p, 20.0) or ""
     m = re.fullmatch(r"(PTY|TCP) (\S+)", line)
     if m is None:
         p.kill()

@@ -16,10 +16,10 @@ import pytest
 
 from protocol import Packet, SyncReply, params_for
 from sim_firmware.firmware import Firmware
+from sim_firmware.launch import free_port
 from sim_firmware.robot import SimRobot
 from sim_firmware.world import load_world
 
-from .conftest import free_port
 from .procs import start_daemon, watcher
 
 

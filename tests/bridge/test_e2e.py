@@ -21,7 +21,8 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import free_port
+from sim_firmware.launch import free_port
+
 from .procs import Proc, Watcher, start_daemon, start_sim, true_poses, watcher
 
 K = 5.0  # time scale for most tests

@@ -14,8 +14,8 @@ import pytest
 
 from bridge.config import load_config
 from bridge.loop import Daemon
+from sim_firmware.launch import free_port
 
-from .conftest import free_port
 from .procs import Watcher, watcher
 
 K = 5.0

@@ -11,8 +11,8 @@ import math
 from pathlib import Path
 
 from bridge.messages import GoalResult
+from sim_firmware.launch import free_port
 
-from .conftest import free_port
 from .procs import Proc, Watcher, start_daemon, start_sim, true_poses, watcher
 
 K = 5.0  # simulated seconds per wall second

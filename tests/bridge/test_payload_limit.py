@@ -9,7 +9,8 @@ from pathlib import Path
 
 import zenoh
 
-from .conftest import free_port
+from sim_firmware.launch import free_port
+
 from .procs import start_daemon, start_sim, watcher
 
 MB = 1 << 20

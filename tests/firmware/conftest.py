@@ -25,12 +25,6 @@ REPO = Path(__file__).resolve().parents[2]
 TIMEOUT = 10.0  # generous: every wait polls for an event, never a fixed sleep
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def wait_for(pred: Callable[[], bool], timeout: float = TIMEOUT, poll: float = 0.02) -> None:
     end = time.monotonic() + timeout
     while not pred():

@@ -8,8 +8,9 @@ import time
 from collections.abc import Callable
 
 from protocol import ClientConnection, ConfigReceived, Connected, SipReceived, encode_command
+from sim_firmware.launch import free_port
 
-from .conftest import TIMEOUT, Client, Link, SimProcess, free_port, is_a, wait_for
+from .conftest import TIMEOUT, Client, Link, SimProcess, is_a, wait_for
 
 SimFactory = Callable[..., SimProcess]
 

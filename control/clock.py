@@ -1,7 +1,8 @@
 """A monotonic clock in simulated seconds: ``now() = scale * (monotonic() - origin)``.
 
-Everything in the daemon (loop period, SIP timeout, dead-man, backoff, goal timeout) is expressed in
-simulated seconds; only this class converts to wall time. With scale 1 it is plain wall time.
+Everything in the daemon (loop period, SIP timeout, dead-man, backoff, goal timeout) and in the
+emulator (SIP period, watchdog, UART pacing) is expressed in simulated seconds; only this class
+converts to wall time. With scale 1 it is plain wall time. The one clock of the project.
 """
 
 from __future__ import annotations
@@ -26,6 +27,10 @@ class ScaledClock:
 
     def to_wall(self, sim_seconds: float) -> float:
         return sim_seconds / self.scale
+
+    def real_delay(self, sim_dt: float) -> float:
+        """Wall seconds until ``sim_dt`` simulated seconds from now (0 if in the past)."""
+        return max(0.0, sim_dt / self.scale)
 
     def sleep_until(self, t: float, stop: threading.Event | None = None) -> bool:
         """Sleep until simulated time ``t``; returns False early if ``stop`` gets set."""
