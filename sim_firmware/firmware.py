@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -62,6 +63,8 @@ TICKS_PER_MM = 128  # ENCODERpac scale (ARCOS TicksMM default; an assumption, §
 Transport = Literal["serial", "tcp"]
 
 # Commands a real controller accepts but this emulator does not model (not "unknown").
+_Handler = Callable[[CommandPacket, int, float], None]
+
 _IGNORED = frozenset(
     {
         Command.POLLING,
@@ -170,6 +173,7 @@ class Firmware:
         self._last_rx: float = self._t
         self._next_sip: float = self._t + self.sip_period
         self._new_session_state()
+        self._commands = self._command_table()
 
     # -- public API ----------------------------------------------------------------------------
     @property
@@ -275,94 +279,140 @@ class Firmware:
     def _on_command(self, cmd: CommandPacket, now: float) -> None:
         self.stats.commands += 1
         c = cmd.command
-        v = cmd.value
-        iv = 0 if v is None else v
-        mag = abs(iv)
-        m = self.motion
-        lim = m.limits
-        if c == Command.PULSE:
-            return  # only resets the watchdog
-        if c == Command.ENABLE:
-            self.motors_enabled = mag != 0  # MS uses the magnitude
-            m.stop()
-            m.v_out = m.w_out = 0.0
-            log.info("motors %s", "enabled" if self.motors_enabled else "disabled")
-        elif c in (Command.VEL, Command.RVEL, Command.ROTATE, Command.VEL2, Command.HEAD):
-            if not self._motion_allowed():
-                return
-            ok = True
-            if c == Command.VEL:
-                ok = m.set_vel(iv / 1000.0)
-            elif c in (Command.RVEL, Command.ROTATE):
-                ok = m.set_rvel(math.radians(iv))
-            elif c == Command.VEL2:
-                left, right = split_vel2(iv, self.params.vel2_divisor)
-                ok = m.set_wheels(left / 1000.0, right / 1000.0)
-            else:
-                ok = m.set_heading(math.radians(iv))
-            if not ok:
-                self.stats.motion_ignored += 1
-        elif c == Command.DHEAD:
-            if self._motion_allowed() and not m.set_heading(self.odometry()[2] + math.radians(iv)):
-                self.stats.motion_ignored += 1
-        elif c == Command.MOVE:
-            if self._motion_allowed() and not m.move(iv / 1000.0):
-                self.stats.motion_ignored += 1
-        elif c == Command.STOP:
-            m.stop()
-        elif c in (Command.ESTOP, Command.QSTOP):  # MS: QSTOP is handled like ESTOP
-            m.estop()
-            self.robot.halt()  # fast stop, overriding the decel limits
-            log.info("ESTOP at t=%.2f", now)
-        elif c == Command.SETV:
-            lim.max_vel = min(mag / 1000.0, self.params.max_vel)
-        elif c == Command.SETRV:
-            lim.max_rot_vel = min(math.radians(mag), self.params.max_rot_vel)
-        elif c == Command.SETA:  # > 0 accel, < 0 decel (§3.1)
-            if iv > 0:
-                lim.trans_accel = iv / 1000.0
-            elif iv < 0:
-                lim.trans_decel = -iv / 1000.0
-        elif c == Command.SETRA:
-            if iv > 0:
-                lim.rot_accel = math.radians(iv)
-            elif iv < 0:
-                lim.rot_decel = math.radians(-iv)
-        elif c == Command.SONAR:
-            self.sonar_on = mag != 0
-            self._sonar_new.clear()
-        elif c == Command.CONFIG:
-            self._pending.append(self._config_bytes())
-        elif c == Command.ENCODER:
-            self.encoder_mode = min(mag, 2)  # 0 stop, 1 one, >=2 continuous (§3.1)
-        elif c == Command.SETO:
-            self._seto(cmd)
-        elif c == Command.BUMPSTALL:
-            self.bumpstall = mag & 3
-        elif c == Command.HOSTBAUD:
-            baud = HOSTBAUD_RATES[mag] if 0 <= mag < len(HOSTBAUD_RATES) else None  # §2.6
-            self.stats.host_baud = baud
-            if baud is not None and self.transport == "serial":
-                self.host_baud = baud
-                log.info("HOSTBAUD %d -> %d baud", mag, baud)
-        elif c == Command.BATTEST:  # §3.1: fake battery, tenths of a volt, 0 = real (MS)
-            self.battery_override = mag / 10.0 if mag else None
-        elif c == Command.SIM_STAT:
-            self.simstat_mode = min(mag, 2)
-        elif c == Command.SIM_SET_POSE:
-            pose = decode_sim_set_pose(cmd)
-            if pose is not None:
-                x, y, th = pose
-                self.robot.set_true_pose(x / 1000.0, y / 1000.0, math.radians(th))
-        elif c == Command.SIM_RESET:  # §7.2: odometry 0,0,0 and back to the start pose
-            self.robot.reset(odometry=(0.0, 0.0, 0.0))
-            self.motion.stop()
+        iv = 0 if cmd.value is None else cmd.value
+        handler = self._commands.get(c)
+        if handler is not None:
+            handler(cmd, iv, now)
         elif c in _IGNORED:
             self.stats.ignored_commands += 1
         else:
             self.stats.unknown_commands += 1
             self.stats.unknown_ids[c] += 1
             log.debug("unknown command %d ignored", c)
+
+    def _command_table(self) -> dict[int, _Handler]:
+        """{command: handler}; each gets the packet, its integer argument (0 if none) and now."""
+        motion = self._cmd_motion
+        return {
+            Command.PULSE: lambda cmd, iv, now: None,  # only resets the watchdog
+            Command.ENABLE: self._cmd_enable,
+            Command.VEL: motion,
+            Command.RVEL: motion,
+            Command.ROTATE: motion,
+            Command.VEL2: motion,
+            Command.HEAD: motion,
+            Command.DHEAD: self._cmd_dhead,
+            Command.MOVE: self._cmd_move,
+            Command.STOP: lambda cmd, iv, now: self.motion.stop(),
+            Command.ESTOP: self._cmd_estop,
+            Command.QSTOP: self._cmd_estop,  # MS: QSTOP is handled like ESTOP
+            Command.SETV: self._cmd_setv,
+            Command.SETRV: self._cmd_setrv,
+            Command.SETA: self._cmd_seta,
+            Command.SETRA: self._cmd_setra,
+            Command.SONAR: self._cmd_sonar,
+            Command.CONFIG: lambda cmd, iv, now: self._pending.append(self._config_bytes()),
+            Command.ENCODER: self._cmd_encoder,
+            Command.SETO: lambda cmd, iv, now: self._seto(cmd),
+            Command.BUMPSTALL: self._cmd_bumpstall,
+            Command.HOSTBAUD: self._cmd_hostbaud,
+            Command.BATTEST: self._cmd_battest,
+            Command.SIM_STAT: self._cmd_sim_stat,
+            Command.SIM_SET_POSE: self._cmd_sim_set_pose,
+            Command.SIM_RESET: self._cmd_sim_reset,
+        }
+
+    def _cmd_enable(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        m = self.motion
+        self.motors_enabled = abs(iv) != 0  # MS uses the magnitude
+        m.stop()
+        m.v_out = m.w_out = 0.0
+        log.info("motors %s", "enabled" if self.motors_enabled else "disabled")
+
+    def _cmd_motion(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        if not self._motion_allowed():
+            return
+        m, c = self.motion, cmd.command
+        if c == Command.VEL:
+            ok = m.set_vel(iv / 1000.0)
+        elif c in (Command.RVEL, Command.ROTATE):
+            ok = m.set_rvel(math.radians(iv))
+        elif c == Command.VEL2:
+            left, right = split_vel2(iv, self.params.vel2_divisor)
+            ok = m.set_wheels(left / 1000.0, right / 1000.0)
+        else:
+            ok = m.set_heading(math.radians(iv))
+        if not ok:
+            self.stats.motion_ignored += 1
+
+    def _cmd_dhead(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        m = self.motion
+        if self._motion_allowed() and not m.set_heading(self.odometry()[2] + math.radians(iv)):
+            self.stats.motion_ignored += 1
+
+    def _cmd_move(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        if self._motion_allowed() and not self.motion.move(iv / 1000.0):
+            self.stats.motion_ignored += 1
+
+    def _cmd_estop(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        self.motion.estop()
+        self.robot.halt()  # fast stop, overriding the decel limits
+        log.info("ESTOP at t=%.2f", now)
+
+    def _cmd_setv(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        self.motion.limits.max_vel = min(abs(iv) / 1000.0, self.params.max_vel)
+
+    def _cmd_setrv(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        self.motion.limits.max_rot_vel = min(math.radians(abs(iv)), self.params.max_rot_vel)
+
+    def _cmd_seta(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        lim = self.motion.limits  # > 0 accel, < 0 decel (§3.1)
+        if iv > 0:
+            lim.trans_accel = iv / 1000.0
+        elif iv < 0:
+            lim.trans_decel = -iv / 1000.0
+
+    def _cmd_setra(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        lim = self.motion.limits
+        if iv > 0:
+            lim.rot_accel = math.radians(iv)
+        elif iv < 0:
+            lim.rot_decel = math.radians(-iv)
+
+    def _cmd_sonar(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        self.sonar_on = abs(iv) != 0
+        self._sonar_new.clear()
+
+    def _cmd_encoder(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        self.encoder_mode = min(abs(iv), 2)  # 0 stop, 1 one, >=2 continuous (§3.1)
+
+    def _cmd_bumpstall(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        self.bumpstall = abs(iv) & 3
+
+    def _cmd_hostbaud(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        mag = abs(iv)
+        baud = HOSTBAUD_RATES[mag] if mag < len(HOSTBAUD_RATES) else None  # §2.6
+        self.stats.host_baud = baud
+        if baud is not None and self.transport == "serial":
+            self.host_baud = baud
+            log.info("HOSTBAUD %d -> %d baud", mag, baud)
+
+    def _cmd_battest(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        mag = abs(iv)  # §3.1: fake battery, tenths of a volt, 0 = real (MS)
+        self.battery_override = mag / 10.0 if mag else None
+
+    def _cmd_sim_stat(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        self.simstat_mode = min(abs(iv), 2)
+
+    def _cmd_sim_set_pose(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        pose = decode_sim_set_pose(cmd)
+        if pose is not None:
+            x, y, th = pose
+            self.robot.set_true_pose(x / 1000.0, y / 1000.0, math.radians(th))
+
+    def _cmd_sim_reset(self, cmd: CommandPacket, iv: int, now: float) -> None:
+        self.robot.reset(odometry=(0.0, 0.0, 0.0))  # §7.2: odometry 0,0,0, back to the start
+        self.motion.stop()
 
     def _seto(self, cmd: CommandPacket) -> None:
         """SETO: odometry to (0,0,0); MS also accepts x, y, th as 3 x s16 (mm, mm, deg, §3.1)."""
