@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import logging
 import signal
@@ -16,6 +17,7 @@ from .config import BridgeConfig, ConfigError, example_toml, load_config
 from .logsetup import setup_logging
 
 log = logging.getLogger("bridge")
+DEMO_MODULE = "sim_firmware.lab.demo"  # the lab, not installed on a robot
 
 
 def _cli_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
@@ -126,14 +128,21 @@ def cmd_check_config(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import run_demo
-
-    return run_demo(
-        time_scale=args.time_scale,
-        out_dir=args.out,
-        seed=args.seed,
-        rate=args.rate,
-        timeout=args.timeout,
+    """The demo lives in the lab (sim_firmware/lab/demo.py); looked up by name only when run,
+    so the daemon itself never imports the lab."""
+    try:
+        demo = importlib.import_module(DEMO_MODULE)
+    except ImportError as e:
+        log.error("the demo needs the lab package (%s): %s", DEMO_MODULE, e)
+        return 2
+    return int(
+        demo.run_demo(
+            time_scale=args.time_scale,
+            out_dir=args.out,
+            seed=args.seed,
+            rate=args.rate,
+            timeout=args.timeout,
+        )
     )
 
 

@@ -24,11 +24,10 @@ from pathlib import Path
 
 import zenoh
 
+from bridge.goal_cli import Follower, submit_goal
+from bridge.messages import Nav, Odom, Sonar, Status
+from bridge.zconf import client_config
 from sim_firmware.launch import free_port
-
-from .goal_cli import Follower, submit_goal
-from .messages import Nav, Odom, Sonar, Status
-from .zconf import client_config
 
 GOAL = (5.0, 5.5)  # paper Sec. V
 PREFIX = "pioneer/demo"
