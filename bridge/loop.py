@@ -85,6 +85,12 @@ class _NoNavigator:
     def reset(self) -> None:
         pass
 
+    def new_goal(self) -> None:
+        pass
+
+    def track(self, ranges: Any, pose: Any, dt: float) -> Any:
+        return pose
+
 
 @dataclass
 class LoopCounters:

@@ -43,6 +43,12 @@ class Navigator(Protocol):
 
     def reset(self) -> None: ...
 
+    def new_goal(self) -> None: ...
+
+    def track(
+        self, ranges: Sequence[float], pose: tuple[float, float, float], dt: float
+    ) -> Any: ...
+
 
 @dataclass
 class Goal:
@@ -147,7 +153,7 @@ class ModeMachine:
         self.goal = Goal(gid, x, y, tol, now, arrival=self.arrival)
         self.goal_distance = None
         self.nav_pose = self.nav_cov = None
-        self.navigator.reset()
+        self.navigator.new_goal()  # the pose estimate carries on (same odometry frame)
         self._contact_since = None
         self._set("navigating", f"goal {gid}")
         return Decision(True, id=gid, tolerance=tol, radius=self.goal.radius)
@@ -242,6 +248,8 @@ class ModeMachine:
     def link_restored(self, now: float, odometry_reset: str | None) -> None:
         """First SIP after a reconnect: resume a paused goal, or end it if the odometry it was
         set in no longer holds (robot power-cycled / replaced: ``odometry_reset`` says why)."""
+        if odometry_reset:
+            self.navigator.reset()  # a new odometry frame: the pose estimate starts over
         g, since = self.goal, self._paused_since
         if g is None or since is None:
             return
@@ -297,6 +305,9 @@ class ModeMachine:
                     u = 0.0  # never push into a pressed front bumper / against a stall
                 out.v, out.w, out.motion = float(u), float(w), True
                 out.nav_diag, out.nav_u, out.nav_w = diag, float(u), float(w)
+            return out
+        # between goals the navigator keeps its pose estimate current (same odometry frame)
+        self.navigator.track(ranges.tolist(), pose, dt)
         return out
 
     def _end_goal(

@@ -98,6 +98,7 @@ class HeadingFixConfig:
     # the guard: a fix may not take the heading further from raw odometry's than guard_k
     # standard deviations of odometry's own heading error (docs/localization.md)
     guard_k: float = 3.0
+    max_step: float = 1.0  # m: a longer odometry increment is a new frame (reset, not motion)
     front_fit: bool = True  # also fit a wall ahead (the +-10/30/50 deg discs) when no side fits
     dir_info: float = math.radians(1.0)  # a reference needs the fits' combined sd below this
     scale_floor: float = 0.004  # sd of the scale after any number of runs (model error)
@@ -409,8 +410,14 @@ class HeadingCorrector:
             self._scaled()
 
     def update(self, odom: Pose) -> Pose:
-        """Re-integrate the odometry increment with the corrected heading."""
+        """Re-integrate the odometry increment with the corrected heading. An increment
+        longer than ``max_step`` is no motion but a new odometry frame: start over there."""
         self.last_fwd = self.last_dth = 0.0
+        if (
+            self.prev is not None
+            and math.hypot(odom[0] - self.prev[0], odom[1] - self.prev[1]) > self.cfg.max_step
+        ):
+            self.reset()
         if self.prev is None:
             self.prev = odom
             self.pose = self.raw = odom

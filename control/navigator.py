@@ -164,6 +164,13 @@ class FusedNavigator:
         self.reset()
 
     def reset(self) -> None:
+        """A new run in a new odometry frame: control state and the pose estimate."""
+        self.new_goal()
+        self.localizer.reset()
+
+    def new_goal(self) -> None:
+        """A new goal in the same odometry frame: controllers, supervisor, filters, escape
+        and dead-end memory start over; the pose estimate and its covariance carry on."""
         self.perception.reset()
         for c in self.ctrl.values():
             c.reset()
@@ -178,7 +185,6 @@ class FusedNavigator:
         self._escape_side = 1.0
         self._stuck_at: tuple[float, float] | None = None
         self._stuck_count = 0
-        self.localizer.reset()
         self.memory.reset()
         self.safety.reset()
 
@@ -189,16 +195,7 @@ class FusedNavigator:
         self.t += dt
         odom = pose
         loc = self.localizer
-        loc.update(odom)
-        loc.observe_front(float(ranges[self._front[0]]), float(ranges[self._front[1]]))
-        if self._rear is not None:
-            loc.observe_rear(float(ranges[self._rear[0]]), float(ranges[self._rear[1]]))
-        pose = loc.pose
-        f = self.perception.features(ranges, pose[2])
-        walls = [(1, f.phi_l)] if f.wall_l else []
-        if f.wall_r:
-            walls.append((-1, f.phi_r))
-        loc.observe_walls(ranges, walls, loc.last_dth / dt if dt > 0.0 else 0.0)
+        pose, f = self._localize(ranges, odom, dt)
         rho, alpha = goal_polar(pose, goal)
         # clearance toward the goal with peak hold (released at goal_hold_rate m/s), so an
         # opening on the goal side stays "seen" while the robot turns into it (PROPOSAL)
@@ -262,6 +259,26 @@ class FusedNavigator:
             pose_cov=loc.covariance,
         )
         return u, w, diag
+
+    def _localize(self, ranges: Sequence[float], odom: Pose, dt: float) -> tuple[Pose, Features]:
+        """Odometry in, the corrected pose (before this step's wall fix) and the features."""
+        loc = self.localizer
+        loc.update(odom)
+        loc.observe_front(float(ranges[self._front[0]]), float(ranges[self._front[1]]))
+        if self._rear is not None:
+            loc.observe_rear(float(ranges[self._rear[0]]), float(ranges[self._rear[1]]))
+        pose = loc.pose
+        f = self.perception.features(ranges, pose[2])
+        walls = [(1, f.phi_l)] if f.meas_l else []  # this sweep's walls, not the held ones
+        if f.meas_r:
+            walls.append((-1, f.phi_r))
+        loc.observe_walls(ranges, walls, loc.last_dth / dt if dt > 0.0 else 0.0)
+        return pose, f
+
+    def track(self, ranges: Sequence[float], odom: Pose, dt: float) -> Pose:
+        """Between goals (idle, teleop, stopped): keep the pose estimate and its covariance
+        current, so the next goal starts from them. Returns the corrected pose."""
+        return self._localize(ranges, odom, dt)[0]
 
     def _escape(
         self, odom: Pose, pose: Pose, rho: float, f: Features, w: float, dt: float

@@ -43,6 +43,11 @@ class PerceptionConfig:
     goal_cone: float = math.radians(45.0)  # half-angle of the goal-direction clearance
     goal_band: float = 0.3  # m: > 0 measures it along a band of this half-width (README)
     goal_behind: float = math.radians(135.0)  # goal bearings beyond this: nothing seen (0 m)
+    # context hysteresis (control/README.md, Fig. 9 chatter): a wall becomes
+    # a context after wall_on consecutive sweeps measure it and stays one through wall_off
+    # sweeps that do not, with its last measured angle and distance (1/0: no hysteresis)
+    wall_on: int = 2
+    wall_off: int = 3
 
 
 @dataclass(slots=True)
@@ -71,6 +76,8 @@ class Features:
     min_range: float  # min over used sonars (safety index input)
     r: list[float]  # clipped ranges of the used sonars, ring order
     in_context: dict[str, bool] = field(default_factory=dict)
+    meas_l: bool = False  # the wall measured in this sweep (wall_l/wall_r: with hysteresis)
+    meas_r: bool = False
     d_goal: float = 3.0  # clearance toward the goal bearing (set by the navigator)
 
 
@@ -165,6 +172,27 @@ class Perception:
     def reset(self) -> None:
         self.psi: float | None = None  # world heading of the tracked walls (odometry frame)
         self.psi_age = 0
+        # per side (left, right): [sweeps on, sweeps off, held, phi, dist]
+        self._held: list[list[float]] = [[0, 0, 0, 0.0, 0.0], [0, 0, 0, 0.0, 0.0]]
+
+    def _hold(self, side: int, seen: bool, phi: float, dist: float) -> tuple[bool, float, float]:
+        """Context hysteresis (wall_on / wall_off) for one side's wall."""
+        h = self._held[side]
+        cfg = self.cfg
+        if seen:
+            h[0] += 1
+            h[1] = 0
+            h[3], h[4] = phi, dist
+            if h[0] >= cfg.wall_on:
+                h[2] = 1
+            return bool(h[2]), phi, dist
+        h[0] = 0
+        h[1] += 1
+        if h[2] and h[1] > cfg.wall_off:
+            h[2] = 0
+        if h[2]:
+            return True, h[3], h[4]
+        return False, phi, dist
 
     def _track(
         self, wall_l: bool, phi_l: float, wall_r: bool, phi_r: float, theta: float | None
@@ -230,6 +258,9 @@ class Perception:
         wall_l, phi_l, dist_l = self._wall(r, ring.lat_l, True)
         wall_r, phi_r, dist_r = self._wall(r, ring.lat_r, False)
         wall_l, wall_r, path_angle = self._track(wall_l, phi_l, wall_r, phi_r, theta)
+        meas_l, meas_r = wall_l, wall_r
+        wall_l, phi_l, dist_l = self._hold(0, wall_l, phi_l, dist_l)
+        wall_r, phi_r, dist_r = self._hold(1, wall_r, phi_r, dist_r)
         if not cfg.path_frame:
             path_angle = 0.0
         cp, sp = math.cos(path_angle), math.sin(path_angle)
@@ -279,4 +310,6 @@ class Perception:
                 "GS": True,  # odometry is always available
                 "OA": True,  # Sec. IV: always kept active
             },
+            meas_l=meas_l,
+            meas_r=meas_r,
         )

@@ -39,7 +39,7 @@ class StraightNav:
     ``sigma`` (None: no diagnostics at all). Enough to test the mode machine."""
 
     def __init__(self, sigma: float | None = 0.01) -> None:
-        self.resets = 0
+        self.resets = self.goals = self.tracked = 0
         self.sigma = sigma
 
     def step(
@@ -49,6 +49,13 @@ class StraightNav:
 
     def reset(self) -> None:
         self.resets += 1
+
+    def new_goal(self) -> None:
+        self.goals += 1
+
+    def track(self, ranges: Sequence[float], pose: tuple[float, float, float], dt: float) -> Any:
+        self.tracked += 1
+        return pose
 
 
 def machine() -> ModeMachine:
@@ -76,6 +83,24 @@ def test_goal_reached_and_timeout() -> None:
     m.step(11.5, 0.1, (0.0, 0.0, 0.0), R)
     assert m.last_result.outcome == "unreachable" and m.last_result.id == d.id
     assert not m.step(11.6, 0.1, (0.0, 0.0, 0.0), R).motion
+
+
+def test_the_pose_estimate_carries_on_between_goals() -> None:
+    """A goal starts the navigator's control state over but keeps its pose estimate (same
+    odometry frame); between goals it is fed every cycle; a reset odometry frame resets it."""
+    m = machine()
+    nav = m.navigator
+    assert isinstance(nav, StraightNav)
+    m.step(0.1, 0.1, (0.0, 0.0, 0.0), R)  # idle
+    m.request_goal(1.0, 0.0, None, 0.2, link_ok=True)
+    m.step(0.3, 0.1, (0.5, 0.0, 0.0), R)  # navigating: step, not track
+    assert (nav.tracked, nav.goals, nav.resets) == (1, 1, 0)
+    m.request_stop(0.4)
+    m.step(0.5, 0.1, (0.5, 0.0, 0.0), R)
+    m.step(0.6, 0.1, (0.5, 0.0, 0.0), R)
+    assert (nav.tracked, nav.goals, nav.resets) == (3, 1, 0)
+    m.link_restored(0.7, "odometry restarted at (0, 0, 0)")
+    assert nav.resets == 1
 
 
 def test_goal_rejections_and_preemption() -> None:

@@ -6,6 +6,7 @@ import math
 import random
 from collections.abc import Sequence
 
+import numpy as np
 import pytest
 
 from control.localization import HeadingCorrector, HeadingFixConfig, WallFit
@@ -156,3 +157,85 @@ def test_a_fix_far_outside_its_uncertainty_is_ignored() -> None:
     assert hc.pose[2] == before
     hc.observe_wall(math.radians(1.0), math.radians(1.0) ** 2)
     assert hc.pose[2] != before
+
+
+def _rotated_l_corridor(angle: float) -> World:
+    """An L-shaped corridor 1.6 m wide (8 m along x, then 6 m along y), rotated by ``angle``
+    about the start: no wall runs along the start frame's axes."""
+    walls = [
+        (-1.0, -0.8, 8.8, -0.8),
+        (8.8, -0.8, 8.8, 6.0),
+        (-1.0, 0.8, 7.2, 0.8),
+        (7.2, 0.8, 7.2, 6.0),
+        (-1.0, -0.8, -1.0, 0.8),
+        (7.2, 6.0, 8.8, 6.0),
+    ]
+    c, s = math.cos(angle), math.sin(angle)
+
+    def rot(x: float, y: float) -> tuple[float, float]:
+        return c * x - s * y, s * x + c * y
+
+    segs = [(*rot(a, b), *rot(x, y)) for a, b, x, y in walls]
+    return World(segments=np.array(segs), start=(0.0, 0.0, angle), goal=rot(8.0, 5.0))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_off_axis_start_in_a_rotated_building_is_never_worse_than_odometry(seed: int) -> None:
+    """The building is rotated 33 deg and the robot starts 70 deg off the corridor: nothing
+    about the start heading is assumed. At the end the estimate is within the goal
+    tolerance of the truth, no further off than raw odometry, and its heading likewise."""
+    from control.navigator import FusedNavigator
+    from control.outcome import judge_arrival
+    from sim_firmware.robot import SimRobot
+
+    w = _rotated_l_corridor(math.radians(33.0))
+    x, y, th = w.start
+    w = World(segments=w.segments, start=(x, y, th + math.radians(70.0)), goal=w.goal)
+    sim = SimRobot(w, params_for("p2dx"), seed=seed, noise=True)
+    nav = FusedNavigator(sonar_poses=SONARS)
+    assert w.goal is not None
+    for _ in range(1200):
+        ranges = [float(r) for r in sim.sonar_ranges()]
+        u, v, d = nav.step(ranges, tuple(float(a) for a in sim.odom_pose), w.goal, 0.1)  # type: ignore[arg-type]
+        dist = math.hypot(w.goal[0] - d.pose[0], w.goal[1] - d.pose[1])
+        if judge_arrival(dist, d.pose_cov, 0.25) is not None:
+            break
+        sim.command(u, v)
+        sim.step(0.1)
+    t, o, e = sim.true_pose, sim.odom_pose, d.pose
+    est_err = math.hypot(e[0] - t[0], e[1] - t[1])
+    odo_err = math.hypot(o[0] - t[0], o[1] - t[1])
+    assert math.hypot(t[0] - w.goal[0], t[1] - w.goal[1]) <= 0.25
+    assert est_err <= odo_err + 0.02, (est_err, odo_err)
+    assert abs(math.remainder(e[2] - t[2], math.tau)) <= abs(
+        math.remainder(o[2] - t[2], math.tau)
+    ) + math.radians(0.5)
+    assert nav.localizer.dirs and any(dd.established for dd in nav.localizer.dirs)
+
+
+def test_the_guard_refuses_a_fix_odometry_calls_implausible() -> None:
+    """A reference is learned from consistent fixes near the start; after 2 m straight (odometry
+    heading sd well under a degree) a wall 8 deg off every reference is not a fix but a new
+    candidate, and one that would turn the heading 11 deg from odometry's is refused."""
+    hc = HeadingCorrector()
+    hc.update((0.0, 0.0, 0.0))
+    for i in range(1, 40):
+        hc.update((0.03 * i, 0.0, 0.0))
+        hc.observe_wall(0.0, math.radians(0.5) ** 2)
+    assert [d.established for d in hc.dirs] == [True]
+    for i in range(40, 70):
+        hc.update((0.03 * i, 0.0, 0.0))
+    before = hc.pose[2]
+    hc.observe_wall(math.radians(11.0), math.radians(0.5) ** 2)  # within snap_tol of the ref
+    assert hc.pose[2] == before
+    assert hc.rejected == 1
+
+
+def test_an_odometry_jump_is_a_new_frame_not_motion() -> None:
+    hc = HeadingCorrector()
+    hc.update((0.0, 0.0, 0.0))
+    hc.update((0.05, 0.0, 0.0))
+    assert hc.travel == pytest.approx(0.05)
+    hc.update((30.0, 4.0, 1.0))  # the robot was power-cycled or replaced
+    assert hc.travel == 0.0
+    assert hc.pose == (30.0, 4.0, 1.0)
