@@ -44,6 +44,7 @@ from .fw_packets import (
     build_sip,
 )
 from .fw_sonar import FiringSchedule, SonarScheduleName, default_banks
+from .laser import SimLaser
 from .physics import Limits
 from .robot import SimRobot
 
@@ -55,6 +56,15 @@ MOTOR_TRANS_ACCEL = 5.0  # m/s^2: what the drive can do at most (firmware profil
 MOTOR_ROT_ACCEL = math.radians(1000.0)  # rad/s^2
 TICKS_PER_MM = 128  # ENCODERpac scale (ARCOS TicksMM default; an assumption, §5.2)
 Transport = Literal["serial", "tcp"]
+
+# MobileSim's SRISim laser compatibility (on by default there): 35-38 drive the laser (§7.1).
+_SRISIM_LASER = {
+    Command.ADSEL: Command.SIM_LRF_ENABLE,
+    Command.GRIPPERVAL: Command.SIM_LRF_SET_FOV_START,
+    Command.GRIPPERPACREQUEST: Command.SIM_LRF_SET_FOV_END,
+    Command.GYROCALCW: Command.SIM_LRF_SET_RES,
+}
+_LASER_COMMANDS = frozenset(_SRISIM_LASER.values())
 
 # Commands a real controller accepts but this emulator does not model (not "unknown").
 _IGNORED = frozenset(
@@ -93,12 +103,19 @@ _IGNORED = frozenset(
         Command.SOUND,
         Command.PLAYLIST,
         Command.SIM_MESSAGE,
-        Command.SIM_LRF_ENABLE,
+        Command.SIM_LRF_ENABLE,  # without a laser (handled in _laser_command with one)
         Command.SIM_LRF_SET_FOV_START,
         Command.SIM_LRF_SET_FOV_END,
         Command.SIM_LRF_SET_RES,
         Command.SIM_CTRL,
-        Command.SIM_EXIT,  # MS exits; a test fixture should not be killable by its client
+        Command.SIM_MODEL_CONFIG,  # commercial MobileSim only (§7.2)
+        Command.SIM_EXIT,  # only with `honour_sim_exit` (then exit_requested is set)
+        Command.DIGTEMPTEST,
+        Command.SPOOFANALOGTEMP,
+        Command.TTY3,  # MS: old sim pose commands only in SRISim compat mode, which is off
+        Command.GETAUX2,
+        Command.SETSIMORIGINTH,
+        Command.RESETSIMTOORIGIN,
         Command.RESET,  # MS aborts on 253/255; we stay up
         Command.MAINTENANCE,
         *range(Command.ROTKP, Command.TICKSMM + 1),
@@ -117,6 +134,8 @@ class FirmwareStats:
     configs_sent: int = 0
     encoders_sent: int = 0
     simstats_sent: int = 0
+    laser_scans_sent: int = 0
+    laser_packets_sent: int = 0
     sessions: int = 0
     closes: int = 0
     watchdog_trips: int = 0
@@ -138,6 +157,8 @@ class Firmware:
     host_baud: int = 9600  # current host link rate (HOSTBAUD changes it; CLOSE restores it)
     pose_log_period: float = 1.0  # true pose to the log every this many sim seconds (0 = off)
     start_time: float = 0.0
+    laser: SimLaser | None = None  # a simulated LMS200 (MobileSim's laser commands, §7.2)
+    honour_sim_exit: bool = False  # SIM_EXIT sets exit_requested (MobileSim exits, §7.2)
     stats: FirmwareStats = field(default_factory=FirmwareStats)
 
     def __post_init__(self) -> None:
@@ -161,6 +182,7 @@ class Firmware:
         )
         self._wheel_mm = [0.0, 0.0]  # integrated wheel travel for ENCODERpac
         self._close_requested = False
+        self.exit_requested: int | None = None  # SIM_EXIT code once asked (honour_sim_exit)
         self._wd_tripped = False
         self._last_rx: float = self._t
         self._next_sip: float = self._t + self.sip_period
@@ -239,6 +261,8 @@ class Firmware:
         self._last_rx = self._t
         self._next_sip = self._t + self.sip_period
         self.host_baud = self._default_baud
+        if self.laser is not None:
+            self.laser.reset()  # off until the client enables it (MobileSim)
 
     def _on_event(self, ev: ServerEvent, now: float) -> None:
         if isinstance(ev, Opened):
@@ -277,6 +301,12 @@ class Firmware:
         lim = m.limits
         if c == Command.PULSE:
             return  # only resets the watchdog
+        if self.laser is not None:
+            if self.mobilesim and c in _SRISIM_LASER:
+                c = _SRISIM_LASER[Command(c)]
+            if c in _LASER_COMMANDS:
+                self._laser_command(c, iv)
+                return
         if c == Command.ENABLE:
             self.motors_enabled = mag != 0  # MS uses the magnitude
             m.stop()
@@ -352,12 +382,28 @@ class Firmware:
         elif c == Command.SIM_RESET:  # §7.2: odometry 0,0,0 and back to the start pose
             self.robot.reset(odometry=(0.0, 0.0, 0.0))
             self.motion.stop()
+        elif c == Command.SIM_EXIT and self.honour_sim_exit:
+            self.exit_requested = iv
+            log.info("SIM_EXIT %d at t=%.2f: the simulator exits", iv, now)
         elif c in _IGNORED:
             self.stats.ignored_commands += 1
         else:
             self.stats.unknown_commands += 1
             self.stats.unknown_ids[c] += 1
             log.debug("unknown command %d ignored", c)
+
+    def _laser_command(self, c: int, iv: int) -> None:
+        laser = self.laser
+        assert laser is not None
+        if c == Command.SIM_LRF_ENABLE:
+            laser.enable(abs(iv))
+            log.info("laser %s", ("off", "on", "on (extended)")[laser.mode])
+        elif c == Command.SIM_LRF_SET_FOV_START:
+            laser.set_start(iv)
+        elif c == Command.SIM_LRF_SET_FOV_END:
+            laser.set_end(iv)
+        else:
+            laser.set_increment(iv)
 
     def _seto(self, cmd: CommandPacket) -> None:
         """SETO: odometry to (0,0,0); MS also accepts x, y, th as 3 x s16 (mm, mm, deg, §3.1)."""
@@ -468,10 +514,20 @@ class Firmware:
             if self.encoder_mode == 1:
                 self.encoder_mode = 0
         if self.simstat_mode:
-            s.send(build_simstat(r.true_pose, self.sip_period))
+            odo = r.odometry
+            err = None
+            if odo.noise.enabled:
+                err = (odo.distance_factor - 1.0, 0.0, odo.rotation_factor - 1.0)
+            s.send(build_simstat(r.true_pose, self.sip_period, err))
             self.stats.simstats_sent += 1
             if self.simstat_mode == 1:
                 self.simstat_mode = 0
         for b in self._pending:
             s.send(b)
         self._pending.clear()
+        if self.laser is not None and self.laser.enabled:  # MS: a whole scan after each SIP
+            pkts = self.laser.packets(r.world, r.true_pose)
+            for b in pkts:
+                s.send(b)
+            self.stats.laser_scans_sent += 1
+            self.stats.laser_packets_sent += len(pkts)

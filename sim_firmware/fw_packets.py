@@ -181,12 +181,29 @@ def build_encoder(wheel_mm: Sequence[float], ticks_per_mm: float) -> bytes:
     return EncoderPacket(s32(wheel_mm[0]), s32(wheel_mm[1])).to_bytes()
 
 
-def build_simstat(true_pose: tuple[float, float, float], sip_period: float) -> bytes:
-    """SIMSTAT 0x62 (§7.3): true pose in mm / deg, no georeference, odometry error 0."""
+SIMSTAT_ODOM_ERROR = 0x04  # flags bit 2: the odometry-error block is meaningful (§7.3)
+
+
+def build_simstat(
+    true_pose: tuple[float, float, float],
+    sip_period: float,
+    odom_error: tuple[float, float, float] | None = None,
+) -> bytes:
+    """SIMSTAT 0x62 (§7.3): true pose in mm / deg, no georeference. `odom_error`: the emulator's
+    systematic odometry error as fractions (distance, lateral, rotation), sent x 1e7 with flag
+    bit 2 as MobileSim does; None (perfect odometry) sends zeros without the flag."""
     x, y, th = true_pose
     ms = _clamp(round(sip_period * 1000.0), 0, 0xFFFF)
+    ex, ey, eth = odom_error if odom_error is not None else (0.0, 0.0, 0.0)
+
+    def e7(v: float) -> int:
+        return _clamp(round(v * 1e7), -(2**31), 2**31 - 1)
+
     return SimStat(
-        flags=0,
+        flags=SIMSTAT_ODOM_ERROR if odom_error is not None else 0,
+        odom_err_x=e7(ex),
+        odom_err_y=e7(ey),
+        odom_err_th=e7(eth),
         sim_interval=ms,
         real_interval=ms,
         last_interval=ms,

@@ -22,6 +22,7 @@ import contextlib
 import errno
 import fcntl
 import logging
+import math
 import os
 import select
 import signal
@@ -222,22 +223,38 @@ Endpoint = PtyEndpoint | TcpEndpoint
 
 
 @dataclass
+class Unit:
+    """One served robot: its firmware, its endpoint and its output pacer."""
+
+    firmware: Firmware
+    endpoint: Endpoint
+    pacer: UartPacer
+    closing: bool = False
+
+
+@dataclass
 class Runner:
-    """The select loop around one Firmware and one endpoint."""
+    """The select loop around one Firmware and one endpoint, or several robots of one world
+    (`more`: further firmware/endpoint pairs, stepped in lockstep with the first)."""
 
     firmware: Firmware
     endpoint: Endpoint
     clock: SimClock
     paced: bool = False  # release bytes at firmware.host_baud (10 bits/byte)
     unplug_seconds: float = 3.0
+    more: list[tuple[Firmware, Endpoint]] = field(default_factory=list)
     _stop: bool = False
     _unplug_req: bool = False
     _plug_req: bool = False
     _replug_at: float | None = None  # monotonic
-    _closing: bool = False
+    exit_code: int = 0
 
     def __post_init__(self) -> None:
-        self.pacer = UartPacer(self.firmware.host_baud if self.paced else None)
+        pairs = [(self.firmware, self.endpoint), *self.more]
+        self.units = [
+            Unit(fw, ep, UartPacer(fw.host_baud if self.paced else None)) for fw, ep in pairs
+        ]
+        self.pacer = self.units[0].pacer
 
     # -- signals -------------------------------------------------------------------------------
     def _on_stop(self, signum: int, frame: FrameType | None) -> None:
@@ -265,26 +282,44 @@ class Runner:
         sys.stdout.write(line + "\n")
         sys.stdout.flush()
 
+    def advance(self, now: float) -> None:
+        """All firmwares up to `now`; several robots move one physics step at a time together,
+        so each sees the others where they are."""
+        if len(self.units) == 1:
+            self.firmware.advance(now)
+            return
+        dt = self.firmware.physics_dt
+        t = min(u.firmware.now for u in self.units)
+        while t + dt <= now + 1e-9:
+            t += dt
+            for u in self.units:
+                u.firmware.advance(t)
+
     def run(self, ready_line: str) -> int:
         wake_r = self.install_signals()
         self.announce(ready_line)
-        fw, ep, clock = self.firmware, self.endpoint, self.clock
+        clock = self.clock
         try:
             while not self._stop:
                 self._handle_plug_requests()
                 now = clock.now()
-                fw.advance(now)
-                self._pump_out(now)
-                deadline = fw.next_deadline()
-                nxt = self.pacer.next_release()
-                if nxt is not None:
-                    deadline = min(deadline, nxt)
+                self.advance(now)
+                fds: dict[int, Unit] = {}
+                deadline = math.inf
+                for u in self.units:
+                    self._pump_out(u, now)
+                    deadline = min(deadline, u.firmware.next_deadline())
+                    nxt = u.pacer.next_release()
+                    if nxt is not None:
+                        deadline = min(deadline, nxt)
+                    fds.update((fd, u) for fd in u.endpoint.read_fds())
+                if self._exit_requested():
+                    break
                 timeout = min(_MAX_WAIT, clock.real_delay(deadline - clock.now()))
                 if self._replug_at is not None:
                     timeout = min(timeout, max(0.0, self._replug_at - time.monotonic()))
-                fds = [*ep.read_fds(), wake_r]
                 try:
-                    readable, _, _ = select.select(fds, [], [], timeout)
+                    readable, _, _ = select.select([*fds, wake_r], [], [], timeout)
                 except InterruptedError:
                     continue
                 for fd in readable:
@@ -292,67 +327,82 @@ class Runner:
                         with contextlib.suppress(BlockingIOError):
                             os.read(wake_r, 512)
                     else:
-                        self._on_readable(fd)
+                        self._on_readable(fds[fd], fd)
         finally:
-            ep.close()
+            for u in self.units:
+                u.endpoint.close()
             signal.set_wakeup_fd(-1)
-            s = fw.stats
-            log.info(
-                "exit: sessions=%d sips=%d commands=%d unknown=%d watchdog_trips=%d dropped=%d",
-                s.sessions,
-                s.sips_sent,
-                s.commands,
-                s.unknown_commands,
-                s.watchdog_trips,
-                self.pacer.dropped,
-            )
-        return 0
+            for u in self.units:
+                s = u.firmware.stats
+                log.info(
+                    "exit: sessions=%d sips=%d commands=%d unknown=%d watchdog_trips=%d "
+                    "dropped=%d laser_scans=%d",
+                    s.sessions,
+                    s.sips_sent,
+                    s.commands,
+                    s.unknown_commands,
+                    s.watchdog_trips,
+                    u.pacer.dropped,
+                    s.laser_scans_sent,
+                )
+        return self.exit_code
 
-    def _on_readable(self, fd: int) -> None:
-        ep, fw = self.endpoint, self.firmware
+    def _exit_requested(self) -> bool:
+        """SIM_EXIT from a client (MobileSim exits with the given code, §7.2)."""
+        for u in self.units:
+            code = u.firmware.exit_requested
+            if code is not None:
+                log.warning("SIM_EXIT %d from a client: exiting (as MobileSim does)", code)
+                self.exit_code = code & 0xFF
+                return True
+        return False
+
+    def _on_readable(self, u: Unit, fd: int) -> None:
+        ep, fw = u.endpoint, u.firmware
         if isinstance(ep, TcpEndpoint) and ep.client is None:
             ep.accept()
             return
         data = ep.read(fd)
         if data is None:  # TCP client gone: MS ends the session (§7.1)
             ep.drop_client()
-            self.pacer.clear()
+            u.pacer.clear()
             fw.link_lost(self.clock.now())
             fw.data_to_send()
-            self._closing = False
+            u.closing = False
             return
         if data:
             fw.receive_data(data, self.clock.now())
 
-    def _pump_out(self, now: float) -> None:
-        fw, ep = self.firmware, self.endpoint
+    def _pump_out(self, u: Unit, now: float) -> None:
+        fw, ep = u.firmware, u.endpoint
         if self.paced:
-            self.pacer.baud = fw.host_baud
+            u.pacer.baud = fw.host_baud
         out = fw.data_to_send()
         if fw.take_close_request():
-            self._closing = True
+            u.closing = True
         if not ep.connected:
-            self.pacer.clear()  # cable out / no client: bytes go nowhere
+            u.pacer.clear()  # cable out / no client: bytes go nowhere
             return
         if out:
-            self.pacer.push(out, now)
-        data = self.pacer.pop(now)
+            u.pacer.push(out, now)
+        data = u.pacer.pop(now)
         if data:
             ep.write(data)
-        if self._closing and not self.pacer.pending():
+        if u.closing and not u.pacer.pending():
             ep.drop_client()  # MS closes the socket on CLOSE (§2.1 "end")
-            self._closing = False
+            u.closing = False
 
     def _handle_plug_requests(self) -> None:
-        ep = self.endpoint
         if self._unplug_req:
             self._unplug_req = False
             if self._replug_at is None:  # a second SIGUSR1 while out just extends the outage
-                if isinstance(ep, TcpEndpoint) and ep.client is not None:
-                    self.firmware.link_lost(self.clock.now())
-                    self.firmware.data_to_send()
-                ep.unplug()
-                self.pacer.clear()
+                for u in self.units:
+                    ep = u.endpoint
+                    if isinstance(ep, TcpEndpoint) and ep.client is not None:
+                        u.firmware.link_lost(self.clock.now())
+                        u.firmware.data_to_send()
+                    ep.unplug()
+                    u.pacer.clear()
                 # logged once the cable is really out: tests wait on this line
                 log.warning("UNPLUG for %.1f s (SIGUSR1)", self.unplug_seconds)
             self._replug_at = time.monotonic() + self.unplug_seconds
@@ -360,5 +410,6 @@ class Runner:
             self._plug_req = False
             if self._replug_at is not None:
                 self._replug_at = None
-                ep.plug()
+                for u in self.units:
+                    u.endpoint.plug()
                 log.warning("REPLUG (cable back)")

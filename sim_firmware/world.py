@@ -1,22 +1,32 @@
-"""2-D line-segment worlds: JSON loading, ray casting on a uniform grid, clearance queries.
+"""2-D line-segment worlds: JSON / `.map` loading, ray casting on a uniform grid, clearance.
 
-Walls are zero-thickness segments (x1, y1, x2, y2) in metres (control notes §2). The format is
-documented in `sim_firmware/worlds/README.md`. Pure: the only I/O is reading world files.
+Walls are zero-thickness segments (x1, y1, x2, y2) in metres (control notes §2). The JSON format
+is documented in `sim_firmware/worlds/README.md`, the MobileRobots `.map` subset in
+docs/mapfile.md (parsed by `control.mapfile`). Pure: the only I/O is reading world files.
+
+Several robots in one world: a `RobotObstacles` registry holds every robot's disc; each robot
+gets a view (`World.shared`) that sees the *other* robots as small polygons (`ROBOT_SIDES`
+edges on the disc). `raycast_ex` hits them (hit index `HIT_ROBOT`), and `segments_near` /
+`nearest` include their edges, so the sensors and the collision code need no change.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .grid import SegmentGrid
+
+if TYPE_CHECKING:
+    from control.mapfile import MapData
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -40,6 +50,85 @@ _TOP_LEVEL_KEYS = {
 _S_EPS = 1e-9
 # Below this many segments brute force beats the grid (bench/bench_sonar.py).
 _BRUTE_FORCE_BELOW = 200
+HIT_ROBOT = -2  # raycast_ex hit index of a ray stopped by another robot (not a wall index)
+ROBOT_SIDES = 12  # edges of the polygon that stands for another robot's disc
+MAP_POINT_SIZE = 0.1  # m: a `.map` DATA point becomes a "+" of this size without Resolution:
+
+
+class HasPose(Protocol):
+    @property
+    def true_pose(self) -> Pose: ...
+
+
+class RobotObstacles:
+    """The robots of one world as discs (centre = the robot's true pose), shared by the views."""
+
+    def __init__(self) -> None:
+        self._members: dict[int, tuple[HasPose, float]] = {}
+        c = np.cos(np.linspace(0.0, 2.0 * math.pi, ROBOT_SIDES + 1))
+        sn = np.sin(np.linspace(0.0, 2.0 * math.pi, ROBOT_SIDES + 1))
+        self._unit = (c[:-1], sn[:-1], c[1:] - c[:-1], sn[1:] - sn[:-1])
+
+    def add(self, key: int, robot: HasPose, radius: float) -> None:
+        self._members[key] = (robot, float(radius))
+
+    def remove(self, key: int) -> None:
+        self._members.pop(key, None)
+
+    def discs(self, exclude: int | None) -> list[tuple[float, float, float]]:
+        out = []
+        for k, (robot, r) in self._members.items():
+            if k != exclude:
+                x, y, _ = robot.true_pose
+                out.append((x, y, r))
+        return out
+
+    def segments(
+        self, exclude: int | None, near: tuple[float, float, float] | None = None
+    ) -> SegmentArrays | None:
+        """Edge columns of the other robots' polygons (within `near` = (x, y, radius) only)."""
+        discs = self.discs(exclude)
+        if near is not None:
+            qx, qy, qr = near
+            discs = [d for d in discs if math.hypot(d[0] - qx, d[1] - qy) <= qr + d[2]]
+        if not discs:
+            return None
+        d = np.array(discs)
+        ux, uy, uex, uey = self._unit
+        r = d[:, 2:3]
+        ax = (d[:, 0:1] + r * ux).ravel()
+        ay = (d[:, 1:2] + r * uy).ravel()
+        ex = (r * uex).ravel()
+        ey = (r * uey).ravel()
+        return (ax, ay, ex, ey, 1.0 / (ex * ex + ey * ey))
+
+
+def _brute(
+    arrays: SegmentArrays,
+    ox: FloatArray,
+    oy: FloatArray,
+    dx: FloatArray,
+    dy: FloatArray,
+    max_range: float,
+) -> tuple[FloatArray, IntArray]:
+    """Every ray against every segment, broadcast as (M, N) arrays."""
+    sax, say, sex, sey, _ = arrays
+    ex = sex[None, :]
+    ey = sey[None, :]
+    px = sax[None, :] - ox[:, None]
+    py = say[None, :] - oy[:, None]
+    rdx = dx[:, None]
+    rdy = dy[:, None]
+    denom = rdx * ey - rdy * ex
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / denom
+        t = (px * ey - py * ex) * inv
+        s = (px * rdy - py * rdx) * inv
+    ok = (denom != 0.0) & (t >= 0.0) & (t <= max_range) & (s >= -_S_EPS) & (s <= 1.0 + _S_EPS)
+    t = np.where(ok, t, np.inf)
+    hit = np.argmin(t, axis=1)
+    dist = np.take_along_axis(t, hit[:, None], axis=1)[:, 0]
+    return dist, np.where(np.isfinite(dist), hit, -1).astype(np.int64)
 
 
 class WorldFormatError(ValueError):
@@ -56,7 +145,10 @@ class World:
     name: str = "world"
     cell_size: float | None = None  # grid cell (m); None picks one from the segment density
     use_index: bool = True  # False: brute-force ray casting (benchmarks, oracle tests)
+    goals: dict[str, tuple[float, float, float]] = field(default_factory=dict)  # .map goals
     _grid: SegmentGrid | None = field(default=None, init=False, repr=False)
+    _others: RobotObstacles | None = field(default=None, init=False, repr=False)
+    _key: int | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         seg = np.array(self.segments, dtype=np.float64, copy=True).reshape(-1, 4)
@@ -79,6 +171,25 @@ class World:
         big = len(seg) >= _BRUTE_FORCE_BELOW or (len(seg) > 0 and self.cell_size is not None)
         if self.use_index and big:
             self._grid = SegmentGrid(seg, self.cell_size)
+
+    def shared(self, obstacles: RobotObstacles, key: int) -> World:
+        """A view of this world (same walls and grid) that also sees every robot in
+        `obstacles` except `key` (the robot that uses the view)."""
+        view = copy.copy(self)
+        view._others = obstacles
+        view._key = key
+        return view
+
+    def with_start(self, start: Pose) -> World:
+        """A view of this world (same walls, grid and robots) with another start pose."""
+        view = copy.copy(self)
+        view.start = (float(start[0]), float(start[1]), float(start[2]))
+        return view
+
+    def _robot_segments(self, near: tuple[float, float, float] | None) -> SegmentArrays | None:
+        if self._others is None:
+            return None
+        return self._others.segments(self._key, near)
 
     # ------------------------------------------------------------------ construction / JSON
     @classmethod
@@ -137,10 +248,18 @@ class World:
         dy = np.sin(a)
         m = a.shape[0]
         if m == 0 or self.n_segments == 0:
-            return np.full(m, np.inf), np.full(m, -1, dtype=np.int64)
-        if index and self._grid is not None:
-            return self._grid_hits(o[:, 0], o[:, 1], dx, dy, max_range)
-        return self._brute_hits(o[:, 0], o[:, 1], dx, dy, max_range)
+            dist, hit = np.full(m, np.inf), np.full(m, -1, dtype=np.int64)
+        elif index and self._grid is not None:
+            dist, hit = self._grid_hits(o[:, 0], o[:, 1], dx, dy, max_range)
+        else:
+            dist, hit = self._brute_hits(o[:, 0], o[:, 1], dx, dy, max_range)
+        robots = self._robot_segments(None) if m else None
+        if robots is not None:
+            rd, _ = _brute(robots, o[:, 0], o[:, 1], dx, dy, max_range)
+            closer = rd < dist
+            dist = np.where(closer, rd, dist)
+            hit = np.where(closer, HIT_ROBOT, hit)
+        return dist, hit
 
     def _grid_hits(
         self, ox: FloatArray, oy: FloatArray, dx: FloatArray, dy: FloatArray, max_range: float
@@ -165,23 +284,8 @@ class World:
     def _brute_hits(
         self, ox: FloatArray, oy: FloatArray, dx: FloatArray, dy: FloatArray, max_range: float
     ) -> tuple[FloatArray, IntArray]:
-        """Every ray against every segment, broadcast as (M, N) arrays."""
-        ex = self._ex[None, :]
-        ey = self._ey[None, :]
-        px = self._ax[None, :] - ox[:, None]
-        py = self._ay[None, :] - oy[:, None]
-        rdx = dx[:, None]
-        rdy = dy[:, None]
-        denom = rdx * ey - rdy * ex
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / denom
-            t = (px * ey - py * ex) * inv
-            s = (px * rdy - py * rdx) * inv
-        ok = (denom != 0.0) & (t >= 0.0) & (t <= max_range) & (s >= -_S_EPS) & (s <= 1.0 + _S_EPS)
-        t = np.where(ok, t, np.inf)
-        hit = np.argmin(t, axis=1)
-        dist = np.take_along_axis(t, hit[:, None], axis=1)[:, 0]
-        return dist, np.where(np.isfinite(dist), hit, -1).astype(np.int64)
+        """Every ray against every wall segment."""
+        return _brute(self._arrays, ox, oy, dx, dy, max_range)
 
     def _closest_hits(
         self,
@@ -229,12 +333,18 @@ class World:
         return self._grid.in_box(x - radius, y - radius, x + radius, y + radius)
 
     def segments_near(self, x: float, y: float, radius: float) -> SegmentArrays:
-        """Columns of a superset of the segments within `radius` of (x, y) (views, no grid)."""
+        """Columns of a superset of the segments within `radius` of (x, y) (views, no grid),
+        other robots' polygon edges included."""
         idx = self._near(x, y, radius)
         if idx is None:
-            return self._arrays
-        ax, ay, ex, ey, inv = self._arrays
-        return (ax[idx], ay[idx], ex[idx], ey[idx], inv[idx])
+            walls = self._arrays
+        else:
+            ax, ay, ex, ey, inv = self._arrays
+            walls = (ax[idx], ay[idx], ex[idx], ey[idx], inv[idx])
+        robots = self._robot_segments((x, y, radius))
+        if robots is None:
+            return walls
+        return tuple(np.concatenate((w, r)) for w, r in zip(walls, robots, strict=True))  # type: ignore[return-value]
 
     def nearest(
         self, x: float, y: float, radius: float = math.inf
@@ -252,6 +362,13 @@ class World:
                 self._ey[idx],
                 self._len2[idx],
             )
+        robots = self._robot_segments((x, y, radius))
+        if robots is not None:
+            rax, ray_, rex, rey, rinv = robots
+            ax, ay = np.concatenate((ax, rax)), np.concatenate((ay, ray_))
+            ex, ey = np.concatenate((ex, rex)), np.concatenate((ey, rey))
+            l2 = np.concatenate((l2, 1.0 / rinv))
+            idx = np.concatenate((idx, np.full(rax.shape[0], HIT_ROBOT, dtype=np.int64)))
         u = np.clip(((x - ax) * ex + (y - ay) * ey) / l2, 0.0, 1.0)
         qx = ax + u * ex
         qy = ay + u * ey
@@ -271,7 +388,8 @@ class World:
 
 # ---------------------------------------------------------------------- loading
 def load_world(name_or_path: str | Path) -> World:
-    """Load a bundled world by name (`BUNDLED_WORLDS`) or a JSON world file by path."""
+    """Load a bundled world by name (`BUNDLED_WORLDS`), a JSON world file or a MobileRobots
+    `.map` file (by suffix; see `world_from_map`) by path."""
     text_name = str(name_or_path)
     if text_name in BUNDLED_WORLDS:
         res = resources.files("sim_firmware").joinpath("worlds", f"{text_name}.json")
@@ -282,7 +400,33 @@ def load_world(name_or_path: str | Path) -> World:
             f"world {text_name!r}: no such file and not a bundled world "
             f"({', '.join(BUNDLED_WORLDS)})"
         )
+    if path.suffix.lower() == ".map":
+        from control.mapfile import load_map
+
+        return world_from_map(load_map(path))
     return _load_text(path.read_text(encoding="utf-8"), str(path))
+
+
+def world_from_map(m: MapData, *, points: bool = True) -> World:
+    """A world from a parsed `.map`: walls = LINES; each DATA point (if `points`) becomes a
+    small "+" obstacle (two crossing segments, as wide as the map's Resolution, else
+    MAP_POINT_SIZE) that sonar, laser and collisions see; start = RobotHome (else Dock, else
+    the origin); goal = the first Goal/GoalWithHeading; all goals in `World.goals`."""
+    rows = [list(s) for s in m.segments]
+    if points and m.points:
+        h = (m.resolution or MAP_POINT_SIZE) / 2.0
+        for x, y in m.points:
+            rows.append([x - h, y, x + h, y])
+            rows.append([x, y - h, x, y + h])
+    goals = m.goals
+    first = next(iter(goals.values()), None)
+    return World(
+        segments=np.array(rows, dtype=np.float64).reshape(-1, 4),
+        start=m.home or (0.0, 0.0, 0.0),
+        goal=(first[0], first[1]) if first is not None else None,
+        name=Path(m.source).stem,
+        goals=dict(goals),
+    )
 
 
 def _load_text(text: str, source: str) -> World:
