@@ -25,7 +25,7 @@ from .zconf import session_config
 
 log = logging.getLogger(__name__)
 
-TELEMETRY = ("odom", "sonar", "status", "nav")
+TELEMETRY = ("odom", "sonar", "laser", "status", "nav")
 LOG_EVERY = 1.0  # s (wall), rate limit for "rejected ..." log lines under a flood
 
 

@@ -34,6 +34,7 @@ from protocol import (
     Event,
     HandshakeFailed,
     OtherPacket,
+    Packet,
     ProtocolError,
     RobotParams,
     RobotState,
@@ -44,6 +45,7 @@ from protocol import (
     encode_command,
     params_for,
 )
+from protocol.laser import LASER_IDS, LaserPacket, LaserScan, LaserScanAssembler
 
 from .clock import ScaledClock
 from .config import BAUD_RATES
@@ -57,6 +59,9 @@ BAUD_PROBE = 0.9  # §2.6: wait this long for any packet at the new rate, else g
 DEVICE_POLL = 0.2  # s between stat() calls while the device path is absent (unplugged)
 RESET_IDS = (0xFE, 0xFF)  # §2.1: microcontroller reset notice; ARIA drops the connection
 REFUSED_MAX = 1.0  # s, backoff cap while a socket:// robot refuses connections (cheap to retry)
+SIMULATOR_NAMES = ("mobilesim", "amrisim")  # SYNC2 names of simulators with a simulated laser
+# The laser set-up the daemon asks a simulator for: -90..+90 deg at 1 deg, extended packets.
+LASER_START_DEG, LASER_END_DEG, LASER_RES_CENTIDEG = -90, 90, 100
 
 
 @dataclass
@@ -121,6 +126,9 @@ class RobotLink:
         self._rx_since_switch = False
         self._last_pulse = -math.inf
         self._base: dict[str, int] = {}  # decoder counters of earlier connections
+        # whole laser scans (simulators only): called with the scan and the daemon time
+        self.on_laser: Callable[[LaserScan, float], None] | None = None
+        self._laser = LaserScanAssembler()
 
     # --- public -----------------------------------------------------------------------------
 
@@ -347,6 +355,8 @@ class RobotLink:
             elif isinstance(ev, HandshakeFailed):
                 self.counters.handshake_failures += 1
                 self._drop(f"handshake failed: {ev.reason}", count=False)
+            elif isinstance(ev, OtherPacket) and ev.packet.id in LASER_IDS:
+                self._laser_packet(ev.packet, now)
             elif (
                 isinstance(ev, OtherPacket)
                 and ev.packet.id in RESET_IDS
@@ -354,6 +364,29 @@ class RobotLink:
             ):  # the robot rebooted under us: link loss, resync (§2.1)
                 self.reset_notice = True
                 self._drop(f"robot controller reset (packet {ev.packet.id:#04x})")
+
+    def _laser_packet(self, packet: Packet, now: float) -> None:
+        try:
+            scan = self._laser.feed(LaserPacket.decode(packet))
+        except ProtocolError as e:
+            log.debug("bad laser packet: %s", e)
+            return
+        if scan is not None and self.on_laser is not None:
+            self.on_laser(scan, now)
+
+    def _start_laser(self, identity: SyncReply) -> None:
+        """A simulator (MobileSim/AMRISim over TCP) has a laser only if asked for: ask for one
+        scan per SIP. A real controller never gets these commands (35-38 mean other things)."""
+        if self.s.is_serial or identity.name.strip().lower() not in SIMULATOR_NAMES:
+            return
+        self._laser.reset()
+        for cmd, arg in (
+            (Command.SIM_LRF_SET_FOV_START, LASER_START_DEG),
+            (Command.SIM_LRF_SET_FOV_END, LASER_END_DEG),
+            (Command.SIM_LRF_SET_RES, LASER_RES_CENTIDEG),
+            (Command.SIM_LRF_ENABLE, 2),
+        ):
+            self.send(encode_command(cmd, arg))
 
     def _select_params(self, identity: SyncReply) -> RobotParams | str:
         """Geometry for this robot, or the reason to refuse it (§2.2 step 3: SYNC2 carries
@@ -397,6 +430,7 @@ class RobotLink:
             "connected",
             f"{identity.name} ({identity.robot_class} {identity.subclass}) on {self.s.url}",
         )
+        self._start_laser(identity)
 
     # --- §2.6 baud switch: serial only, CONFIGpac AUTOBAUD == 2, higher rate configured --------
 

@@ -18,12 +18,13 @@ from typing import Any
 
 from control.navigator import FusedNavigator, NavigatorConfig
 from protocol import RobotState, commands_si
+from protocol.laser import DEFAULT_MOUNT, MAX_RANGE, LaserScan
 
 from .api import EstopRequest, GoalRequest, Request, StopRequest, VelRequest, ZenohApi
 from .clock import ScaledClock
 from .config import BridgeConfig
 from .limits import VelocityLimiter
-from .link import LinkSettings, LinkState, RobotLink
+from .link import LASER_END_DEG, LASER_START_DEG, LinkSettings, LinkState, RobotLink
 from .messages import (
     SCHEMA_VERSION,
     ControllerMsg,
@@ -32,6 +33,7 @@ from .messages import (
     GoalReply,
     GoalResult,
     Info,
+    Laser,
     LoopStats,
     Nav,
     Odom,
@@ -142,6 +144,7 @@ class Daemon:
             on_sip=self._on_sip,
             on_state=self._on_link_state,
         )
+        self.link.on_laser = self._on_laser
         self.api: ZenohApi | None = None
         self._last_out = Output(0.0, 0.0, motion=False)
 
@@ -167,6 +170,23 @@ class Daemon:
             self.ring.update(state.sonar, t)
         self.schedule.align(t)
         self._fresh_sip = True
+
+    def _on_laser(self, scan: LaserScan, t: float) -> None:
+        """Publish each whole scan when it arrives (only robots with a laser send them)."""
+        if self.api is None or not scan.ranges:
+            return
+        n = len(scan.ranges)
+        span = math.radians(LASER_END_DEG - LASER_START_DEG)
+        x, y, heading = DEFAULT_MOUNT
+        msg = Laser(
+            t=t,
+            angle_min=math.radians(LASER_START_DEG),
+            angle_increment=span / (n - 1) if n > 1 else 0.0,
+            ranges=list(scan.ranges_m()),
+            max_range=MAX_RANGE,
+            pose=SonarPoseMsg(x=x, y=y, heading=heading),
+        )
+        self.api.publish("laser", msg)
 
     def _on_link_state(self, state: LinkState, detail: str) -> None:
         now = self.clock.now()

@@ -67,6 +67,19 @@ class Sonar(_Msg):
     poses: list[SonarPoseMsg]
 
 
+class Laser(_Msg):
+    """One laser scan (simulated LMS200, only when the robot has one). Reading i looks along
+    angle_min + i * angle_increment (rad, laser frame, counter-clockwise); ranges in m,
+    max_range = no echo; pose = the laser on the robot (x forward, y left, heading)."""
+
+    t: float
+    angle_min: float
+    angle_increment: float
+    ranges: list[float]
+    max_range: float
+    pose: SonarPoseMsg
+
+
 class LoopStats(_Msg):
     target_hz: float
     rate_hz: float
@@ -209,6 +222,7 @@ class Info(_Msg):
 KEYS: dict[str, tuple[type[BaseModel], str]] = {
     "odom": (Odom, "pub"),
     "sonar": (Sonar, "pub"),
+    "laser": (Laser, "pub (when the robot has a laser, one per scan)"),
     "status": (Status, "pub"),
     "nav": (Nav, "pub"),
     "cmd/goal": (GoalCmd, "put"),
@@ -224,6 +238,7 @@ def all_schemas() -> dict[str, object]:
     models: list[type[BaseModel]] = [
         Odom,
         Sonar,
+        Laser,
         Status,
         Nav,
         GoalCmd,

@@ -27,6 +27,23 @@ LASER_EXT_ID = 0x61
 LASER_IDS = frozenset({LASER_ID, LASER_EXT_ID})
 MAX_READINGS_PER_PACKET = 32  # what MobileSim puts in one packet (keeps it under 200 bytes)
 FLAG_MOVED = 0x01
+# Where the laser sits on a Pioneer: LaserX 21 mm, LaserY 0, LaserTh 0 in ARIA's p3dx-sh.p
+# (x forward, y left in m, heading rad): the emulator mounts it there, the daemon reports it.
+DEFAULT_MOUNT = (0.021, 0.0, 0.0)
+MAX_RANGE_MM = 32000  # LMS200 in its 32 m mode: a reading this long is "no echo"
+MAX_RANGE = MAX_RANGE_MM / 1000.0  # m
+
+
+@dataclass(frozen=True)
+class LaserScan:
+    """One whole scan as assembled from its packets: ranges in mm, reading 0 first."""
+
+    ranges: tuple[int, ...]
+
+    def ranges_m(self) -> tuple[float, ...]:
+        """The ranges in metres (SI accessor)."""
+        return tuple(r / 1000.0 for r in self.ranges)
+
 
 # The one layout definition, used by decode and encode.
 _POSE = struct.Struct("<hhh")  # 0x60 only
@@ -148,7 +165,7 @@ class LaserScanAssembler:
     _total: int = -1
     _buf: list[int] = field(default_factory=list)
 
-    def feed(self, pk: LaserPacket) -> tuple[int, ...] | None:
+    def feed(self, pk: LaserPacket) -> LaserScan | None:
         if pk.first == 0 or pk.total != self._total or pk.first != len(self._buf):
             if self._buf:
                 self.dropped += 1
@@ -158,7 +175,7 @@ class LaserScanAssembler:
                 return None
         self._buf.extend(pk.ranges)
         if len(self._buf) >= self._total:
-            scan = tuple(self._buf[: self._total])
+            scan = LaserScan(tuple(self._buf[: self._total]))
             self._buf = []
             self.scans += 1
             return scan

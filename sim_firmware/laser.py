@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from protocol.laser import encode_scan
+from protocol.laser import DEFAULT_MOUNT, MAX_RANGE_MM, encode_scan
 
 if TYPE_CHECKING:
     from .world import World
@@ -46,12 +46,12 @@ class LaserNoise:
 
 @dataclass(frozen=True)
 class LaserConfig:
-    """Mounting pose (m, rad, robot frame) and range limit. p3dx-sh: LaserX 21 mm (ARIA params)."""
+    """Mounting pose (m, rad, robot frame; ARIA's Pioneer LaserX/Y/Th) and range limit."""
 
-    x: float = 0.021
-    y: float = 0.0
-    heading: float = 0.0
-    max_range: float = 32.0
+    x: float = DEFAULT_MOUNT[0]
+    y: float = DEFAULT_MOUNT[1]
+    heading: float = DEFAULT_MOUNT[2]
+    max_range: float = MAX_RANGE_MM / 1000.0
 
 
 class SimLaser:

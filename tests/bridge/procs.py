@@ -61,17 +61,23 @@ def _read_ready_line(p: subprocess.Popen[bytes], timeout: float) -> str:
 
 
 def start_sim(
-    tmp: Path, *, mode: str, scale: float, seed: int = 1, extra: tuple[str, ...] = ()
+    tmp: Path,
+    *,
+    mode: str,
+    scale: float,
+    seed: int = 1,
+    extra: tuple[str, ...] = (),
+    world: str = "office",
 ) -> tuple[Proc, str]:
     """Start the emulator; returns it and the port URL for the daemon."""
-    log = tmp / f"sim-{mode}.log"
+    log = tmp / f"sim-{mode}-{time.monotonic_ns()}.log"
     where = ["--pty"] if mode == "pty" else ["--tcp", "127.0.0.1:0"]
     cmd = [
         PY,
         "-m",
         "sim_firmware",
         "--world",
-        "office",
+        world,
         *where,
         "--time-scale",
         str(scale),

@@ -153,7 +153,7 @@ def test_tcp_laser_connect_gives_scans_at_sip_rate_matching_the_wall(
                 elif pk.id == LASER_EXT_ID:
                     s = asm.feed(LaserPacket.decode(pk))
                     if s is not None:
-                        scans.append((time.monotonic(), s))
+                        scans.append((time.monotonic(), s.ranges))
             link.write(bytes.fromhex("fa fb 03 00 00 00"))  # PULSE-like keep-alive (SYNC0)
     finally:
         link.close()

@@ -49,7 +49,7 @@ def test_capture_assembles_into_181_reading_scans_split_32_per_packet() -> None:
         sizes.append(len(lp.ranges))
         s = asm.feed(lp)
         if s is not None:
-            scans.append(s)
+            scans.append(s.ranges)
     assert len(scans) == 15 and asm.dropped == 0
     assert sizes[:6] == [32, 32, 32, 32, 32, 21]
     assert all(len(s) == 181 for s in scans)
@@ -65,7 +65,10 @@ def test_encode_scan_matches_amrisim_split_and_decodes_back() -> None:
     assert [len(b) for b in pkts] == [173] * 5 + [118]  # 0xaa + 3, 0x73 + 3 as in the capture
     asm = LaserScanAssembler()
     got = [asm.feed(LaserPacket.decode(Packet.from_bytes(b))) for b in pkts]
-    assert got[:-1] == [None] * 5 and got[-1] == tuple(ranges)
+    assert got[:-1] == [None] * 5
+    last = got[-1]
+    assert last is not None and last.ranges == tuple(ranges)
+    assert last.ranges_m()[0] == 1.0
     first = LaserPacket.decode(Packet.from_bytes(pkts[0]))
     assert first.flags == FLAG_MOVED and first.device == 0
     assert LaserPacket.decode(Packet.from_bytes(pkts[1])).flags == 0
@@ -86,7 +89,7 @@ def test_assembler_drops_a_broken_scan_and_resyncs() -> None:
     assert asm.dropped == 1
     for p in pkts:
         out = asm.feed(p)
-    assert out == tuple(range(100)) and asm.scans == 1
+    assert out is not None and out.ranges == tuple(range(100)) and asm.scans == 1
 
 
 @pytest.mark.parametrize(
