@@ -300,6 +300,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             start_time=clock.now(),
             laser=laser,
             honour_sim_exit=args.sim_exit == "honour",
+            label=(rname or f"robot{i + 1}") if len(specs) > 1 else "",
         )
         endpoint: PtyEndpoint | TcpEndpoint
         if tcp:

@@ -159,6 +159,7 @@ class Firmware:
     start_time: float = 0.0
     laser: SimLaser | None = None  # a simulated LMS200 (MobileSim's laser commands, §7.2)
     honour_sim_exit: bool = False  # SIM_EXIT sets exit_requested (MobileSim exits, §7.2)
+    label: str = ""  # robot name in log lines (several robots in one emulator)
     stats: FirmwareStats = field(default_factory=FirmwareStats)
 
     def __post_init__(self) -> None:
@@ -469,7 +470,7 @@ class Firmware:
             x, y, th = r.true_pose
             ox, oy, oth = self.odometry()
             log.info(
-                "TRUE_POSE t=%.2f x=%.4f y=%.4f th=%.4f odom_x=%.4f odom_y=%.4f odom_th=%.4f",
+                "TRUE_POSE t=%.2f x=%.4f y=%.4f th=%.4f odom_x=%.4f odom_y=%.4f odom_th=%.4f%s",
                 t,
                 x,
                 y,
@@ -477,6 +478,7 @@ class Firmware:
                 ox,
                 oy,
                 oth,
+                f" robot={self.label}" if self.label else "",
             )
             self._next_pose_log = t + self.pose_log_period
 
