@@ -36,6 +36,7 @@ from .events import (
 from .framing import MAX_COUNT, MAX_PAYLOAD, MIN_COUNT, Packet, checksum, frame
 from .geometry import ROBOT_PARAMS, RobotParams, SonarPose, params_for
 from .interpreter import RobotState, SipInterpreter, wrap_angle
+from .laser import LASER_EXT_ID, LASER_ID, LASER_IDS, LaserPacket, LaserScan, LaserScanAssembler
 from .packets import ENCODER_ID, SIMSTAT_ID, SYNC2_ID, EncoderPacket, SimStat, SyncReply
 from .sip import SIP_IDS, SIP_MOVING, SIP_STOPPED, Sip, SonarReading
 from .stream import DecoderStats, StreamDecoder
@@ -47,6 +48,9 @@ from .server import ServerConnection, ServerState  # isort: skip
 __all__ = [
     "CONFIG_ID",
     "ENCODER_ID",
+    "LASER_EXT_ID",
+    "LASER_ID",
+    "LASER_IDS",
     "MAX_COUNT",
     "MAX_PAYLOAD",
     "MIN_COUNT",
@@ -69,6 +73,9 @@ __all__ = [
     "EncoderReceived",
     "Event",
     "HandshakeFailed",
+    "LaserPacket",
+    "LaserScan",
+    "LaserScanAssembler",
     "OtherPacket",
     "Packet",
     "ProtocolError",

@@ -117,12 +117,17 @@ def test_cli_sim_exit(
         link.close()
 
 
-def test_cli_start_pose_in_map_units(
-    sim_factory: Callable[..., SimProcess], tmp_path: Path
+@pytest.mark.parametrize(("kind", "start"), [("map", "1000,-500,90"), ("json", "1,-0.5,90")])
+def test_cli_start_pose_in_the_world_units(
+    sim_factory: Callable[..., SimProcess], tmp_path: Path, kind: str, start: str
 ) -> None:
-    mp = tmp_path / "box.map"
-    mp.write_text('2D-Map\nCairn: RobotHome 0 0 0 "" ICON "h"\nLINES\n-5000 5000 5000 5000\n')
-    sim = sim_factory("-m", str(mp), "-p", "0", "--start", "1000,-500,90", "--noise", "off")
+    if kind == "map":
+        mp = tmp_path / "box.map"
+        mp.write_text('2D-Map\nCairn: RobotHome 0 0 0 "" ICON "h"\nLINES\n-5000 5000 5000 5000\n')
+        world = ["-m", str(mp), "-p", "0"]  # MobileSim flags: TCP without --tcp
+    else:
+        world = ["--world", "empty", "--tcp", "127.0.0.1:0"]
+    sim = sim_factory(*world, "--start", start, "--noise", "off")
     assert sim.ready.startswith("TCP 127.0.0.1:")
     link = Link(sim.where, tcp=True)
     try:
