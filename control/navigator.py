@@ -50,6 +50,8 @@ class NavigatorConfig:
     u_max: float = 0.3
     w_max: float = 1.0
     heading_fix: HeadingFixConfig = field(default_factory=HeadingFixConfig)
+    # the ring's physics (control/sonar_beam.py: cone, ray, polaroid): where echoes come from
+    sonar_model: str = "cone"
     memory: MemoryConfig = field(default_factory=MemoryConfig)
     governor: GovernorConfig = field(default_factory=GovernorConfig)  # after the DIFs
     goal_hold_rate: float = 1.0  # m/s, release rate of the goal-direction clearance hold
@@ -72,6 +74,22 @@ class NavigatorConfig:
     # while a wall or corridor controller is active (extension, README)
     dead_end_gs_off: bool = True
     controllers: tuple[str, ...] = NAMES
+
+    @classmethod
+    def paper(cls) -> NavigatorConfig:
+        """The paper's architecture only (Fig. 7): the five controllers, the fuzzy covariances
+        (our reconstructed rule base, control/README.md), the supervisor and the two DIFs, on
+        raw odometry. Every extension is off: localisation corrections, dead-end memory,
+        safety governor, stuck escape, the goal-opening phase trigger and GS keep."""
+        return cls(
+            heading_fix=HeadingFixConfig(enabled=False, scale_fix=False),
+            memory=MemoryConfig(enabled=False),
+            governor=GovernorConfig(enabled=False),
+            goal_open=(0.0, 0.9),
+            goal_keep=0.0,
+            stuck_time=0.0,
+            dead_end_gs_off=False,
+        )
 
 
 @dataclass(slots=True)
@@ -100,6 +118,7 @@ class StepDiagnostics:
     pose: Pose = (0.0, 0.0, 0.0)  # pose used (odometry after heading correction)
     u_fused: float = 0.0  # u before the safety governor
     free_arc: float = math.inf  # m, governor's free arc length (minus stop margin)
+    pose_cov: tuple[tuple[float, float, float], ...] | None = None  # 3x3 of pose (x, y, theta)
 
 
 def _pair(poses: Sequence[SonarPoseLike], direction: float) -> tuple[int, int] | None:
@@ -130,7 +149,7 @@ class FusedNavigator:
         self.fuzzy = FuzzyCovariance(cfg.rules)
         self._fuzzy_inputs = tuple(cfg.rules.inputs)
         self.supervisor = Supervisor(self.names, cfg.supervisor)
-        self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses)
+        self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses, cfg.sonar_model)
         # the disc pairs either side of straight ahead and straight behind (distance scale)
         front = _pair(sonar_poses, 0.0)
         if front is None:
@@ -176,11 +195,10 @@ class FusedNavigator:
             loc.observe_rear(float(ranges[self._rear[0]]), float(ranges[self._rear[1]]))
         pose = loc.pose
         f = self.perception.features(ranges, pose[2])
-        if f.wall_l or f.wall_r:
-            walls = [(1, f.phi_l)] if f.wall_l else []
-            if f.wall_r:
-                walls.append((-1, f.phi_r))
-            loc.observe_walls(ranges, walls)
+        walls = [(1, f.phi_l)] if f.wall_l else []
+        if f.wall_r:
+            walls.append((-1, f.phi_r))
+        loc.observe_walls(ranges, walls, loc.last_dth / dt if dt > 0.0 else 0.0)
         rho, alpha = goal_polar(pose, goal)
         # clearance toward the goal with peak hold (released at goal_hold_rate m/s), so an
         # opening on the goal side stays "seen" while the robot turns into it (PROPOSAL)
@@ -241,6 +259,7 @@ class FusedNavigator:
             pose=pose,
             u_fused=u_fused,
             free_arc=self.safety.free,
+            pose_cov=loc.covariance,
         )
         return u, w, diag
 

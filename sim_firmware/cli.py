@@ -18,6 +18,7 @@ import math
 import sys
 from collections.abc import Sequence
 
+from control.sonar_beam import MODELS as SONAR_MODELS
 from protocol.errors import ProtocolError
 from protocol.geometry import params_for
 from protocol.packets import SyncReply
@@ -152,6 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", choices=ROBOTS, default="p3dx-sh", help="robot model")
     p.add_argument("--noise", choices=("on", "off"), default="on", help="sensor/odometry noise")
     p.add_argument(
+        "--sonar-model",
+        choices=SONAR_MODELS,
+        default="cone",
+        help="sonar beam model: cone (15 deg, 5 rays, default), ray (one axis ray, as MobileSim), "
+        "polaroid (Polaroid 6500 lobe, specular loss, corners); see docs/sonar-models.md",
+    )
+    p.add_argument(
         "--sip-period",
         type=_positive,
         default=0.1,
@@ -278,7 +286,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if pose != world.start:
             view = view.with_start(pose)
         seed = args.seed + i
-        robot = SimRobot(view, params, seed=seed, noise=args.noise == "on")
+        robot = SimRobot(
+            view, params, seed=seed, noise=args.noise == "on", sonar_model=args.sonar_model
+        )
         if obstacles is not None:
             obstacles.add(i, robot, params.radius)
         laser = None
@@ -323,8 +333,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return 1
         pairs.append((fw, endpoint))
         logging.getLogger("sim_firmware").info(
-            "robot %d %s%s at (%.3f, %.3f, %.1f deg) on %s: world %s, identity %r (%s layout), "
-            "laser %s, time scale %g, seed %d",
+            "robot %d %s%s at (%.3f, %.3f, %.1f deg) on %s: world %s, sonar model %s, "
+            "identity %r (%s layout), laser %s, time scale %g, seed %d",
             i + 1,
             params.name,
             f" {rname!r}" if rname else "",
@@ -333,6 +343,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             math.degrees(pose[2]),
             wheres[-1],
             world.name,
+            args.sonar_model,
             name,
             "MobileSim" if fw.mobilesim else "ARCOS",
             "on" if laser is not None else "off",
