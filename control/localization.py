@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 from .perception import SonarPoseLike
 from .sonar_beam import beam_model
@@ -76,7 +77,7 @@ class HeadingFixConfig:
     # cone closest to the wall normal, Leonard & Durrant-Whyte's "region of constant depth"),
     # fitted by least squares. The oblique +-50/130 deg discs widen the baseline from 0.23 m
     # to about 1 m. Off: the lateral pair's angle (perception) with wall_sigma.
-    wall_fit: bool | None = None  # None: per sonar model (off for polaroid, _WALL_FIT)
+    wall_fit: bool | None = None  # None: per sonar model (_MODEL_FIT)
     # half-angle of the lobe an echo can come from; None: the sonar model's (control/sonar_beam)
     fit_cone: float | None = None
     fit_bearing: tuple[float, float] = (math.radians(40.0), math.radians(140.0))  # |disc heading|
@@ -84,9 +85,10 @@ class HeadingFixConfig:
     fit_gate: float = 0.035  # m, + fit_gate_rel * range: residual beyond which a point is dropped
     fit_gate_rel: float = 0.02
     range_sigma: tuple[float, float] = (0.01, 0.01)  # m + fraction of range (sonar noise)
-    # floor on a fit's angle std (model error); None: per sonar model (_FIT_SIGMA, measured on
-    # a straight wall at 0-40 deg: cone 0.7-2 deg, ray 0.02 deg, polaroid 3 deg)
+    # floor on a fit's angle std (model error); None: per sonar model (_MODEL_FIT, measured on
+    # a straight wall at 0-40 deg: cone 0.7-2 deg, ray 0.02 deg, polaroid 5 deg)
     fit_min_sigma: float | None = None
+    fit_min_discs: int | None = None  # discs that must see the wall; None: per sonar model
     innovation_gate: float = 3.0  # a fix further than this many std from the estimate is dropped
     # fits are honest only near the robot's heading (docs/localization.md): a wall at phi
     # has its variance scaled by 1 + (phi / fit_phi)^6 (measured: sd 0.7 deg up to 25 deg,
@@ -110,10 +112,15 @@ class HeadingFixConfig:
 
 
 _Disc = tuple[int, float, float, float, tuple[float, float], tuple[float, float]]
-# WallFit pays on cone and ray rings; on polaroid few discs echo from a wall and their fits
-# were biased (any-heading rotated suite 17: success 50 % with it, 64 % on the lateral pair)
-_WALL_FIT = {"cone": True, "ray": True, "polaroid": False}
-_FIT_SIGMA = {"cone": math.radians(1.0), "ray": math.radians(0.5), "polaroid": math.radians(3.0)}
+# Per sonar model, for the HeadingFixConfig fields left None (docs/localization.md): a
+# straight wall at 0-40 deg, noise on, measured the fit's sd at cone 0.7-2 deg, ray 0.02 deg;
+# on polaroid only the two 90 deg discs echo from a wall near the heading (sd 5.2 deg, unbiased
+# when placed along the normal; the pair's axis placement was biased by 1-2 deg past 15 deg)
+_MODEL_FIT: dict[str, dict[str, Any]] = {
+    "cone": {"wall_fit": True, "fit_min_sigma": math.radians(1.0), "fit_min_discs": 3},
+    "ray": {"wall_fit": True, "fit_min_sigma": math.radians(0.5), "fit_min_discs": 3},
+    "polaroid": {"wall_fit": True, "fit_min_sigma": math.radians(5.0), "fit_min_discs": 2},
+}
 
 
 def _wrap_grid(a: float, grid: float) -> float:
@@ -175,6 +182,7 @@ class WallFit:
         lo, hi = config.fit_bearing
         cone = config.fit_cone if config.fit_cone is not None else beam_model("cone").half_angle
         self.cone = cone
+        self.min_discs = config.fit_min_discs or 3
         # per disc: index, position, heading, (cos, sin) of its two cone edges
         self.discs = {
             side: tuple(
@@ -198,7 +206,7 @@ class WallFit:
         cfg = self.cfg
         lim = cfg.fit_range
         seen = [(r, d) for d in self.discs[side] if (r := ranges[d[0]]) < lim]
-        if len(seen) < 3:
+        if len(seen) < self.min_discs:
             return None
         got = self._fit(seen, side, phi)
         if got is not None and abs(got[0] - phi) > self.cone:
@@ -247,7 +255,7 @@ class WallFit:
                     worst, excess = k, e
             if worst < 0:
                 break
-            if len(pts) <= 3:
+            if len(pts) <= self.min_discs:
                 return None
             px, py, w, _ = pts.pop(worst)
             sw -= w
@@ -256,7 +264,7 @@ class WallFit:
             swxx -= w * px * px
             swxy -= w * px * py
         var = 1.0 / (sxx * (1.0 + t * t) ** 2)  # var(atan t) = var(t) / (1 + t^2)^2
-        floor = cfg.fit_min_sigma if cfg.fit_min_sigma is not None else _FIT_SIGMA["cone"]
+        floor = cfg.fit_min_sigma if cfg.fit_min_sigma is not None else math.radians(1.0)
         return -math.atan(t), max(var, floor**2)
 
 
@@ -328,10 +336,8 @@ class HeadingCorrector:
         cfg = config or HeadingFixConfig()
         if cfg.fit_cone is None:
             cfg = replace(cfg, fit_cone=beam_model(sonar_model).half_angle)
-        if cfg.wall_fit is None:
-            cfg = replace(cfg, wall_fit=_WALL_FIT.get(sonar_model, False))
-        if cfg.fit_min_sigma is None:
-            cfg = replace(cfg, fit_min_sigma=_FIT_SIGMA.get(sonar_model, math.radians(3.0)))
+        defaults = _MODEL_FIT.get(sonar_model, _MODEL_FIT["polaroid"])
+        cfg = replace(cfg, **{k: v for k, v in defaults.items() if getattr(cfg, k) is None})
         self.cfg = cfg
         self.wall_fit: WallFit | None = None
         self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)

@@ -46,7 +46,7 @@ class PerceptionConfig:
     # context hysteresis (control/README.md, Fig. 9 chatter): a wall becomes
     # a context after wall_on consecutive sweeps measure it and stays one through wall_off
     # sweeps that do not, with its last measured angle and distance (1/0: no hysteresis)
-    wall_on: int = 2
+    wall_on: int = 1
     wall_off: int = 3
 
 
