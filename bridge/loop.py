@@ -18,7 +18,7 @@ from control.clock import ScaledClock
 from control.navigator import FusedNavigator, NavigatorConfig
 from control.outcome import ArrivalConfig
 from protocol import RobotState
-from protocol.session import LinkDown, LinkUp, Sensed
+from protocol.session import LinkDown, LinkUp, Scanned, Sensed
 
 from .api import EstopRequest, GoalRequest, Request, StopRequest, VelRequest, ZenohApi
 from .config import BridgeConfig, NavSection, localization_fields
@@ -28,7 +28,7 @@ from .messages import GoalReply, Info, LoopStats, Nav, Status
 from .modes import Decision, ModeMachine, Output
 from .schedule import Schedule
 from .sdnotify import Notifier
-from .telemetry import info_msg, nav_msg, odom_msg, sonar_msg, status_msg
+from .telemetry import info_msg, laser_msg, nav_msg, odom_msg, sonar_msg, status_msg
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +58,12 @@ class _NoNavigator:
 
     def reset(self) -> None:
         pass
+
+    def new_goal(self) -> None:
+        pass
+
+    def track(self, ranges: Any, pose: Any, dt: float) -> Any:
+        return pose
 
 
 @dataclass
@@ -141,6 +147,9 @@ class Daemon:
             if isinstance(ev, Sensed):
                 self._on_sip(ev.state, ev.t)
                 sensed = True
+            elif isinstance(ev, Scanned):
+                if self.api is not None and ev.scan.ranges:  # only robots with a laser
+                    self.api.publish("laser", laser_msg(ev.scan, ev.t))
             elif isinstance(ev, LinkUp):
                 self._on_link_up(ev)
             elif isinstance(ev, LinkDown):

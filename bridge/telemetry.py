@@ -14,6 +14,8 @@ from importlib import metadata
 from control.navigator import ControllerDiag
 from control.outcome import position_sigma
 from protocol import RobotParams, RobotState, SyncReply
+from protocol.laser import DEFAULT_MOUNT, MAX_RANGE, LaserScan
+from protocol.session import LASER_END_DEG, LASER_START_DEG
 from protocol.sonar_ring import SonarRing
 
 from .config import BridgeConfig
@@ -25,6 +27,7 @@ from .messages import (
     GoalMsg,
     GoalResult,
     Info,
+    Laser,
     LoopStats,
     Nav,
     Odom,
@@ -82,6 +85,21 @@ def sonar_msg(ring: SonarRing, params: RobotParams, t: float) -> Sonar:
         stamps=[float(s) if math.isfinite(s) else -1.0 for s in ring.stamps],
         max_range=ring.max_range,
         poses=[SonarPoseMsg(x=p.x, y=p.y, heading=p.heading) for p in params.sonars],
+    )
+
+
+def laser_msg(scan: LaserScan, t: float) -> Laser:
+    """One whole scan, as the daemon asked the simulator for it (protocol/session.py)."""
+    n = len(scan.ranges)
+    span = math.radians(LASER_END_DEG - LASER_START_DEG)
+    x, y, heading = DEFAULT_MOUNT
+    return Laser(
+        t=t,
+        angle_min=math.radians(LASER_START_DEG),
+        angle_increment=span / (n - 1) if n > 1 else 0.0,
+        ranges=list(scan.ranges_m()),
+        max_range=MAX_RANGE,
+        pose=SonarPoseMsg(x=x, y=y, heading=heading),
     )
 
 

@@ -125,6 +125,12 @@ class SchemaNavigator:
         self.noise_t = math.inf
         self.t = 0.0
 
+    def new_goal(self) -> None:
+        self.reset()  # no pose estimate to carry on
+
+    def track(self, ranges: Sequence[float], odom: Pose, dt: float) -> Pose:
+        return odom
+
     def step(
         self, ranges: Sequence[float], pose: Pose, goal: Point, dt: float
     ) -> tuple[float, float, SchemaDiag]:

@@ -7,20 +7,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 from .metrics import RunMetrics, compute_metrics
+from .navigator import Navigator
 from .perception import PAPER_SONARS
 
 Pose = tuple[float, float, float]
-
-
-class Navigator(Protocol):
-    def step(
-        self, ranges: Sequence[float], pose: Pose, goal: tuple[float, float], dt: float
-    ) -> tuple[float, float, Any]: ...
-
-    def reset(self) -> None: ...
 
 
 @dataclass

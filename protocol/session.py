@@ -30,6 +30,7 @@ from .errors import ProtocolError
 from .events import ConfigReceived, Connected, Event, HandshakeFailed, OtherPacket, SipReceived
 from .geometry import ROBOT_PARAMS, RobotParams, params_for
 from .interpreter import RobotState, SipInterpreter
+from .laser import LASER_IDS, LaserPacket, LaserScan, LaserScanAssembler
 from .packets import RESET_IDS, SyncReply
 from .reflector import Reflector
 from .sonar_ring import SonarRing
@@ -39,6 +40,9 @@ log = logging.getLogger(__name__)
 SIP_PERIOD = 0.1  # s, ARCOS/MobileSim default SIP cycle (§2.5)
 BAUD_PROBE = 0.9  # s (§2.6): wait this long for any packet at the new rate, else go back
 PROBE_PULSE = 0.1  # s between PULSEs while probing the new rate
+SIMULATOR_NAMES = ("mobilesim", "amrisim")  # SYNC2 names of simulators with a simulated laser
+# The laser set-up asked of a simulator: -90..+90 deg at 1 deg, extended packets.
+LASER_START_DEG, LASER_END_DEG, LASER_RES_CENTIDEG = -90, 90, 100
 
 
 class SessionState(enum.Enum):
@@ -80,6 +84,14 @@ class Sensed:
 
 
 @dataclass(frozen=True, slots=True)
+class Scanned:
+    """One whole laser scan (simulators only, see ``SIMULATOR_NAMES``)."""
+
+    scan: LaserScan
+    t: float
+
+
+@dataclass(frozen=True, slots=True)
 class LinkDown:
     """The connection is gone; STOP + CLOSE are queued (best effort: the robot may still hear
     us). ``refused``: the robot answered but its geometry is unknown (retry with backoff)."""
@@ -99,7 +111,7 @@ class SwitchBaud:
     restore: bool = False  # going back: the robot did not answer at the new rate
 
 
-SessionEvent = LinkUp | Sensed | LinkDown | SwitchBaud
+SessionEvent = LinkUp | Sensed | Scanned | LinkDown | SwitchBaud
 
 
 @dataclass(frozen=True)
@@ -169,6 +181,7 @@ class RobotSession:
         self._probe: tuple[float, int] | None = None  # (deadline, old rate) after a switch
         self._rx_since_switch = False
         self._last_pulse = -math.inf
+        self._laser = LaserScanAssembler()
         # packet handlers while connected, by event type: the {id: decoder} table lives in
         # ClientConnection._classify; this maps what it produced to what the session does
         self._handlers: dict[type, Callable[[Event, float, list[SessionEvent]], None]] = {
@@ -340,7 +353,15 @@ class RobotSession:
 
     def _on_other(self, ev: Event, now: float, out: list[SessionEvent]) -> None:
         assert isinstance(ev, OtherPacket)
-        if ev.packet.id in RESET_IDS and self.connected:
+        if ev.packet.id in LASER_IDS:
+            try:
+                scan = self._laser.feed(LaserPacket.decode(ev.packet))
+            except ProtocolError as e:
+                log.debug("bad laser packet: %s", e)
+                return
+            if scan is not None:
+                out.append(Scanned(scan, now))
+        elif ev.packet.id in RESET_IDS and self.connected:
             # the robot rebooted under us: link loss, resync (§2.1)
             self.reset_notice = True
             self._lose(f"robot controller reset (packet {ev.packet.id:#04x})", now, out)
@@ -364,6 +385,23 @@ class RobotSession:
         self.counters.connects += 1
         self._go("identified")
         out.append(LinkUp(identity, params, now))
+        self._start_laser(identity)
+
+    def _start_laser(self, identity: SyncReply) -> None:
+        """A simulator (MobileSim/AMRISim over TCP) has a laser only if asked for: ask for one
+        scan per SIP. A real controller (a serial line) never gets these commands (35-38 mean
+        other things there)."""
+        if self.baud is not None or identity.name.strip().lower() not in SIMULATOR_NAMES:
+            return
+        self._laser.reset()
+        self._pull()  # after OPEN, ENABLE, SONAR, CONFIG
+        for cmd, arg in (
+            (Command.SIM_LRF_SET_FOV_START, LASER_START_DEG),
+            (Command.SIM_LRF_SET_FOV_END, LASER_END_DEG),
+            (Command.SIM_LRF_SET_RES, LASER_RES_CENTIDEG),
+            (Command.SIM_LRF_ENABLE, 2),
+        ):
+            self._out += encode_command(cmd, arg)
 
     # --- §2.6 baud switch: serial only, CONFIGpac AUTOBAUD == 2, higher rate configured ------
 
@@ -411,6 +449,7 @@ __all__ = [
     "LinkDown",
     "LinkUp",
     "RobotSession",
+    "Scanned",
     "Sensed",
     "SessionCounters",
     "SessionEvent",

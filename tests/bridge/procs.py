@@ -56,7 +56,7 @@ def start_sim(
     world: str = "office",
 ) -> tuple[Proc, str]:
     """Start the emulator; returns it and the port URL for the daemon."""
-    log = tmp / f"sim-{mode}.log"
+    log = tmp / f"sim-{mode}-{time.monotonic_ns()}.log"
     where = ["--pty"] if mode == "pty" else ["--tcp", "127.0.0.1:0"]
     cmd = [
         PY,
