@@ -31,13 +31,17 @@ class InProc:
         return sim_seconds / K
 
 
+SIM = f"sim://office?seed=1&time_scale={K:g}"
+
+
 @pytest.fixture
-def inproc() -> Iterator[InProc]:
+def inproc(request: pytest.FixtureRequest) -> Iterator[InProc]:
     ep = f"tcp/127.0.0.1:{free_port()}"
+    url = getattr(request, "param", SIM)
     cfg = load_config(
         environ={},
         cli={
-            "robot": {"port": f"sim://office?seed=1&time_scale={K:g}", "name": "t1"},
+            "robot": {"port": url, "name": "t1"},
             "zenoh": {"listen": [ep]},
             "loop": {"time_scale": K},
         },
@@ -95,3 +99,21 @@ def test_goal_is_accepted_and_steered_towards(inproc: InProc) -> None:
         "progress towards the goal",
     )
     assert w.nav.goal is not None and w.nav.goal.id == rep.id
+
+
+@pytest.mark.parametrize(
+    "inproc", [f"faulty://{SIM}&checksum=0.05&garbage=0.05&fault_seed=3&dir=r2h"], indirect=True
+)
+def test_seeded_line_faults_are_counted_and_survived(inproc: InProc) -> None:
+    """faulty:// corrupts 5 % of the robot's packets (and puts garbage before 5 %): the decoder
+    counts them, the link stays up (a SIP lost now and then is no loss)."""
+    w = inproc.w
+    w.wait_for(
+        lambda w: w.status.errors.bad_checksum >= 3 and w.status.errors.junk_bytes > 0,
+        inproc.wall(20) + 10,
+        "corrupted packets counted",
+    )
+    assert w.status.link == "connected" and w.status.errors.link_losses == 0
+    port = inproc.daemon.link._port
+    assert port is not None and port.stats["r2h"].checksum_corrupted >= 3  # type: ignore[attr-defined]
+    assert port.stats["h2r"].checksum_corrupted == 0  # type: ignore[attr-defined]
