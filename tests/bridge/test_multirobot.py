@@ -9,10 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+from sim_firmware.launch import read_ready_line
 from tests.firmware.test_multirobot import consecutive_free_ports
 
 from .conftest import free_port
-from .procs import Proc, _read_ready_line, start_daemon, watcher
+from .procs import Proc, start_daemon, watcher
 
 K = 4.0
 MAP = """2D-Map
@@ -34,7 +35,7 @@ def test_two_daemons_two_robots_both_reach_their_goals(tmp_path: Path) -> None:
     sim = Proc(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log.open("wb")), log)
     daemons: list[Proc] = []
     try:
-        ready = _read_ready_line(sim.popen, 20.0)
+        ready = read_ready_line(sim.popen, 20.0) or ""
         assert ready == f"TCP 127.0.0.1:{port} 127.0.0.1:{port + 1}", sim.text()
         eps = []
         for i in range(2):
