@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -74,16 +75,20 @@ def test_connects_over_sim_url_and_reports(inproc: InProc) -> None:
 
 def test_teleop_moves_and_stop_holds_zero(inproc: InProc) -> None:
     w = inproc.w
-
-    def driving(w: Watcher) -> bool:  # teleop at the dead-man's pace until the robot moves
+    end = time.monotonic() + inproc.wall(6) + 5
+    while time.monotonic() < end and not ("odom" in w.latest and w.odom.v > 0.3):
         w.put("cmd/vel", {"v": 3.0, "w": 0.0})  # far above limits.max_v = 0.5 m/s
-        return w.odom.v > 0.3
-
-    w.wait_for(driving, inproc.wall(6) + 5, "moving")
+        w.pump()
+        time.sleep(inproc.wall(0.1))  # teleop at 10 Hz, inside the 0.5 s dead-man
+    assert w.odom.v > 0.3, w.latest
     vmax = max(o.v for o in w.history["odom"])
     assert 0.3 < vmax <= 0.5 + 0.02  # the limit is applied last
-    w.put("cmd/stop")
-    w.wait_for(lambda w: w.status.mode == "stopped", 5, "stopped")
+
+    def stopped(w: Watcher) -> bool:
+        w.put("cmd/stop")  # idempotent; a put may be dropped under congestion (Zenoh default)
+        return w.status.mode == "stopped"
+
+    w.wait_for(stopped, 5, "stopped")
     w.wait_for(lambda w: abs(w.odom.v) < 0.01, inproc.wall(4) + 5, "standing")
 
 
