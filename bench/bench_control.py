@@ -12,9 +12,9 @@ import statistics
 import time
 from collections.abc import Sequence
 
-from control.harness import run_episode
 from control.navigator import FusedNavigator
 from protocol import params_for
+from sim_firmware.lab.harness import run_episode
 from sim_firmware.world import load_world
 
 

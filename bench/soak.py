@@ -42,10 +42,10 @@ FAULT_KINDS = (
 
 
 def make_worlds(n: int, seed: int, out: Path) -> list[tuple[str, World]]:
-    """`n` seeded worlds from control.worldgen (bundled worlds if it is not available)."""
+    """`n` seeded worlds from sim_firmware.lab.worldgen (bundled worlds if it is not available)."""
     worlds: list[tuple[str, World]] = []
     try:
-        from control.worldgen import generate_world
+        from sim_firmware.lab.worldgen import generate_world
 
         for i in range(n):
             w = generate_world(seed=seed + i)
@@ -53,7 +53,7 @@ def make_worlds(n: int, seed: int, out: Path) -> list[tuple[str, World]]:
             path.write_text(w.to_json())
             worlds.append((str(path), w))
     except ImportError:
-        print("control.worldgen not available: using the bundled worlds", file=sys.stderr)
+        print("sim_firmware.lab.worldgen not available: using the bundled worlds", file=sys.stderr)
         names = itertools.cycle(("office", "corridor", "empty"))
         worlds = [(name, load_world(name)) for name in itertools.islice(names, n)]
     return worlds

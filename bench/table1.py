@@ -17,12 +17,12 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-from control.baselines import LowestCovarianceNavigator, PriorityNavigator, SchemaNavigator
-from control.harness import Episode, run_episode
-from control.metrics import HIGHER_IS_BETTER, PAPER_TABLE_I, RunMetrics
 from control.navigator import FusedNavigator
-from control.plots import format_table_i
 from protocol import params_for
+from sim_firmware.lab.baselines import LowestCovarianceNavigator, PriorityNavigator, SchemaNavigator
+from sim_firmware.lab.harness import Episode, run_episode
+from sim_firmware.lab.metrics import HIGHER_IS_BETTER, PAPER_TABLE_I, RunMetrics
+from sim_firmware.lab.plots import format_table_i
 from sim_firmware.world import load_world
 
 KEYS = ("safety", "avg_speed", "smoothness", "distance", "time")
@@ -86,7 +86,7 @@ def office(seeds: int, max_time: float, plots: str | None) -> bool:
     )
     print(f"targets met: {'YES' if met else 'NO'}")
     if plots:
-        from control.plots import plot_energy, plot_path, plot_states
+        from sim_firmware.lab.plots import plot_energy, plot_path, plot_states
 
         ok = sorted((e for e in eps if e.metrics.success), key=lambda e: e.metrics.time)
         best = ok[len(ok) // 2] if ok else eps[0]  # the median-time run
@@ -98,7 +98,7 @@ def office(seeds: int, max_time: float, plots: str | None) -> bool:
 
 
 def _suite_run(job: tuple[str, int, int, float]) -> tuple[str, int, RunMetrics]:
-    from control.worldgen import generate_world
+    from sim_firmware.lab.worldgen import generate_world
 
     name, seed, i, max_time = job
     world = generate_world(seed * 1000 + i, None, f"gen{seed}-{i}")  # = generate_suite
@@ -116,7 +116,7 @@ def _suite_run(job: tuple[str, int, int, float]) -> tuple[str, int, RunMetrics]:
 def suites(
     n: int, max_time: float, seeds: Sequence[int], jobs: int, dev: Sequence[int] = ()
 ) -> None:
-    """Every navigator on every suite (worlds seed*1000+i, control.worldgen, noise on).
+    """Every navigator on every suite (worlds seed*1000+i, sim_firmware.lab.worldgen, noise on).
     ``seeds[0]`` is the tuning suite, ``dev`` the suites looked at while developing; the
     rest are held out: the target is judged on those, per suite and pooled."""
     names = list(navigators())

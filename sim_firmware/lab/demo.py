@@ -2,7 +2,7 @@
 
 emulator subprocess (office world, pty, time-scaled) <- pty -> daemon subprocess <- Zenoh ->
 this process (a separate session): send the goal (5 m, 5.5 m), show progress, record telemetry,
-then print Table I beside the paper's and write Figs. 8-10 (control.plots) to ``out_dir``.
+then print Table I beside the paper's and write Figs. 8-10 (sim_firmware.lab.plots) to ``out_dir``.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ class CtrlState:
 
 @dataclass
 class DiagView:
-    """What control.plots reads from a diagnostics record, rebuilt from the `nav` messages."""
+    """What sim_firmware.lab.plots reads from a diagnostics record, rebuilt from `nav`."""
 
     system_energy: float
     phase_change: bool
@@ -112,8 +112,8 @@ def run_demo(
     rate: float = 10.0,
     timeout: float = 150.0,
 ) -> int:
-    from control.metrics import compute_metrics
     from control.perception import PAPER_SONARS
+    from sim_firmware.lab.metrics import compute_metrics
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -195,7 +195,7 @@ def run_demo(
     sim_text = sim_log.read_text(errors="replace")
     true = _moving(_true_path(sim_text))
     truth = odo_metrics
-    if len(true) >= 2:  # ground truth from the emulator's TRUE_POSE log (as control.harness)
+    if len(true) >= 2:  # ground truth: the emulator's TRUE_POSE log (as lab/harness.py)
         truth = compute_metrics(
             [p[0] for p in true],
             [(x, y, th) for _, x, y, th in true],
@@ -279,8 +279,8 @@ def _report(
     goal_t0: float,
     seed: int,
 ) -> None:
-    from control.harness import Episode, Trace
-    from control.plots import format_table_i, plot_energy, plot_path, plot_states
+    from sim_firmware.lab.harness import Episode, Trace
+    from sim_firmware.lab.plots import format_table_i, plot_energy, plot_path, plot_states
     from sim_firmware.world import load_world
 
     m = metrics.as_dict()  # type: ignore[attr-defined]

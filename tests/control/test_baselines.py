@@ -1,8 +1,8 @@
 from __future__ import annotations
 
-from control.baselines import LowestCovarianceNavigator, PriorityNavigator, SchemaNavigator
-from control.harness import run_episode
 from protocol import params_for
+from sim_firmware.lab.baselines import LowestCovarianceNavigator, PriorityNavigator, SchemaNavigator
+from sim_firmware.lab.harness import run_episode
 from sim_firmware.world import load_world
 
 from .conftest import corridor_ranges

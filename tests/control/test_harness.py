@@ -6,9 +6,9 @@ import time
 
 import numpy as np
 
-from control.harness import run_episode
 from control.navigator import FusedNavigator, NavigatorConfig, StepDiagnostics
 from protocol import params_for
+from sim_firmware.lab.harness import run_episode
 from sim_firmware.world import World, load_world
 
 

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from control.metrics import PAPER_TABLE_I, compute_metrics
+from sim_firmware.lab.metrics import PAPER_TABLE_I, compute_metrics
 
 
 def test_straight_line() -> None:

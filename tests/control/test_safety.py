@@ -7,10 +7,10 @@ import random
 
 import pytest
 
-from control.harness import run_episode
 from control.perception import Perception, PerceptionConfig
 from control.safety import GovernorConfig, SafetyGovernor
-from control.worldgen import generate_world
+from sim_firmware.lab.harness import run_episode
+from sim_firmware.lab.worldgen import generate_world
 from tests.control.conftest import corridor_ranges
 
 

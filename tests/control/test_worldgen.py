@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from control.worldgen import generate_suite, generate_world, reachable, segments_from_grid
+from sim_firmware.lab.worldgen import generate_suite, generate_world, reachable, segments_from_grid
 
 
 def test_deterministic_and_reachable() -> None:

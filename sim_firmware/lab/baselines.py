@@ -13,9 +13,9 @@ import random
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from .controllers import ControlOutput, Point, Pose, sat
-from .navigator import FusedNavigator, NavigatorConfig
-from .perception import Features, Perception, PerceptionConfig, SonarPoseLike
+from control.controllers import ControlOutput, Point, Pose, sat
+from control.navigator import FusedNavigator, NavigatorConfig
+from control.perception import Features, Perception, PerceptionConfig, SonarPoseLike
 
 
 class LowestCovarianceNavigator(FusedNavigator):

@@ -9,9 +9,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from control.navigator import Navigator
+from control.perception import PAPER_SONARS
+
 from .metrics import RunMetrics, compute_metrics
-from .navigator import Navigator
-from .perception import PAPER_SONARS
 
 Pose = tuple[float, float, float]
 
