@@ -142,12 +142,16 @@ class ClientConnection:
         self._timers(now, events)
         return events
 
-    def receive_data(self, data: bytes, now: float) -> list[Event]:
+    def receive_data(
+        self, data: bytes, now: float, stop_after: frozenset[int] = frozenset()
+    ) -> list[Event]:
+        """Feed bytes; ``stop_after`` (packet IDs) leaves what follows the first such packet
+        buffered for the next call (see ``StreamDecoder.feed``)."""
         events: list[Event] = []
         if self.state in (ClientState.IDLE, ClientState.CLOSED, ClientState.FAILED):
             return events
         self._timers(now, events)
-        for p in self.decoder.feed(data):
+        for p in self.decoder.feed(data, stop_after):
             self.last_packet_time = now
             if self.state is ClientState.CONNECTED:
                 events.append(self._classify(p))

@@ -28,11 +28,13 @@ from .commands import HOSTBAUD_RATES, Command, encode_command
 from .config import ConfigPacket
 from .errors import ProtocolError
 from .events import ConfigReceived, Connected, Event, HandshakeFailed, OtherPacket, SipReceived
+from .framing import Packet
 from .geometry import ROBOT_PARAMS, RobotParams, params_for
 from .interpreter import RobotState, SipInterpreter
 from .laser import LASER_IDS, LaserPacket, LaserScan, LaserScanAssembler
 from .packets import RESET_IDS, SyncReply
 from .reflector import Reflector
+from .sip import SIP_IDS
 from .sonar_ring import SonarRing
 
 log = logging.getLogger(__name__)
@@ -182,6 +184,9 @@ class RobotSession:
         self._rx_since_switch = False
         self._last_pulse = -math.inf
         self._laser = LaserScanAssembler()
+        # laser packets are decoded off the hot path: a SIP and a scan's packets arrive in the
+        # same read, and the command for that SIP must not wait for ~0.5 ms of laser decoding
+        self._laser_raw: list[Packet] = []
         # packet handlers while connected, by event type: the {id: decoder} table lives in
         # ClientConnection._classify; this maps what it produced to what the session does
         self._handlers: dict[type, Callable[[Event, float, list[SessionEvent]], None]] = {
@@ -233,7 +238,8 @@ class RobotSession:
             return out
         self._rx_since_switch = True
         try:
-            events = client.receive_data(data, now)
+            # hot path: stop framing at the SIP; what came with it is taken by the next tick()
+            events = client.receive_data(data, now, stop_after=SIP_IDS)
         except ProtocolError as e:  # should not happen: the decoder never raises on input
             log.warning("protocol error: %s", e)
             return out
@@ -248,6 +254,13 @@ class RobotSession:
         client = self._client
         if client is None:
             return out
+        if client.decoder.buffered:  # the rest of the last read (see receive)
+            self._handle(client.receive_data(b"", now), now, out)
+            self._update_decoder_stats()
+            if self._client is None:
+                self._pull()
+                return out
+        self._decode_laser(now, out)
         self._handle(client.tick(now), now, out)
         if self.connected:
             self._check_probe(now, out)
@@ -303,6 +316,7 @@ class RobotSession:
         self._update_decoder_stats()
         self._base = {n: getattr(self.counters, n) for n in _DECODER_STATS}
         self._client, self._interp, self.ring, self._probe = None, None, None, None
+        self._laser_raw = []
 
     def _lose(
         self,
@@ -354,17 +368,22 @@ class RobotSession:
     def _on_other(self, ev: Event, now: float, out: list[SessionEvent]) -> None:
         assert isinstance(ev, OtherPacket)
         if ev.packet.id in LASER_IDS:
-            try:
-                scan = self._laser.feed(LaserPacket.decode(ev.packet))
-            except ProtocolError as e:
-                log.debug("bad laser packet: %s", e)
-                return
-            if scan is not None:
-                out.append(Scanned(scan, now))
+            self._laser_raw.append(ev.packet)  # decoded by the next tick()
         elif ev.packet.id in RESET_IDS and self.connected:
             # the robot rebooted under us: link loss, resync (§2.1)
             self.reset_notice = True
             self._lose(f"robot controller reset (packet {ev.packet.id:#04x})", now, out)
+
+    def _decode_laser(self, now: float, out: list[SessionEvent]) -> None:
+        raw, self._laser_raw = self._laser_raw, []
+        for packet in raw:
+            try:
+                scan = self._laser.feed(LaserPacket.decode(packet))
+            except ProtocolError as e:
+                log.debug("bad laser packet: %s", e)
+                continue
+            if scan is not None:
+                out.append(Scanned(scan, now))
 
     def _on_connected(self, identity: SyncReply, now: float, out: list[SessionEvent]) -> None:
         self.identity = identity

@@ -44,15 +44,20 @@ class StreamDecoder:
         self._buf.clear()
         self._need = 0
 
-    def feed(self, data: bytes | bytearray | memoryview) -> list[Packet]:
-        """Append `data` and return every complete packet, in stream order."""
+    def feed(
+        self, data: bytes | bytearray | memoryview, stop_after: frozenset[int] = frozenset()
+    ) -> list[Packet]:
+        """Append `data` and return every complete packet, in stream order. With `stop_after`,
+        stop after the first packet with one of those IDs: the rest stays buffered for the next
+        call (``feed(b"")`` takes it), so a caller can act on e.g. a SIP before it frames the
+        packets that came with it."""
         buf = self._buf
         if len(buf) + len(data) < self._need:  # fast path: still inside a pending candidate
             buf += data
             return []
         step = self.max_buffer
         if len(data) <= step:
-            return self._scan(data, 0)
+            return self._scan(data, 0, stop_after)
         view = memoryview(data)
         out: list[Packet] = []
         for i in range(0, len(view), step):  # keeps the buffer bounded by max_buffer + 252
@@ -67,7 +72,12 @@ class StreamDecoder:
         self.stats.abandoned += 1
         return self._scan(b"", 1)
 
-    def _scan(self, data: bytes | bytearray | memoryview, pos: int) -> list[Packet]:
+    def _scan(
+        self,
+        data: bytes | bytearray | memoryview,
+        pos: int,
+        stop_after: frozenset[int] = frozenset(),
+    ) -> list[Packet]:
         buf = self._buf
         buf += data
         out: list[Packet] = []
@@ -106,6 +116,8 @@ class StreamDecoder:
                 continue
             out.append(Packet(body[0], bytes(body[1:])))
             pos = end
+            if body[0] in stop_after:
+                break
         if pos:
             del buf[:pos]
         stats.packets += len(out)
