@@ -286,8 +286,8 @@ class _ScaleRun:
     range changes by ``sign`` times the true distance; ``add`` returns (S_xy, S_xx) of the
     range against the odometric distance when a long enough run ends, else None."""
 
-    def __init__(self, cfg: HeadingFixConfig, sign: float) -> None:
-        self.cfg, self.sign = cfg, sign
+    def __init__(self, cfg: HeadingFixConfig, sign: float, gain: float = 1.0) -> None:
+        self.cfg, self.sign, self.gain = cfg, sign, gain
         self.pts: list[tuple[float, float]] = []  # (odometric distance, range)
         self.s = self.th = 0.0
         self.skips = 0
@@ -332,6 +332,7 @@ class HeadingCorrector:
         config: HeadingFixConfig | None = None,
         sonar_poses: Sequence[SonarPoseLike] | None = None,
         sonar_model: str = "cone",
+        pair_offsets: tuple[float, float] = (math.radians(10.0), math.radians(10.0)),
     ) -> None:
         cfg = config or HeadingFixConfig()
         if cfg.fit_cone is None:
@@ -339,6 +340,7 @@ class HeadingCorrector:
         defaults = _MODEL_FIT.get(sonar_model, _MODEL_FIT["polaroid"])
         cfg = replace(cfg, **{k: v for k, v in defaults.items() if getattr(cfg, k) is None})
         self.cfg = cfg
+        self._pair_offsets = pair_offsets
         self.wall_fit: WallFit | None = None
         self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)
         if self.cfg.wall_fit and sonar_poses is not None:
@@ -367,8 +369,13 @@ class HeadingCorrector:
         self.rot = 0.0  # estimated rotation scale error (removed from each turn)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
-        self._front = _ScaleRun(self.cfg, -1.0)
-        self._rear = _ScaleRun(self.cfg, 1.0)
+        # the scale pairs' discs (``pair_offsets``: rad off straight ahead / behind) range a
+        # square surface along the lobe ray nearest its normal: r = d / cos(max(0, off -
+        # half-angle)), so r changes by that factor times the true distance (ray: 1.5 %)
+        cone = self.cfg.fit_cone or 0.0
+        gain = [math.cos(max(0.0, off - cone)) for off in self._pair_offsets]
+        self._front = _ScaleRun(self.cfg, -1.0, gain[0])
+        self._rear = _ScaleRun(self.cfg, 1.0, gain[1])
         # covariance of the random part of (x, y, theta) (row-major 3x3, theta var = hh)
         self._cov = [[1e-8, 0.0, 0.0], [0.0, 1e-8, 0.0], [0.0, 0.0, self._P[0][0]]]
 
@@ -408,7 +415,14 @@ class HeadingCorrector:
         done = run.add(self.last_fwd, self.last_dth, r, ok and lo < b < hi)
         if done is not None:
             sxy, sxx = done
-            self._num += run.sign * sxy  # slope (-dr/ds ahead, +dr/ds behind) times Sxx
+            # the guard for the scale: a run whose slope is implausible for the wheel-scale
+            # prior (scale_sigma) and its own range noise is another surface, not evidence
+            slope = run.sign * run.gain * sxy / sxx
+            var = cfg.scale_sigma**2 + (cfg.range_sigma[0] + cfg.range_sigma[1] * r) ** 2 / sxx
+            if (slope - self.scale) ** 2 > cfg.innovation_gate**2 * var:
+                self.rejected += 1
+                return
+            self._num += slope * sxx  # slope (-dr/ds ahead, +dr/ds behind) x Sxx
             self._den += sxx
             p = cfg.scale_prior
             lo, hi = cfg.scale_bounds

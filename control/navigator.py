@@ -149,13 +149,20 @@ class FusedNavigator:
         self.fuzzy = FuzzyCovariance(cfg.rules)
         self._fuzzy_inputs = tuple(cfg.rules.inputs)
         self.supervisor = Supervisor(self.names, cfg.supervisor)
-        self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses, cfg.sonar_model)
         # the disc pairs either side of straight ahead and straight behind (distance scale)
         front = _pair(sonar_poses, 0.0)
         if front is None:
             raise ValueError("the sonar ring needs discs either side of straight ahead")
         self._front = front
         self._rear = _pair(sonar_poses, math.pi)
+
+        def off(pair: tuple[int, int] | None, direction: float) -> float:
+            if pair is None:
+                return 0.0
+            return abs(math.remainder(sonar_poses[pair[0]].heading - direction, math.tau))
+
+        offsets = (off(self._front, 0.0), off(self._rear, math.pi))
+        self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses, cfg.sonar_model, offsets)
         self.memory = DeadEndMemory(cfg.memory)
         self.safety = SafetyGovernor(self.perception, cfg.governor)
         self.dif_u = InformationFilter(len(self.names), cfg.q_u)
