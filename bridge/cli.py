@@ -1,4 +1,4 @@
-"""`pioneer-bridge run|demo|schema|check-config`."""
+"""`pioneer-bridge run|demo|plot|schema|check-config`."""
 
 from __future__ import annotations
 
@@ -137,8 +137,34 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
 
 
+def cmd_plot(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .record import read_mcap
+    from .runreport import report
+
+    try:
+        rec, _ = read_mcap(args.recording)
+    except ImportError:
+        print("pioneer-bridge plot needs the mcap reader: pip install 'pioneer-bridge[plot]'")
+        return 2
+    except OSError as e:
+        raise ConfigError(f"cannot read {args.recording}: {e.strerror}") from None
+    out = Path(args.out)
+    try:
+        outcome, files = report(rec, out, world_name=args.world, seed=0)
+    except ValueError as e:
+        print(f"pioneer-bridge plot: {args.recording}: {e}", file=sys.stderr)
+        return 1
+    print(f"outcome: {outcome or '-'}; wrote {', '.join(files)} to {out}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from .version import add_version_flag
+
     ap = argparse.ArgumentParser(prog="pioneer-bridge", description=__doc__)
+    add_version_flag(ap)
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run the daemon")
     _add_run_flags(run)
@@ -156,6 +182,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--rate", type=float, default=10.0, metavar="HZ")
     demo.add_argument("--timeout", type=float, default=150.0, help="simulated seconds")
     demo.set_defaults(func=cmd_demo)
+    plot = sub.add_parser("plot", help="Table I and Figs. 8-10 from an MCAP recording")
+    plot.add_argument("recording", metavar="RUN.mcap")
+    plot.add_argument("--out", default="plots", metavar="DIR", help="output folder")
+    plot.add_argument("--world", metavar="NAME", help="draw this world's walls in Fig. 10")
+    plot.set_defaults(func=cmd_plot)
     return ap
 
 

@@ -1,8 +1,17 @@
 """`pioneer-goal X Y`: submit a goal to the daemon's queryable and follow it to the end.
+`pioneer-goal --cancel`: end the goal that is running (a stop on ``<p>/cmd/stop``).
 
-Exit status: 0 reached, 1 ended otherwise (reached_uncertain: arrived by the estimate, but its
-uncertainty does not support the tolerance; unreachable, cancelled, ...), 2 rejected,
-3 no daemon answered, 4 the daemon went away, 5 gave up waiting (--wait).
+Ctrl-C while following cancels the goal this command sent, waits (up to 1 s) for the daemon to
+confirm, and says so (exit 130).
+
+The progress bar is the straight-line distance to the goal against the distance at the start:
+the navigator is reactive and plans no path, so there is no remaining path length to show, and
+the bar goes back on a detour.
+
+Exit status: 0 reached (--cancel: cancelled, or no goal was running), 1 ended otherwise
+(reached_uncertain: arrived by the estimate, but its uncertainty does not support the
+tolerance; unreachable, cancelled, ...), 2 rejected, 3 no daemon answered, 4 the daemon went
+away, 5 gave up waiting (--wait), 130 interrupted (Ctrl-C; the goal was cancelled).
 """
 
 from __future__ import annotations
@@ -19,8 +28,11 @@ import zenoh
 
 from .client_auth import add_client_flags, client_setup
 from .messages import GoalReply, GoalResult, Nav
+from .version import add_version_flag
 
 EXIT_REACHED, EXIT_ENDED, EXIT_REJECTED, EXIT_NO_DAEMON, EXIT_GONE, EXIT_WAIT = range(6)
+EXIT_INTERRUPTED = 130
+CANCEL_WAIT = 1.0  # s, how long Ctrl-C / --cancel wait for the daemon to confirm
 
 
 def submit_goal(
@@ -70,7 +82,7 @@ class Follower:
             self.start_distance = max(nav.distance, 1e-6)
         frac = 1.0 - nav.distance / self.start_distance
         line = (
-            f"{bar(frac)} {100 * max(frac, 0):3.0f}%  distance {nav.distance:5.2f} m"
+            f"{bar(frac)} {100 * max(frac, 0):3.0f}%  straight-line {nav.distance:5.2f} m"
             f"  t {nav.elapsed or 0:6.1f} s  v {nav.u:4.2f} m/s"
         )
         now = time.monotonic()
@@ -110,23 +122,85 @@ def follow(
         print(f"goal {reply.id} accepted: ({x:g}, {y:g}) {rule}".rstrip(), file=out, flush=True)
         f = Follower(reply.id, out)
         deadline = None if wait is None else time.monotonic() + wait
-        while deadline is None or time.monotonic() < deadline:
-            if not gone.empty():
-                print("\ndaemon went away", file=sys.stderr)
-                return EXIT_GONE
-            try:
-                raw = navq.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            outcome = f.feed(Nav.model_validate_json(raw))
-            if outcome is not None:
-                why = f" ({f.result.detail})" if f.result is not None and f.result.detail else ""
-                print(f"\ngoal {reply.id}: {outcome}{why}", file=out, flush=True)
-                return EXIT_REACHED if outcome == "reached" else EXIT_ENDED
+        try:
+            while deadline is None or time.monotonic() < deadline:
+                if not gone.empty():
+                    print("\ndaemon went away", file=sys.stderr)
+                    return EXIT_GONE
+                try:
+                    raw = navq.get(timeout=0.2)
+                except queue.Empty:
+                    continue
+                outcome = f.feed(Nav.model_validate_json(raw))
+                if outcome is not None:
+                    res = f.result
+                    why = f" ({res.detail})" if res is not None and res.detail else ""
+                    print(f"\ngoal {reply.id}: {outcome}{why}", file=out, flush=True)
+                    return EXIT_REACHED if outcome == "reached" else EXIT_ENDED
+        except KeyboardInterrupt:
+            return _interrupted(session, prefix, reply.id, navq, out)
         print("\ngave up waiting", file=sys.stderr)
         return EXIT_WAIT
     finally:
         live.undeclare()
+        sub.undeclare()
+
+
+def _await_end(navq: queue.SimpleQueue[bytes], goal_id: str, timeout: float) -> Nav | None:
+    """The first nav sample that shows ``goal_id`` ended (None on timeout)."""
+    end = time.monotonic() + timeout
+    while (left := end - time.monotonic()) > 0:
+        try:
+            nav = Nav.model_validate_json(navq.get(timeout=left))
+        except queue.Empty:
+            return None
+        if nav.last_result is not None and nav.last_result.id == goal_id:
+            return nav
+    return None
+
+
+def _interrupted(
+    session: zenoh.Session, prefix: str, goal_id: str, navq: queue.SimpleQueue[bytes], out: TextIO
+) -> int:
+    """Ctrl-C: cancel our goal (a stop), unless it already ended, and report the outcome."""
+    session.put(f"{prefix}/cmd/stop", "{}")
+    nav = _await_end(navq, goal_id, CANCEL_WAIT)
+    res = nav.last_result if nav is not None else None
+    if res is None:
+        print(
+            f"\ninterrupted: sent a stop for goal {goal_id}, no confirmation within "
+            f"{CANCEL_WAIT:g} s",
+            file=sys.stderr,
+        )
+    else:
+        print(f"\ninterrupted: goal {goal_id} {res.outcome}", file=out, flush=True)
+    return EXIT_INTERRUPTED
+
+
+def cancel(session: zenoh.Session, prefix: str, out: TextIO, timeout: float = 3.0) -> int:
+    """`--cancel`: stop the goal that is running, if any, and wait for the daemon to confirm."""
+    navq: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+    sub = session.declare_subscriber(f"{prefix}/nav", lambda s: navq.put(s.payload.to_bytes()))
+    try:
+        try:
+            nav = Nav.model_validate_json(navq.get(timeout=timeout))
+        except queue.Empty:
+            print(f"no telemetry on {prefix}/nav within {timeout:g} s", file=sys.stderr)
+            return EXIT_NO_DAEMON
+        if nav.goal is None:
+            print("no goal running", file=out)
+            return EXIT_REACHED
+        gid = nav.goal.id
+        session.put(f"{prefix}/cmd/stop", "{}")
+        done = _await_end(navq, gid, timeout)
+        if done is None or done.last_result is None:
+            print(
+                f"sent a stop for goal {gid}; no confirmation within {timeout:g} s", file=sys.stderr
+            )
+            return EXIT_WAIT
+        print(f"goal {gid} {done.last_result.outcome}", file=out)
+        return EXIT_REACHED
+    finally:
         sub.undeclare()
 
 
@@ -136,14 +210,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    ap.add_argument("x", type=float, help="goal x (m, odometry frame)")
-    ap.add_argument("y", type=float, help="goal y (m)")
+    ap.add_argument("x", type=float, nargs="?", help="goal x (m, odometry frame)")
+    ap.add_argument("y", type=float, nargs="?", help="goal y (m)")
+    ap.add_argument("--cancel", action="store_true", help="cancel the goal that is running")
     ap.add_argument("--tolerance", type=float, help="goal radius (m); daemon default if absent")
     ap.add_argument("--wait", type=float, help="give up after this many seconds")
     add_client_flags(ap)
+    add_version_flag(ap)
     args = ap.parse_args(argv)
+    if args.cancel != (args.x is None):
+        ap.error("give X Y, or --cancel alone")
+    if args.y is None and not args.cancel:
+        ap.error("give both X and Y")
     prefix, conf = client_setup(ap, args)
     with zenoh.open(conf) as session:
+        if args.cancel:
+            return cancel(session, prefix, sys.stdout)
         return follow(session, prefix, args.x, args.y, args.tolerance, args.wait, sys.stdout)
 
 

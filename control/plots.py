@@ -34,35 +34,83 @@ def _plt() -> Any:
     return plt
 
 
-def plot_path(world: Any, episode: Episode, path: str, *, mark_every: float = 5.0) -> None:
-    """Fig. 10: walls, the robot path, a robot disc every ``mark_every`` s, start and goal."""
+def plot_path(
+    world: Any,
+    episode: Episode,
+    path: str,
+    *,
+    mark_every: float = 5.0,
+    goal: tuple[float, float] | None = None,
+    goal_radius: float = 0.25,
+    robot_radius: float = 0.25,
+) -> None:
+    """Fig. 10: walls (if a world is given), the path, a robot disc every ``mark_every`` s, start
+    and goal. The true path is drawn when the trace has one, else the odometry alone."""
     plt = _plt()
+    from matplotlib.lines import Line2D
+
     fig, ax = plt.subplots(figsize=(8, 6))
-    for x1, y1, x2, y2 in world.segments:
-        ax.plot([x1, x2], [y1, y2], "k-", lw=1.5)
+    if world is not None:
+        for x1, y1, x2, y2 in world.segments:
+            ax.plot([x1, x2], [y1, y2], "k-", lw=1.5)
     tr = episode.trace
-    xs = [p[0] for p in tr.true_pose]
-    ys = [p[1] for p in tr.true_pose]
-    ax.plot(xs, ys, "b-", lw=1, label="true path")
-    ax.plot(
-        [p[0] for p in tr.odom_pose], [p[1] for p in tr.odom_pose], "c:", lw=1, label="odometry"
-    )
+    odo = tr.odom_pose
+    poses = tr.true_pose or odo
+    xs = [p[0] for p in poses]
+    ys = [p[1] for p in poses]
+    handles = []
+    if tr.true_pose:
+        (h,) = ax.plot(xs, ys, "b-", lw=1, label="true path (emulator)")
+        handles.append(h)
+    if odo:
+        (h,) = ax.plot([p[0] for p in odo], [p[1] for p in odo], "c:", lw=1, label="odometry")
+        handles.append(h)
     next_t = 0.0
-    for t, (x, y, th) in zip(tr.t, tr.true_pose, strict=True):
+    for t, (x, y, th) in zip(tr.t, poses, strict=False):
         if t + 1e-9 >= next_t:
-            ax.add_patch(plt.Circle((x, y), 0.25, fill=False, color="tab:blue", lw=0.8))
-            ax.plot([x, x + 0.25 * math.cos(th)], [y, y + 0.25 * math.sin(th)], "b-", lw=0.8)
+            ax.add_patch(plt.Circle((x, y), robot_radius, fill=False, color="tab:blue", lw=0.8))
+            ax.plot(
+                [x, x + robot_radius * math.cos(th)],
+                [y, y + robot_radius * math.sin(th)],
+                "b-",
+                lw=0.8,
+            )
             next_t += mark_every
-    g = world.goal
+    handles.append(
+        Line2D(
+            [],
+            [],
+            marker="o",
+            ls="",
+            mfc="none",
+            mec="tab:blue",
+            ms=10,
+            label=f"robot every {mark_every:g} s (disc, line = heading)",
+        )
+    )
+    g = goal if goal is not None else (world.goal if world is not None else None)
     if g is not None:
-        ax.add_patch(plt.Circle(g, 0.25, fill=False, color="red", ls="--"))
+        ax.add_patch(plt.Circle(g, goal_radius, fill=False, color="red", ls="--"))
         ax.plot(*g, "r*", ms=12)
-    ax.plot(xs[0], ys[0], "go", ms=8)
+        handles.append(
+            Line2D(
+                [],
+                [],
+                marker="*",
+                color="red",
+                ls="--",
+                ms=10,
+                label=f"goal, circle = {goal_radius:g} m tolerance",
+            )
+        )
+    if xs:
+        ax.plot(xs[0], ys[0], "go", ms=8)
+        handles.append(Line2D([], [], marker="o", color="green", ls="", ms=8, label="start"))
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"{episode.world_name} seed {episode.seed}: path, robot every {mark_every:g} s")
+    ax.legend(handles=handles, loc="best", fontsize=8)
+    ax.set_title(f"Fig. 10: {episode.world_name} seed {episode.seed}, robot path")
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
@@ -76,13 +124,14 @@ def plot_energy(episode: Episode, path: str) -> None:
         2, 1, figsize=(8, 4), sharex=True, gridspec_kw={"height_ratios": [3, 1]}
     )
     a1.plot(t, [d.system_energy for d in tr.diag], "k-", lw=1)
-    a1.set_ylabel("V")
+    a1.set_ylabel("system energy V\n(eq. 9, arbitrary units)")
+    a1.set_title(f"Fig. 8: system energy and phase changes ({episode.world_name})")
     for ti, d in zip(t, tr.diag, strict=True):
         if d.phase_change:
             a2.vlines(ti, 0, 1, color="k", lw=0.8)
     a2.set_yticks([])
-    a2.set_xlabel("time (s)")
-    a2.set_ylabel("phase")
+    a2.set_xlabel("time since the goal was set (s)")
+    a2.set_ylabel("phase\nchange")
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
@@ -93,13 +142,19 @@ def plot_states(episode: Episode, path: str) -> None:
     tr = episode.trace
     t = tr.t[: len(tr.diag)]
     names = list(tr.diag[0].controllers) if tr.diag else []
-    fig, axs = plt.subplots(len(names), 1, figsize=(8, 1.1 * len(names) + 0.5), sharex=True)
-    for ax, n in zip(axs, names, strict=True):
+    fig, axs = plt.subplots(
+        len(names), 1, figsize=(8, 1.1 * len(names) + 0.9), sharex=True, squeeze=False
+    )
+    col = axs[:, 0]
+    for ax, n in zip(col, names, strict=True):
         ax.step(t, [1 if d.controllers[n].active else 0 for d in tr.diag], "k-", where="post")
         ax.set_ylim(-0.2, 1.2)
         ax.set_yticks([0, 1])
         ax.set_ylabel(n, rotation=0, labelpad=20)
-    axs[-1].set_xlabel("time (s)")
+    col[0].set_title(
+        f"Fig. 9: controller states S_i (1 = active, 0 = inactive), {episode.world_name}"
+    )
+    col[-1].set_xlabel("time since the goal was set (s)")
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 

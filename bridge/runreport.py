@@ -1,0 +1,200 @@
+"""One run's telemetry -> Table I and Figs. 8-10: the one plotting path of `pioneer-bridge demo`
+(live Zenoh samples) and `pioneer-bridge plot RUN.mcap` (a recording).
+
+A ``Recording`` holds the daemon's own messages (``add(key, raw_json)``), and, when the run came
+from the emulator, its ground-truth path. ``report`` prints Table I beside the paper's and writes
+``table_i.txt``; with matplotlib installed (the ``[plot]`` extra) it also writes the figures, and
+without it says how to get them. The lab modules (control.harness, control.plots,
+sim_firmware.world) are imported only inside ``report``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .messages import Nav, Odom, Sonar, Status
+
+PLOT_HINT = "pip install 'pioneer-bridge[plot]' (matplotlib) for Figs. 8-10"
+
+
+@dataclass
+class CtrlState:
+    active: bool
+
+
+@dataclass
+class DiagView:
+    """What control.plots reads from a diagnostics record, rebuilt from the `nav` messages."""
+
+    system_energy: float
+    phase_change: bool
+    controllers: dict[str, CtrlState]
+
+
+@dataclass
+class Recording:
+    odom: list[Odom] = field(default_factory=list)
+    sonar: list[tuple[float, list[float]]] = field(default_factory=list)  # (t, ranges)
+    nav: list[Nav] = field(default_factory=list)
+    status: Status | None = None
+    truth: list[tuple[float, float, float, float]] = field(default_factory=list)  # t x y theta
+
+    def add(self, key: str, raw: bytes) -> None:
+        if key == "odom":
+            self.odom.append(Odom.model_validate_json(raw))
+        elif key == "sonar":
+            s = Sonar.model_validate_json(raw)
+            self.sonar.append((s.t, list(s.ranges)))
+        elif key == "nav":
+            self.nav.append(Nav.model_validate_json(raw))
+        elif key == "status":
+            self.status = Status.model_validate_json(raw)
+
+    def clear_telemetry(self) -> None:
+        self.odom.clear()
+        self.sonar.clear()
+
+    def goal_run(self) -> tuple[float, float, tuple[float, float] | None, str]:
+        """(t0, t1, goal xy, outcome) of the last goal in the recording (whole run if none)."""
+        with_goal = [n for n in self.nav if n.goal is not None]
+        if not with_goal:
+            t0 = self.odom[0].t if self.odom else 0.0
+            t1 = self.odom[-1].t if self.odom else 0.0
+            return t0, t1, None, ""
+        gid = with_goal[-1].goal.id  # type: ignore[union-attr]
+        mine = [n for n in with_goal if n.goal is not None and n.goal.id == gid]
+        g = mine[0].goal
+        assert g is not None
+        t0 = mine[0].t - (mine[0].elapsed or 0.0)
+        ends = [n for n in self.nav if n.last_result is not None and n.last_result.id == gid]
+        t1 = ends[0].last_result.t if ends else mine[-1].t  # type: ignore[union-attr]
+        outcome = ends[0].last_result.outcome if ends else ""  # type: ignore[union-attr]
+        return t0, t1, (g.x, g.y), outcome
+
+
+def _moving(path: list[tuple[float, float, float, float]]) -> list[tuple[float, ...]]:
+    """The part of a path from the first to the last motion (the run itself)."""
+    moved = [
+        k
+        for k in range(1, len(path))
+        if abs(path[k][1] - path[k - 1][1]) + abs(path[k][2] - path[k - 1][2]) > 1e-4
+    ]
+    return list(path[moved[0] - 1 : moved[-1] + 1]) if moved else []
+
+
+def have_matplotlib() -> bool:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def report(
+    rec: Recording,
+    out: Path,
+    *,
+    world_name: str | None = None,
+    seed: int = 0,
+    sonars: tuple[int, ...] | None = None,
+    say: Any = print,
+) -> tuple[str, list[str]]:
+    """Print Table I (ground truth if recorded, else odometry) and write the files into ``out``.
+    Returns (outcome, files written)."""
+    from control.harness import Episode, Trace
+    from control.metrics import compute_metrics
+    from control.perception import PAPER_SONARS
+
+    idx = sonars if sonars is not None else PAPER_SONARS
+    out.mkdir(parents=True, exist_ok=True)
+    t0, t1, goal, outcome = rec.goal_run()
+    odo = [o for o in rec.odom if t0 <= o.t <= t1 + 1e-9] or rec.odom
+    if len(odo) < 2:
+        raise ValueError("the recording holds fewer than two odometry samples")
+    mins = [min(r[i] for i in idx if i < len(r)) for t, r in rec.sonar if t0 <= t <= t1 + 1e-9]
+    mins = mins or [math.inf]
+    success = outcome in ("reached", "reached_uncertain")
+    gx, gy = goal if goal is not None else (odo[-1].x, odo[-1].y)
+    odo_metrics = compute_metrics(
+        [o.t - odo[0].t for o in odo],
+        [(o.x, o.y, o.theta) for o in odo],
+        mins,
+        success=success,
+        final_goal_distance=math.hypot(odo[-1].x - gx, odo[-1].y - gy),
+    )
+    true = _moving(rec.truth)
+    metrics, source = odo_metrics, "the daemon's odometry (no ground truth recorded)"
+    if len(true) >= 2:
+        metrics = compute_metrics(
+            [p[0] for p in true],
+            [(x, y, th) for _, x, y, th in true],
+            mins,
+            success=success,
+            final_goal_distance=math.hypot(true[-1][1] - gx, true[-1][2] - gy),
+        )
+        source = "emulator ground-truth path"
+    from control.plots import format_table_i
+
+    m, o = metrics.as_dict(), odo_metrics.as_dict()
+    table = format_table_i(m)
+    odo_line = (
+        f"as the daemon's odometry saw it: distance {o['distance']:.2f} m, time {o['time']:.2f} s,"
+        f" average speed {1000 * o['avg_speed']:.0f} mm/s, smoothness {o['smoothness']:.2f} deg"
+    )
+    say()
+    say(f"Table I (ours: {source} + sonar; paper: Freire et al. 2004)")
+    say(table)
+    say(odo_line)
+    st = rec.status
+    if st is not None:
+        say(
+            f"loop {st.loop.rate_hz:.1f} Hz (target {st.loop.target_hz:g}), "
+            f"{st.loop.overruns} overruns, {st.loop.late_sips} late SIPs, "
+            f"{st.errors.link_losses} link losses"
+        )
+    (out / "table_i.txt").write_text(f"{table}\n{odo_line}\noutcome: {outcome or '-'}\n")
+    files = ["table_i.txt"]
+    if not have_matplotlib():
+        say(f"no figures: matplotlib is not installed; {PLOT_HINT}")
+        return outcome, files
+    from control.plots import plot_energy, plot_path, plot_states
+
+    world = None
+    if world_name is not None:
+        from sim_firmware.world import load_world
+
+        world = load_world(world_name)
+    nav = [n for n in rec.nav if n.controllers and t0 <= n.t <= t1 + 1e-9]
+    diag = [
+        DiagView(
+            n.system_energy or 0.0,
+            n.phase_change,
+            {c.name: CtrlState(c.active) for c in n.controllers},
+        )
+        for n in nav
+    ]
+    if true:
+        path_tr = Trace(
+            t=[p[0] - true[0][0] for p in true],
+            true_pose=[(x, y, th) for _, x, y, th in true],
+            odom_pose=[(o.x, o.y, o.theta) for o in odo],
+        )
+    else:
+        path_tr = Trace(
+            t=[o.t - odo[0].t for o in odo],
+            true_pose=[],
+            odom_pose=[(o.x, o.y, o.theta) for o in odo],
+        )
+    name = world_name or "recording"
+    plot_path(world, Episode(metrics, path_tr, name, seed), str(out / "fig10_path.png"), goal=goal)
+    files.append("fig10_path.png")
+    if diag:
+        diag_tr = Trace(t=[n.t - t0 for n in nav], diag=list(diag))
+        ep_diag = Episode(metrics, diag_tr, name, seed)
+        plot_energy(ep_diag, str(out / "fig8_energy.png"))
+        plot_states(ep_diag, str(out / "fig9_states.png"))
+        files += ["fig8_energy.png", "fig9_states.png"]
+    return outcome, files
