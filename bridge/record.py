@@ -4,7 +4,8 @@ Each sample is written twice: converted to the well-known Foxglove schemas (the 
 the live view, `bridge/fox.py`), and as the daemon's raw JSON on ``/raw/<key>`` with the
 daemon's JSON Schema, so any tool (and `pioneer-bridge plot RUN.mcap`) can read the recording
 without this package's converter. Stops on Ctrl-C / SIGTERM, after ``--duration`` seconds, or
-with ``--until-idle`` when the goal that was running ends. Needs the ``[viz]`` extra.
+with ``--until-idle`` when a goal ends (the running one, or the next one sent).
+Needs the ``[viz]`` extra.
 
 Exit status: 0 recorded, 3 no telemetry arrived within ``--wait``, 4 the daemon went away.
 """
@@ -128,14 +129,16 @@ def read_mcap(path: str | Path) -> tuple[Recording, dict[str, int]]:
 
 
 def _goal_ended(raw: bytes, state: dict[str, Any]) -> bool:
-    """--until-idle: True once a goal seen running has a result."""
+    """--until-idle: True once a goal ended during the recording (a result newer than the one
+    in the first nav sample)."""
     from .messages import Nav
 
     n = Nav.model_validate_json(raw)
-    if n.goal is not None:
-        state["goal"] = n.goal.id
-    gid = state.get("goal")
-    return gid is not None and n.last_result is not None and n.last_result.id == gid
+    rid = n.last_result.id if n.last_result is not None else None
+    if "first" not in state:
+        state["first"] = rid
+        return False
+    return rid is not None and rid != state["first"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -349,6 +349,10 @@ def test_demo_reaches_goal_and_writes_table(tmp_path: Path) -> None:
     assert "Traveled Distance" in r.stdout
     for name in ("fig8_energy.png", "fig9_states.png", "fig10_path.png", "table_i.txt"):
         assert (out / name).stat().st_size > 0, name
+    from bridge.record import read_mcap  # the demo's recording beside the PNGs, read back
+
+    rec, counts = read_mcap(out / "demo.mcap")
+    assert counts["/tf"] == counts["/raw/odom"] > 100 and len(rec.truth) > 100
 
 
 def test_loop_at_50_hz(rig_factory) -> None:  # type: ignore[no-untyped-def]

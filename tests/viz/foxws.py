@@ -31,12 +31,12 @@ class FoxClient:
     _subs: dict[int, str] = field(default_factory=dict)  # subscription id -> topic
 
     def __enter__(self) -> FoxClient:
-        self.ws = connect(self.url, subprotocols=SUBPROTOCOLS, open_timeout=10)  # type: ignore[arg-type]
+        self._cm = connect(self.url, subprotocols=SUBPROTOCOLS, open_timeout=10)  # type: ignore[arg-type]
+        self.ws = self._cm.__enter__()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        assert self.ws is not None
-        self.ws.close()
+        self._cm.__exit__(None, None, None)
 
     def _handle_text(self, text: str) -> None:
         msg = json.loads(text)

@@ -1,0 +1,107 @@
+"""pioneer-record (MCAP) against a real daemon on the emulator (a fresh robot at the origin),
+read back with the mcap reader; pioneer-bridge plot from the recording, with and without
+matplotlib."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from bridge.fox import TOPICS
+from tests.bridge.procs import PY
+
+from .conftest import Robot
+from .test_viz import _ready
+
+
+@pytest.fixture(scope="module")
+def recording(robot: Robot, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    robot.idle()
+    path = tmp_path_factory.mktemp("rec") / "run.mcap"
+    p = subprocess.Popen(
+        [PY, "-m", "bridge.record", str(path), "--until-idle", *robot.client_args()],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    _ready(p, "recording pioneer/t1/")
+    robot.w.pump()
+    reply = robot.w.goal(1.0, 0.0)  # along the free corridor of the office world
+    assert reply.accepted
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 0, out + err
+    robot.idle()
+    return path, out
+
+
+def test_record_writes_every_channel_with_its_schema(recording: tuple[Path, str]) -> None:
+    path, out = recording
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        channels = {ch.topic: ch for ch in summary.channels.values()}
+        counts = {
+            summary.channels[cid].topic: n
+            for cid, n in summary.statistics.channel_message_counts.items()
+        }
+        for topic, (schema_name, encoding) in TOPICS.items():
+            ch = channels[topic]
+            assert ch.message_encoding == encoding, topic
+            assert summary.schemas[ch.schema_id].name == schema_name, topic
+        raw_schema = json.loads(summary.schemas[channels["/raw/odom"].schema_id].data)
+        assert set(raw_schema["properties"]) == {"t", "x", "y", "theta", "v", "w"}
+        # one converted message per raw sample
+        assert counts["/tf"] == counts["/raw/odom"]
+        assert counts["/sonar/cones"] == counts["/sonar/echoes"] == counts["/raw/sonar"]
+        assert counts["/nav/controllers"] == counts["/raw/nav"]
+        assert counts["/raw/status"] > 0 and counts["/nav/goal"] > 0
+        # the recorder's own count of what it received
+        for key in ("odom", "sonar", "status", "nav"):
+            assert f"{key} {counts['/raw/' + key]}" in out
+        # a goal 1 m away at <= 0.3 m/s: > 3 simulated s at 10 Hz
+        assert counts["/raw/odom"] >= 30
+        # raw JSON read back: the goal ran and ended in the recording
+        nav = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/raw/nav"])]
+        assert any(
+            n["last_result"] and n["last_result"]["outcome"].startswith("reached") for n in nav
+        )
+
+
+def test_plot_redraws_table_and_figures_from_a_recording(
+    recording: tuple[Path, str], tmp_path: Path
+) -> None:
+    path, _ = recording
+    r = subprocess.run(
+        [PY, "-m", "bridge", "plot", str(path), "--out", str(tmp_path), "--world", "office"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "Traveled Distance" in r.stdout and "the daemon's odometry" in r.stdout
+    for name in ("table_i.txt", "fig8_energy.png", "fig9_states.png", "fig10_path.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert "outcome: reached" in (tmp_path / "table_i.txt").read_text()
+
+
+def test_plot_without_matplotlib_writes_the_table_and_says_how(
+    recording: tuple[Path, str], tmp_path: Path
+) -> None:
+    """The onboard install has no matplotlib: an import blocker stands in for its absence."""
+    path, _ = recording
+    code = (
+        "import sys; sys.modules['matplotlib'] = None\n"
+        "from bridge.cli import main\n"
+        f"sys.exit(main(['plot', {str(path)!r}, '--out', {str(tmp_path)!r}]))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "Traveled Distance" in r.stdout
+    assert "pip install 'pioneer-bridge[plot]'" in r.stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["table_i.txt"]
