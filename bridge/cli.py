@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -60,6 +61,23 @@ def check_access(cfg: BridgeConfig) -> str | None:
     return exposure_warning(cfg.zenoh.listen, cfg.access, cfg.zenoh.connect)
 
 
+def zenoh_error_text(err: Exception, listen: Sequence[str]) -> str:
+    """A Zenoh start-up error in words, without the Rust source locations it quotes."""
+    import re
+
+    text = re.sub(r"\s*at /\S+\.rs:\d+\.?", "", str(err)).strip(" .[]")
+    if "Address already in use" in text:
+        m = re.search(r"bound to (\S+?):?\s*\[", str(err))
+        ep = m.group(1) if m else ", ".join(listen)
+        return (
+            f"zenoh endpoint {ep} is already in use (another pioneer-bridge, or another Zenoh "
+            "peer, listens there). Stop that process, or give this daemon another endpoint: "
+            "--listen tcp/127.0.0.1:PORT (or zenoh.listen in the config) and point the clients "
+            "at it with --connect"
+        )
+    return f"zenoh: {text}"
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     import zenoh
 
@@ -98,7 +116,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         daemon.run()
     except zenoh.ZError as e:  # endpoint in use, router unreachable in client mode, ...
-        log.error("zenoh: %s", e)
+        log.error("%s", zenoh_error_text(e, cfg.zenoh.listen))
         return 1
     log.info("stopped")
     return 0
@@ -112,8 +130,16 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def cmd_check_config(args: argparse.Namespace) -> int:
-    if args.file is None:
-        print(example_toml(), end="")
+    if args.file is None:  # the defaults, with the PIONEER_BRIDGE_* overrides in force
+        from .config import ENV_PREFIX, env_overrides
+
+        cfg = load_config(None)
+        used = sorted(k for k in os.environ if k.startswith(ENV_PREFIX))
+        text = example_toml(cfg)
+        if env_overrides():
+            head, body = text.split("\n", 1)
+            text = f"{head}\n# environment overrides applied: {', '.join(used)}\n{body}"
+        print(text, end="")
         return 0
     cfg = load_config(args.file)
     warning = check_access(cfg)

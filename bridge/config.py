@@ -25,6 +25,16 @@ BAUD_RATES = (9600, 19200, 38400, 57600, 115200)  # HOSTBAUD codes 0..4 (fact sh
 Baud = Literal[9600, 19200, 38400, 57600, 115200]
 
 
+def url_schemes() -> list[str]:
+    """The URL schemes pyserial's ``serial_for_url`` has a handler module for."""
+    import pkgutil
+
+    import serial.urlhandler
+
+    mods = pkgutil.iter_modules(serial.urlhandler.__path__)
+    return sorted(m.name[len("protocol_") :] for m in mods if m.name.startswith("protocol_"))
+
+
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -48,6 +58,22 @@ class RobotSection(_Section):
         description="geometry: auto (from the sync reply; unknown robots are refused) or "
         + " | ".join(sorted(ROBOT_PARAMS)),
     )
+
+    @field_validator("port")
+    @classmethod
+    def _port(cls, v: str) -> str:
+        """A URL whose scheme pyserial has no handler for can never open: refuse it now
+        (a device path that does not exist yet is fine: the daemon waits for it)."""
+        if "://" in v:
+            scheme = v.split("://", 1)[0].lower()
+            known = url_schemes()
+            if scheme not in known:
+                raise ValueError(
+                    f"no handler for the URL scheme {scheme}:// (pyserial opens a device path or "
+                    + ", ".join(f"{k}://" for k in known)
+                    + ")"
+                )
+        return v
 
     @field_validator("model")
     @classmethod
@@ -294,6 +320,17 @@ def _parse_env_value(raw: str, annotation: Any) -> Any:
     return raw
 
 
+def _unknown(rest: str) -> str:
+    """'unknown field', with the closest real names (a misspelt variable)."""
+    import difflib
+
+    names = [f"{sec}_{f}" for sec, fs in _section_fields().items() for f in fs]
+    names += [f for fs in _section_fields().values() for f in fs]
+    close = difflib.get_close_matches(rest, names, n=2, cutoff=0.6)
+    hint = " or ".join(ENV_PREFIX + c.upper() for c in close)
+    return "unknown field" + (f"; did you mean {hint}?" if hint else "")
+
+
 def env_overrides(environ: Mapping[str, str] | None = None) -> dict[str, dict[str, Any]]:
     """PIONEER_BRIDGE_<SECTION>_<FIELD> (always) or PIONEER_BRIDGE_<FIELD> (if unique)."""
     environ = os.environ if environ is None else environ
@@ -315,7 +352,7 @@ def env_overrides(environ: Mapping[str, str] | None = None) -> dict[str, dict[st
         if target is None and len(owners.get(rest, [])) == 1:
             target = (owners[rest][0], rest)
         if target is None:
-            raise ConfigError(f"invalid configuration (environment): {key}: unknown field")
+            raise ConfigError(f"invalid configuration (environment): {key}: {_unknown(rest)}")
         sec, f = target
         out.setdefault(sec, {})[f] = _parse_env_value(raw, fields[sec][f].annotation)
     return out
@@ -367,10 +404,11 @@ def load_config(
     return validate(merged, "command line" if cli else source)
 
 
-def example_toml() -> str:
-    """A commented TOML file holding every default (printed by `pioneer-bridge check-config`)."""
+def example_toml(cfg: BridgeConfig | None = None) -> str:
+    """A commented TOML file holding every default, or the values of ``cfg`` (printed by
+    `pioneer-bridge check-config`)."""
     lines = ["# pioneer-bridge configuration (all durations in seconds)"]
-    cfg = BridgeConfig()
+    cfg = cfg if cfg is not None else BridgeConfig()
     for sec, fields in _section_fields().items():
         lines.append(f"\n[{sec}]")
         values = getattr(cfg, sec)

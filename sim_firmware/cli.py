@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from control.sonar_beam import MODELS as SONAR_MODELS
 from protocol.errors import ProtocolError
-from protocol.geometry import params_for
+from protocol.geometry import ROBOT_PARAMS, params_for
 from protocol.packets import SyncReply
 
 from .firmware import Firmware
@@ -22,7 +22,7 @@ from .transport import PtyEndpoint, Runner, SimClock, TcpEndpoint
 from .world import BUNDLED_WORLDS, load_world
 
 DEFAULT_TCP = "127.0.0.1:8101"  # MobileSim's port (§7.1)
-ROBOTS = ("p2dx", "p3dx", "p3dx-sh")
+ROBOTS = tuple(sorted(ROBOT_PARAMS))  # every geometry the daemon knows (its SYNC2 subclass)
 
 
 def _host_port(text: str) -> tuple[str, int]:

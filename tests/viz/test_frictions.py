@@ -1,0 +1,197 @@
+"""The frictions of issue 12 that have no better home: the documented install matches the unit,
+configuration errors at start, a second daemon on a Zenoh endpoint, --version, the README's
+figures table, the emulator's robot list, nothing cited outside the repository."""
+
+from __future__ import annotations
+
+import configparser
+import re
+import shlex
+import socket
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from bridge.cli import main as bridge_main
+from tests.bridge.conftest import free_port
+from tests.bridge.procs import PY, start_daemon, watcher
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _install_block() -> list[list[str]]:
+    """The shell commands of the README's one install (section "Running on a robot")."""
+    text = (ROOT / "README.md").read_text()
+    sec = text[text.index("## Running on a robot") :]
+    block = sec[sec.index("```sh") + 5 : sec.index("```", sec.index("```sh") + 5)]
+    cmds = []
+    for line in block.splitlines():
+        line = line.split("#", 1)[0].strip()
+        for part in line.split("&&"):
+            words = shlex.split(part)
+            if words and words[0] == "sudo":
+                words = words[1:]
+            if words:
+                cmds.append(words)
+    return cmds
+
+
+def _unit() -> configparser.ConfigParser:
+    cp = configparser.ConfigParser(strict=False, interpolation=None)
+    cp.optionxform = str  # type: ignore[assignment,method-assign]
+    cp.read(ROOT / "systemd" / "pioneer-bridge.service")
+    return cp
+
+
+def test_readme_install_and_unit_agree() -> None:
+    cmds = _install_block()
+    unit = _unit()
+    exec_start = shlex.split(unit["Service"]["ExecStart"])
+    venvs = [c[3] for c in cmds if c[:3] == ["python3", "-m", "venv"]]
+    assert len(venvs) == 1
+    venv = venvs[0]
+    assert exec_start[0] == f"{venv}/bin/pioneer-bridge"
+    assert any(c[0] == f"{venv}/bin/pip" and c[1] == "install" for c in cmds)
+    installed = {c[-1]: c[-2] for c in cmds if c[0] == "install" and "-d" not in c}
+    config = exec_start[exec_start.index("--config") + 1]
+    assert installed[config] == "systemd/bridge.toml"  # a step puts bridge.toml there
+    assert any(c[0] == "install" and "-d" in c and c[-1] == str(Path(config).parent) for c in cmds)
+    doc = unit["Unit"]["Documentation"]
+    assert doc.startswith("file://") and doc[len("file://") :] in installed  # installed by a step
+    assert (ROOT / installed[doc[len("file://") :]]).is_file()
+    unit_dest = "/etc/systemd/system/pioneer-bridge.service"
+    assert installed[unit_dest] == "systemd/pioneer-bridge.service"
+    assert ["useradd", "--system", "--no-create-home", "--groups", "dialout", "pioneer"] in cmds
+    assert unit["Service"]["User"] == "pioneer"
+    header = (ROOT / "systemd" / "pioneer-bridge.service").read_text().split("[Unit]")[0]
+    assert venv in header and config in header and "README.md" in header
+
+
+def test_check_config_without_file_applies_env(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("PIONEER_BRIDGE_LOOP_RATE", "20")
+    monkeypatch.setenv("PIONEER_BRIDGE_ROBOT_NAME", "r9")
+    assert bridge_main(["check-config"]) == 0
+    out = capsys.readouterr().out
+    assert (
+        "environment overrides applied: PIONEER_BRIDGE_LOOP_RATE, PIONEER_BRIDGE_ROBOT_NAME" in out
+    )
+    assert 'name = "r9"' in out and re.search(r"^rate = 20(\.0)?\b", out, re.M)
+
+
+def test_misspelt_env_name_is_reported_with_the_closest(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("PIONEER_BRIDGE_LOOP_RAET", "20")
+    assert bridge_main(["check-config"]) == 2
+    err = capsys.readouterr().err
+    assert "PIONEER_BRIDGE_LOOP_RAET: unknown field; did you mean PIONEER_BRIDGE_LOOP_RATE?" in err
+
+
+def test_url_that_can_never_open_exits_2_at_start(tmp_path: Path) -> None:
+    r = subprocess.run(
+        [
+            PY,
+            "-m",
+            "bridge",
+            "run",
+            "--port",
+            "bogus://x",
+            "--listen",
+            f"tcp/127.0.0.1:{free_port()}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert r.returncode == 2
+    assert "robot.port" in r.stderr and "bogus://" in r.stderr and "socket://" in r.stderr
+
+
+def test_missing_device_is_still_waited_for(tmp_path: Path) -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    d = start_daemon(tmp_path, port=str(tmp_path / "not-yet"), endpoint=ep, scale=1.0)
+    try:
+        with watcher(ep, "pioneer/t1") as w:
+            w.wait_for(lambda w: w.status.link == "disconnected", 20, "daemon up, waiting")
+        assert d.popen.poll() is None
+    finally:
+        assert d.stop() == 0
+
+
+def test_second_daemon_on_the_same_endpoint_says_what_to_do(tmp_path: Path) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        ep = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+        r = subprocess.run(
+            [PY, "-m", "bridge", "run", "--port", str(tmp_path / "none"), "--listen", ep],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+    assert r.returncode == 1
+    assert f"zenoh endpoint {ep} is already in use" in r.stderr
+    assert "--listen" in r.stderr and ".rs" not in r.stderr and "/root/" not in r.stderr
+
+
+@pytest.mark.parametrize(
+    "module",
+    [
+        "bridge",
+        "bridge.goal_cli",
+        "bridge.monitor",
+        "bridge.teleop",
+        "bridge.estop_cli",
+        "bridge.viz",
+        "bridge.record",
+    ],
+)
+def test_version(module: str) -> None:
+    r = subprocess.run([PY, "-m", module, "--version"], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0
+    assert re.search(r"pioneer-bridge \d+\.\d+\.\d+ \(Zenoh API schema \d+\.\d+\)", r.stdout)
+
+
+def test_sim_offers_every_robot_the_daemon_knows() -> None:
+    from protocol.geometry import ROBOT_PARAMS
+
+    r = subprocess.run(
+        [PY, "-m", "sim_firmware", "--help"], capture_output=True, text=True, timeout=30
+    )
+    for name in ROBOT_PARAMS:
+        assert name in r.stdout
+    assert "peoplebot-sh" in ROBOT_PARAMS
+
+
+def test_readme_figures_are_quoted_with_date_and_command() -> None:
+    text = (ROOT / "README.md").read_text()
+    sec = text[text.index("## Figures") : text.index("## Remote access")]
+    assert "python -m bench.run_all" in sec and "python -m bench.table1" in sec
+    assert re.search(r"20\d\d-\d\d-\d\d", sec)
+    control = (ROOT / "control" / "README.md").read_text()
+    nav_rows = [ln for ln in sec.splitlines() if "bench.table1" in ln and ln.startswith("|")]
+    assert len(nav_rows) == 2
+    assert "17 suites" in nav_rows[1] and "17 suites" in control
+    for row in nav_rows:
+        measured = row.split("|")[2]
+        for num in re.findall(r"\d+\.\d+", measured):
+            assert num in control, num  # quoted from the control README's results
+
+
+def test_readme_says_binary_wheels_not_pure_python() -> None:
+    text = (ROOT / "README.md").read_text()
+    assert "pure Python + numpy" not in text and "binary wheels" in text
+
+
+def test_nothing_cites_a_file_outside_the_repository() -> None:
+    r = subprocess.run(
+        ["git", "grep", "-nE", r"fact sheet|control-notes §|ecosystem(\.md)? §|shared/|/work/"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    hits = [ln for ln in r.stdout.splitlines() if not ln.startswith("tests/viz/test_frictions.py")]
+    assert hits == []
