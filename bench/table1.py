@@ -56,7 +56,7 @@ def office(seeds: int, max_time: float, plots: str | None) -> bool:
     wall = time.perf_counter() - t0
     ms = [e.metrics for e in eps]
     print(
-        f"== Office world (control-notes §2), {seeds} seeds, sonar+odometry noise on "
+        f"== Office world (docs/control-notes.md §2), {seeds} seeds, sonar+odometry noise on "
         f"({wall:.1f} s wall) =="
     )
     print(" seed  ok  coll  safety_mm  speed_mm/s  smooth_deg  dist_m  time_s  goal_err_m")

@@ -1,8 +1,8 @@
 """The daemon's Zenoh face: publishers, command subscribers, queryables, liveliness token.
 
-Zenoh callbacks run on Zenoh's threads and must not block (ecosystem.md §3.3): they only parse and
-enqueue. The control loop drains the queue once per cycle and answers goal queries itself, then
-drops the query object so the reply is finalised at once (§0.8).
+Zenoh callbacks run on Zenoh's threads and must not block (docs/platform-notes.md, Zenoh
+sessions): they only parse and enqueue. The control loop drains the queue once per cycle and
+answers goal queries itself, then drops the query object so the reply is finalised at once.
 """
 
 from __future__ import annotations
@@ -240,7 +240,7 @@ class ZenohApi:
         self._pubs[name].put(msg.model_dump_json(), attachment=attachment)
 
     def close(self) -> None:
-        """Undeclare everything and close the session (mandatory, or exit hangs: §0.8)."""
+        """Undeclare everything and close the session (mandatory, or exit hangs: platform-notes)."""
         # Answer queries still waiting in the queue so getters don't wait for their timeout.
         for req in self.drain():
             if isinstance(req, GoalRequest) and req.query is not None:

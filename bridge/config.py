@@ -21,7 +21,7 @@ from protocol import ROBOT_PARAMS
 from .access import AccessConfig
 
 ENV_PREFIX = "PIONEER_BRIDGE_"
-BAUD_RATES = (9600, 19200, 38400, 57600, 115200)  # HOSTBAUD codes 0..4 (fact sheet §2.6)
+BAUD_RATES = (9600, 19200, 38400, 57600, 115200)  # HOSTBAUD codes 0..4 (docs/protocol.md §2.6)
 Baud = Literal[9600, 19200, 38400, 57600, 115200]
 
 

@@ -1,4 +1,4 @@
-"""State reflection + keep-alive, ARIA style (fact sheet §2.4).
+"""State reflection + keep-alive, ARIA style (docs/protocol.md §2.4).
 
 Every cycle: send VEL/RVEL when their encoded value changed; while motion is active re-send both
 at least every ``refresh`` seconds; if nothing at all went out this cycle, send PULSE. The firmware

@@ -1,4 +1,7 @@
-"""sd_notify(3) without dependencies: one AF_UNIX datagram to $NOTIFY_SOCKET (ecosystem.md §4.2)."""
+"""sd_notify(3) without dependencies: one AF_UNIX datagram to $NOTIFY_SOCKET.
+
+See docs/platform-notes.md, systemd.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Full sonar ring from SIPs that report a few readings each (fact sheet §4, NUMREADINGS)."""
+"""Full sonar ring from SIPs that report a few readings each (docs/protocol.md §4, NUMREADINGS)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""Zenoh session configuration shared by the daemon and the client tools (ecosystem.md §3.2)."""
+"""Zenoh session configuration shared by the daemon and the client tools.
+
+See docs/platform-notes.md, Zenoh sessions.
+"""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Sans-I/O implementation of the Pioneer / ARIA robot serial protocol.
 
 Bytes in, typed packets and events out; no threads, sockets or clocks (time is passed in).
-Section numbers in comments refer to the protocol fact sheet (shared/reference/pioneer-protocol.md).
+Section numbers in comments refer to the protocol reference docs/protocol.md.
 """
 
 from . import commands_si

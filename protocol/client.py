@@ -1,4 +1,4 @@
-"""Host-side connection state machine, sans-I/O (fact sheet §2.1, §2.2, §2.3).
+"""Host-side connection state machine, sans-I/O (docs/protocol.md §2.1, §2.2, §2.3).
 
 Drive it with `receive_data(data, now)` and `tick(now)`; drain `data_to_send()`.
 

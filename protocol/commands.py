@@ -1,4 +1,4 @@
-"""Host->robot commands: numbers, argument encoding and decoding (fact sheet §1.3, §1.4, §3)."""
+"""Host->robot commands: numbers, argument encoding and decoding (docs/protocol.md §1.3-§3)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Command helpers taking SI units, returning framed bytes (fact sheet §3.1, §3.2, §8.2).
+"""Command helpers taking SI units, returning framed bytes (docs/protocol.md §3.1, §3.2, §8.2).
 
 Values are rounded to the robot's integer units (mm, mm/s, deg, deg/s, ...) exactly as ARIA's
 state reflector does (§3.2); anything not representable raises ValueError, never wraps.

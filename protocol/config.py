@@ -1,4 +1,4 @@
-"""CONFIGpac, packet type 0x20, the reply to CONFIG (fact sheet §5.1)."""
+"""CONFIGpac, packet type 0x20, the reply to CONFIG (docs/protocol.md §5.1)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Packet framing and checksum (fact sheet §1.1, §1.2, §1.6)."""
+"""Packet framing and checksum (docs/protocol.md §1.1, §1.2, §1.6)."""
 
 from __future__ import annotations
 

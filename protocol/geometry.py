@@ -1,4 +1,4 @@
-"""Robot geometry and conversion factors (fact sheet §6), body and limits in SI.
+"""Robot geometry and conversion factors (docs/protocol.md §6), body and limits in SI.
 
 The conversion factors keep their ARIA meaning (robot units) because only `protocol/` uses them.
 """

@@ -1,4 +1,4 @@
-"""SIP -> SI robot state, with the wrapping position counter unwrapped (fact sheet §4.1, §6.1,
+"""SIP -> SI robot state, with the wrapping position counter unwrapped (docs/protocol.md §4.1, §6.1,
 §9.1 #1)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Small robot->host packets: SYNC2 reply, ENCODERpac 0x90, SIMSTAT 0x62 (fact sheet §2.1,
+"""Small robot->host packets: SYNC2 reply, ENCODERpac 0x90, SIMSTAT 0x62 (docs/protocol.md §2.1,
 §5.2, §7.3)."""
 
 from __future__ import annotations

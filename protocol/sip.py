@@ -1,4 +1,4 @@
-"""Standard SIP, packet types 0x32/0x33, in raw robot units (fact sheet §4.1)."""
+"""Standard SIP, packet types 0x32/0x33, in raw robot units (docs/protocol.md §4.1)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Incremental packet decoder for an arbitrary byte stream (fact sheet §1.1, §1.6, §1.7).
+"""Incremental packet decoder for an arbitrary byte stream (docs/protocol.md §1.1, §1.6, §1.7).
 
 Unlike ARIA (§1.7) it finds FA FB after a stray FA, and after rejecting a candidate (bad
 checksum, impossible count) it rescans from the byte after its FA, so a packet hidden inside

@@ -2,7 +2,7 @@
 
     robot side (emulator pty or TCP)  <->  linetap  <->  host side (new pty + stable link, or TCP)
 
-Every byte is relayed in both directions. The relay is frame-aware (fact sheet §1.1, §1.2): it
+Every byte is relayed in both directions. The relay is frame-aware (docs/protocol.md §1.1, §1.2): it
 splits each direction into packets (FA FB N body CK) and raw bytes, so faults can be applied to a
 seeded fraction of packets — drop, duplicate, delay, truncate, checksum corruption, a flipped
 bit, a garbage burst before the packet — and the host side can be "unplugged" for N seconds (the
@@ -275,7 +275,7 @@ class LineTap:
         self._timers: list[tuple[float, int, Callable[[], None]]] = []
         self._seq = 0
         self._running = False
-        self._host_slave: int | None = None  # held open so the master never sees EIO (§4.5)
+        self._host_slave: int | None = None  # held open: the master never sees EIO (platform-notes)
         self._host_listener: socket.socket | None = None
         self._host_path: str | None = None
         self._host_port: int | None = None  # TCP: kept across unplugs

@@ -1,8 +1,8 @@
 """Unicycle body kinematics with speed/acceleration limits and disc-vs-wall collision.
 
 Kinematics: paper eq. (1), x' = u cos(theta), y' = u sin(theta), theta' = omega. Velocities ramp
-towards the setpoints at the accel/decel limits (fact sheet §6.2, MobileSim defaults), the ramp is
-integrated exactly, and the pose advances along the constant-curvature arc of the step.
+towards the setpoints at the accel/decel limits (docs/protocol.md §6.2, MobileSim defaults), the
+ramp is integrated exactly, and the pose advances along the constant-curvature arc of the step.
 
 Collision: the body is a disc (RobotRadius, §6.2). Each step sweeps the disc along the step's
 chord and stops it at the first contact (time of impact against segments inflated by the radius),

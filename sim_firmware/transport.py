@@ -3,8 +3,8 @@
 One thread, one `select()` loop. Time is a `SimClock`: simulated seconds run `scale` times
 faster than real ones; the SIP period, watchdog and UART pacing all count simulated time.
 
-pty facts (ecosystem §4.5): `tty.setraw` on the slave, and the slave fd stays open in this
-process so a client can close/reopen the port without the master seeing EIO.
+pty facts (docs/platform-notes.md, pyserial): `tty.setraw` on the slave, and the slave fd stays
+open in this process so a client can close/reopen the port without the master seeing EIO.
 
 Unplug simulation (for fault tests): send **SIGUSR1** to the emulator process. It "pulls the
 cable" for `unplug_seconds` (real time; CLI `--unplug-seconds`, default 3): pty mode closes the
@@ -12,8 +12,9 @@ master and slave fds and removes the `--link` symlink (the client's pyserial rea
 SerialException, its write EIO, a reopen fails with ENOENT), then opens a *new* pty and points
 the same link at it. TCP mode drops the client and stops listening for that long. **SIGUSR2**
 plugs back in at once. The controller itself notices nothing on a serial unplug: it stays open,
-its watchdog stops the robot after 2 s (§2.4), and a reconnecting client meets a still-open
-robot that answers SYNC0 with SIPs (§2.2). (Over TCP a disconnect ends the session, as in MS.)
+its watchdog stops the robot after 2 s (docs/protocol.md §2.4), and a reconnecting client meets
+a still-open robot that answers SYNC0 with SIPs (§2.2). (Over TCP a disconnect ends the
+session, as in MS.)
 """
 
 from __future__ import annotations

@@ -90,7 +90,7 @@ def _open_daemon(frag: dict, scheme: str = "tcp") -> Iterator[Daemon]:
     def on_goal(q: zenoh.Query) -> None:
         queries.add(f"goal:{q.payload.to_string() if q.payload else ''}")
         q.reply(f"{P}/goal", '{"accepted": true}')
-        q.drop()  # finalise the reply now (ecosystem.md §0.8)
+        q.drop()  # finalise the reply now (docs/platform-notes.md, Zenoh sessions)
 
     def on_info(q: zenoh.Query) -> None:
         q.reply(f"{P}/info", '{"name": "acl1"}')
@@ -118,7 +118,7 @@ def _client(daemon: Daemon, frag: dict | None, mode: str = "peer") -> zenoh.Sess
 
 
 def _matching(pub: zenoh.Publisher) -> bool:
-    """The stub says ``bool``; 1.10.2 returns a MatchingStatus object (ecosystem.md §0.8)."""
+    """The stub says ``bool``; 1.10.2 returns a MatchingStatus object (docs/platform-notes.md)."""
     return bool(pub.matching_status.matching)  # type: ignore[attr-defined]
 
 

@@ -1,5 +1,5 @@
-"""A robot whose controller resets under a connected daemon (packet 0xFF / 0xFE, fact sheet §2.1):
-the daemon must treat it as link loss (as ARIA does), report it and resync.
+"""A robot whose controller resets under a connected daemon (packet 0xFF / 0xFE,
+docs/protocol.md §2.1): the daemon must treat it as link loss (as ARIA does), report it and resync.
 
 The robot is the real emulator firmware (``sim_firmware.firmware.Firmware``) run on a raw pty in a
 thread of the test, so the reset notice can be injected into its byte stream."""
