@@ -264,7 +264,7 @@ def test_goal_and_monitor_cli(rig_factory) -> None:  # type: ignore[no-untyped-d
         timeout=30,
     )
     assert r.returncode == 0, r.stderr
-    assert "link     connected" in r.stdout and "sonar 15" in r.stdout
+    assert "link     connected" in r.stdout and " 15   90 " in r.stdout  # sonar 15 at +90 deg
     # a short goal down the corridor: followed to the end, exit 0 when reached
     r = subprocess.run(
         [

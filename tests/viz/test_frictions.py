@@ -195,3 +195,20 @@ def test_nothing_cites_a_file_outside_the_repository() -> None:
     )
     hits = [ln for ln in r.stdout.splitlines() if not ln.startswith("tests/viz/test_frictions.py")]
     assert hits == []
+
+
+def test_progress_bar_says_it_is_the_straight_line_distance() -> None:
+    """The navigator plans no path, so the bar cannot use the remaining path; it says what it
+    shows instead (and may go back on a detour)."""
+    import io
+
+    from bridge.goal_cli import Follower
+    from bridge.messages import GoalMsg, Nav
+
+    out = io.StringIO()
+    f = Follower("g1", out)
+    for d in (5.0, 4.0, 4.5):
+        goal = GoalMsg(id="g1", x=5, y=5.5, tolerance=0.25, radius=0.25, travelled=0.0)
+        f.feed(Nav(t=0.0, state="navigating", goal=goal, distance=d, elapsed=1.0))
+    assert "straight-line  5.00 m" in out.getvalue()
+    assert "straight-line  4.00 m" not in out.getvalue()  # one line per second when not a tty

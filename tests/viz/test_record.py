@@ -105,3 +105,25 @@ def test_plot_without_matplotlib_writes_the_table_and_says_how(
     assert "Traveled Distance" in r.stdout
     assert "pip install 'pioneer-bridge[plot]'" in r.stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == ["table_i.txt"]
+
+
+def test_readme_python_snippet_drives_the_robot(robot: Robot) -> None:
+    """The README's "same from Python" block, run as written against the daemon (only the
+    robot name and the endpoint changed)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    sec = text[text.index("The same from Python") :]
+    code = sec[sec.index("```python") + 9 : sec.index("```", sec.index("```python") + 9)]
+    code = code.replace("pioneer/pioneer1", "pioneer/t1").replace(
+        "tcp/127.0.0.1:7447", robot.endpoint
+    )
+    robot.idle()
+    w = robot.w
+    r = subprocess.run([PY, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert '"accepted":true' in r.stdout
+    w.pump()
+    assert max(o.v for o in w.history["odom"][-80:]) > 0.1  # it drove
+    w.wait_for(lambda w: not w.status.estop and w.nav.state == "idle", 5, "cleared and idle")
+    robot.idle()
