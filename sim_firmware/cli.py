@@ -25,6 +25,15 @@ DEFAULT_TCP = "127.0.0.1:8101"  # MobileSim's port (§7.1)
 ROBOTS = tuple(sorted(ROBOT_PARAMS))  # every geometry the daemon knows (its SYNC2 subclass)
 
 
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return f"pioneer-bridge {metadata.version('pioneer-bridge')}"
+    except metadata.PackageNotFoundError:
+        return "pioneer-bridge (not installed)"
+
+
 def _host_port(text: str) -> tuple[str, int]:
     host, sep, port = text.rpartition(":")
     if not sep or not host:
@@ -88,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=1, help="RNG seed (default 1)")
     p.add_argument("--robot", choices=ROBOTS, default="p3dx-sh", help="robot model")
+    p.add_argument("--version", action="version", version=f"%(prog)s: {_version()}")
     p.add_argument("--noise", choices=("on", "off"), default="on", help="sensor/odometry noise")
     p.add_argument(
         "--sonar-model",

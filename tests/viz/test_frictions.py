@@ -155,6 +155,13 @@ def test_version(module: str) -> None:
     assert re.search(r"pioneer-bridge \d+\.\d+\.\d+ \(Zenoh API schema \d+\.\d+\)", r.stdout)
 
 
+def test_sim_version() -> None:
+    r = subprocess.run(
+        [PY, "-m", "sim_firmware", "--version"], capture_output=True, text=True, timeout=30
+    )
+    assert r.returncode == 0 and re.search(r"pioneer-bridge \d+\.\d+\.\d+", r.stdout)
+
+
 def test_sim_offers_every_robot_the_daemon_knows() -> None:
     from protocol.geometry import ROBOT_PARAMS
 
