@@ -171,12 +171,17 @@ class FoxgloveOut:
         }
         self._had_goal = False
         self.counts: dict[str, int] = dict.fromkeys(KEYS, 0)
+        self.bad = 0
 
     def feed(self, key: str, raw: bytes, ns: int) -> None:
         """Log ``raw`` (the daemon's JSON for ``key``) and what it converts to, at time ``ns``."""
         if key not in self.raw:
             return
-        msg = MODELS[key].model_validate_json(raw)
+        try:
+            msg = MODELS[key].model_validate_json(raw)
+        except ValueError:  # not the daemon's schema (another version?): counted, skipped
+            self.bad += 1
+            return
         self.raw[key].log(raw, log_time=ns)
         self.counts[key] += 1
         if isinstance(msg, Odom):

@@ -127,3 +127,18 @@ def test_readme_python_snippet_drives_the_robot(robot: Robot) -> None:
     assert max(o.v for o in w.history["odom"][-80:]) > 0.1  # it drove
     w.wait_for(lambda w: not w.status.estop and w.nav.state == "idle", 5, "cleared and idle")
     robot.idle()
+
+
+def test_converter_skips_samples_not_in_the_daemon_schema(tmp_path: Path) -> None:
+    """In process: a bad sample is counted and skipped, the next good one is written."""
+    from bridge.messages import Odom
+    from bridge.record import McapRecorder
+
+    rec = McapRecorder(tmp_path / "x.mcap")
+    rec.feed("odom", b'{"t": "not a number"}', 1_000)
+    rec.feed("odom", Odom(t=1, x=1, y=2, theta=0.5, v=0, w=0).model_dump_json().encode(), 2_000)
+    rec.close()
+    assert rec.out.bad == 1 and rec.out.counts["odom"] == 1
+    with (tmp_path / "x.mcap").open("rb") as fh:
+        msgs = [(c.topic, m.log_time) for _, c, m in make_reader(fh).iter_messages()]
+    assert sorted(msgs) == [("/raw/odom", 2_000), ("/tf", 2_000)]
