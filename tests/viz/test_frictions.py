@@ -219,3 +219,53 @@ def test_progress_bar_says_it_is_the_straight_line_distance() -> None:
         f.feed(Nav(t=0.0, state="navigating", goal=goal, distance=d, elapsed=1.0))
     assert "straight-line  5.00 m" in out.getvalue()
     assert "straight-line  4.00 m" not in out.getvalue()  # one line per second when not a tty
+
+
+def test_figures_have_titles_axis_names_and_legends(tmp_path: Path) -> None:
+    """Figs. 8-10 drawn in process; the figures' own text is read back from matplotlib."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from bridge.runreport import CtrlState, DiagView
+    from control.harness import Episode, Trace
+    from control.metrics import compute_metrics
+    from control.plots import plot_energy, plot_path, plot_states
+    from sim_firmware.world import load_world
+
+    saved: list[Figure] = []
+    orig = Figure.savefig
+
+    def keep(self: Figure, *a: object, **k: object) -> None:
+        saved.append(self)
+        orig(self, *a, **k)  # type: ignore[arg-type]
+
+    poses = [(0.1 * k, 0.0, 0.0) for k in range(50)]
+    t = [0.1 * k for k in range(50)]
+    m = compute_metrics(t, poses, [1.0] * 50)
+    names = ("CN", "GS", "OA")
+    diag = [
+        DiagView(1.0 - 0.01 * k, k == 10, {n: CtrlState(k % 2 == 0) for n in names})
+        for k in range(50)
+    ]
+    ep = Episode(m, Trace(t=t, true_pose=poses, odom_pose=poses, diag=diag), "office", 1)
+    Figure.savefig = keep  # type: ignore[method-assign]
+    try:
+        plot_energy(ep, str(tmp_path / "8.png"))
+        plot_states(ep, str(tmp_path / "9.png"))
+        plot_path(load_world("office"), ep, str(tmp_path / "10.png"))
+    finally:
+        Figure.savefig = orig  # type: ignore[method-assign]
+    f8, f9, f10 = saved
+    a8 = f8.axes
+    assert a8[0].get_title().startswith("Fig. 8") and "system energy V" in a8[0].get_ylabel()
+    assert "(s)" in a8[-1].get_xlabel()
+    assert f9.axes[0].get_title().startswith("Fig. 9") and "1 = active" in f9.axes[0].get_title()
+    assert [a.get_ylabel() for a in f9.axes] == list(names) and "(s)" in f9.axes[-1].get_xlabel()
+    ax = f10.axes[0]
+    assert ax.get_title().startswith("Fig. 10") and ax.get_xlabel() == "x (m)"
+    legend = [txt.get_text() for txt in ax.get_legend().get_texts()]
+    assert any(s.startswith("start") for s in legend)
+    assert any("goal" in s and "circle" in s for s in legend)
+    assert any("robot every" in s and "disc" in s for s in legend)
