@@ -102,8 +102,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_version_flag(ap)
     args = ap.parse_args(argv)
     if args.write_layout:
+        import json
+
         with open(args.write_layout, "w") as fh:
-            fh.write(layout_json() + "\n")
+            fh.write(json.dumps(json.loads(layout_json()), indent=2) + "\n")
         return 0
     import foxglove
 
