@@ -1,10 +1,11 @@
-"""`pioneer-bridge run|demo|schema|check-config`."""
+"""`pioneer-bridge run|demo|plot|schema|check-config`."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import logging
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -60,6 +61,23 @@ def check_access(cfg: BridgeConfig) -> str | None:
     return exposure_warning(cfg.zenoh.listen, cfg.access, cfg.zenoh.connect)
 
 
+def zenoh_error_text(err: Exception, listen: Sequence[str]) -> str:
+    """A Zenoh start-up error in words, without the Rust source locations it quotes."""
+    import re
+
+    text = re.sub(r"\s*at /\S+\.rs:\d+\.?", "", str(err)).strip(" .[]")
+    if "Address already in use" in text:
+        m = re.search(r"bound to (\S+?):?\s*\[", str(err))
+        ep = m.group(1) if m else ", ".join(listen)
+        return (
+            f"zenoh endpoint {ep} is already in use (another pioneer-bridge, or another Zenoh "
+            "peer, listens there). Stop that process, or give this daemon another endpoint: "
+            "--listen tcp/127.0.0.1:PORT (or zenoh.listen in the config) and point the clients "
+            "at it with --connect"
+        )
+    return f"zenoh: {text}"
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     import zenoh
 
@@ -98,7 +116,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         daemon.run()
     except zenoh.ZError as e:  # endpoint in use, router unreachable in client mode, ...
-        log.error("zenoh: %s", e)
+        log.error("%s", zenoh_error_text(e, cfg.zenoh.listen))
         return 1
     log.info("stopped")
     return 0
@@ -112,8 +130,16 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def cmd_check_config(args: argparse.Namespace) -> int:
-    if args.file is None:
-        print(example_toml(), end="")
+    if args.file is None:  # the defaults, with the PIONEER_BRIDGE_* overrides in force
+        from .config import ENV_PREFIX, env_overrides
+
+        cfg = load_config(None)
+        used = sorted(k for k in os.environ if k.startswith(ENV_PREFIX))
+        text = example_toml(cfg)
+        if env_overrides():
+            head, body = text.split("\n", 1)
+            text = f"{head}\n# environment overrides applied: {', '.join(used)}\n{body}"
+        print(text, end="")
         return 0
     cfg = load_config(args.file)
     warning = check_access(cfg)
@@ -137,8 +163,34 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
 
 
+def cmd_plot(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .record import read_mcap
+    from .runreport import report
+
+    try:
+        rec, _ = read_mcap(args.recording)
+    except ImportError:
+        print("pioneer-bridge plot needs the mcap reader: pip install 'pioneer-bridge[plot]'")
+        return 2
+    except OSError as e:
+        raise ConfigError(f"cannot read {args.recording}: {e.strerror}") from None
+    out = Path(args.out)
+    try:
+        outcome, files = report(rec, out, world_name=args.world, seed=0)
+    except ValueError as e:
+        print(f"pioneer-bridge plot: {args.recording}: {e}", file=sys.stderr)
+        return 1
+    print(f"outcome: {outcome or '-'}; wrote {', '.join(files)} to {out}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from .version import add_version_flag
+
     ap = argparse.ArgumentParser(prog="pioneer-bridge", description=__doc__)
+    add_version_flag(ap)
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run the daemon")
     _add_run_flags(run)
@@ -156,6 +208,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--rate", type=float, default=10.0, metavar="HZ")
     demo.add_argument("--timeout", type=float, default=150.0, help="simulated seconds")
     demo.set_defaults(func=cmd_demo)
+    plot = sub.add_parser("plot", help="Table I and Figs. 8-10 from an MCAP recording")
+    plot.add_argument("recording", metavar="RUN.mcap")
+    plot.add_argument("--out", default="plots", metavar="DIR", help="output folder")
+    plot.add_argument("--world", metavar="NAME", help="draw this world's walls in Fig. 10")
+    plot.set_defaults(func=cmd_plot)
     return ap
 
 
