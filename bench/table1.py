@@ -1,41 +1,121 @@
-"""Table I of Freire et al. (2004): ours beside the paper's, then the generated-world suites.
+"""Table I of Freire et al. (2004) on the office world, then generated-world suites, all judged
+by the TRUE pose (control/harness.py: a run ends when the navigator's own estimate says it has
+arrived, ``control.outcome.judge_arrival``, or at the time limit).
 
-python -m bench.table1 [--seeds 20] [--suite 50] [--suites 2004,17,...] [--dev 17,19,...]
-                       [--jobs 2] [--max-time 120] [--plots DIR]
-Office world, sonar + odometry noise on, one run per seed: median [min-max] of every index,
-success rate and collisions. Suites: the first is the tuning suite, ``--dev`` the ones looked at
-while developing, the rest are held out; every navigator on every suite, then one side-by-side
-table (success %, runs with contact) with pooled columns per role.
+python -m bench.table1 [--seeds 20] [--office-models cone,polaroid]
+                       [--suite 20] [--families office,diagonal,trap,clutter,classic]
+                       [--models cone,ray,polaroid] [--navs fused,paper] [--no-baselines]
+                       [--dev 17] [--held 59] [--held-out] [--jobs 2] [--max-time 120]
+                       [--json FILE] [--plots DIR]
+
+Office world (sonar + odometry noise on, one run per seed): for each office sonar model, the
+Table I indexes (median [min-max] over the truly successful runs) beside the paper's, success,
+outcomes and the end-pose error. Suites (control.worldgen families, worlds seed*1000+i, noise
+on, simulator seed i, time limit 2 x --max-time): for each family, sonar model and navigator:
+true success within 0.25 m; precision of "reached" (truly within 0.25 m / reported reached);
+end-pose error p50/p90 of the navigator's estimate and of raw odometry; contacts. The
+development part (``--dev`` suite seeds) is always run; the held-out part (``--held``) only
+with ``--held-out`` (for reports: do not look at it while tuning). "paper" is
+``NavigatorConfig.paper()`` (the paper's architecture, every extension off). The baselines
+(priority, schema, lowest-cov) run on the cone model only, to save time.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import statistics
+import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from functools import lru_cache
 from typing import Any
 
 from control.baselines import LowestCovarianceNavigator, PriorityNavigator, SchemaNavigator
-from control.harness import Episode, run_episode
+from control.harness import Episode, run_episode, sonar_model_available
 from control.metrics import HIGHER_IS_BETTER, PAPER_TABLE_I, RunMetrics
-from control.navigator import FusedNavigator
+from control.navigator import FusedNavigator, NavigatorConfig
 from control.plots import format_table_i
 from protocol import params_for
 from sim_firmware.world import load_world
 
 KEYS = ("safety", "avg_speed", "smoothness", "distance", "time")
+TOL = 0.25  # m, goal tolerance: the arrival rule's and the true-success radius
+BASELINES = ("priority", "schema", "lowest-cov")
 Factory = Callable[[], Any]
+Record = dict[str, Any]
 
 
 def navigators() -> dict[str, Factory]:
     poses = params_for("p2dx").sonars
     return {
-        "fused (DIF)": lambda: FusedNavigator(sonar_poses=poses),
+        "fused": lambda: FusedNavigator(sonar_poses=poses),
+        "paper": lambda: FusedNavigator(NavigatorConfig.paper(), sonar_poses=poses),
         "priority": lambda: PriorityNavigator(sonar_poses=poses),
         "schema": lambda: SchemaNavigator(sonar_poses=poses),
         "lowest-cov": lambda: LowestCovarianceNavigator(sonar_poses=poses),
+    }
+
+
+def record(ep: Episode, **keys: Any) -> Record:
+    """One episode as plain numbers (the JSON rows)."""
+    m = ep.metrics
+    est, odo = ep.estimate_error, ep.odometry_error
+    assert est is not None and odo is not None
+    return {
+        **keys,
+        "outcome": ep.outcome,
+        "success": m.success,
+        "true_distance": m.final_goal_distance,
+        "est_error": est.position,
+        "est_heading_error": est.heading,
+        "odom_error": odo.position,
+        "odom_heading_error": odo.heading,
+        "claimed_sigma": ep.claim.sigma if ep.claim is not None else None,
+        "contacts": m.collisions,
+        **{k: getattr(m, k) for k in KEYS},
+    }
+
+
+def _pct(xs: Sequence[float], q: float) -> float:
+    """q-quantile (0..1), linear interpolation; nan for no data."""
+    if not xs:
+        return math.nan
+    s = sorted(xs)
+    k = q * (len(s) - 1)
+    lo = math.floor(k)
+    hi = min(lo + 1, len(s) - 1)
+    return s[lo] + (s[hi] - s[lo]) * (k - lo)
+
+
+def summary(rows: Sequence[Record]) -> dict[str, Any]:
+    """The figures of one cell: success, precision of reached, end-pose errors, contacts."""
+    n = len(rows)
+    reached = [r for r in rows if r["outcome"] == "reached"]
+    unc = [r for r in rows if r["outcome"] == "reached_uncertain"]
+    est = [r["est_error"] for r in rows]
+    odo = [r["odom_error"] for r in rows]
+    return {
+        "runs": n,
+        "success": sum(r["success"] for r in rows) / n if n else math.nan,
+        "reached": len(reached),
+        "reached_precision": (
+            sum(r["success"] for r in reached) / len(reached) if reached else math.nan
+        ),
+        "uncertain": len(unc),
+        "uncertain_true": sum(r["success"] for r in unc),
+        "timeout": sum(r["outcome"] == "timeout" for r in rows),
+        "est_error_p50": _pct(est, 0.5),
+        "est_error_p90": _pct(est, 0.9),
+        "odom_error_p50": _pct(odo, 0.5),
+        "odom_error_p90": _pct(odo, 0.9),
+        "est_heading_p90_deg": math.degrees(_pct([r["est_heading_error"] for r in rows], 0.9)),
+        "odom_heading_p90_deg": math.degrees(_pct([r["odom_heading_error"] for r in rows], 0.9)),
+        "true_distance_p50": _pct([r["true_distance"] for r in rows], 0.5),
+        "runs_with_contact": sum(r["contacts"] > 0 for r in rows),
+        "contacts": sum(r["contacts"] for r in rows),
     }
 
 
@@ -46,181 +126,310 @@ def summarize(ms: Sequence[RunMetrics]) -> tuple[dict[str, float], dict[str, tup
     return med, spread
 
 
-def office(seeds: int, max_time: float, plots: str | None) -> bool:
+def _fmt_cell(s: dict[str, Any]) -> str:
+    prec = (
+        "  -  " if math.isnan(s["reached_precision"]) else f"{100 * s['reached_precision']:4.0f}%"
+    )
+    return (
+        f"{100 * s['success']:4.0f}% {prec} {s['reached']:3d}/{s['uncertain']:<3d}"
+        f"{s['est_error_p50']:5.2f}/{s['est_error_p90']:<5.2f}"
+        f"{s['odom_error_p50']:5.2f}/{s['odom_error_p90']:<5.2f}"
+        f"{s['runs_with_contact']:3d}"
+    )
+
+
+CELL_HEAD = " succ  prec  R/unc  est p50/p90 odo p50/p90 cont"
+
+
+def office(
+    seeds: int, models: Sequence[str], max_time: float, plots: str | None, out: dict[str, Any]
+) -> bool:
+    """Table I on the office world per sonar model (fused); True if every model met it."""
     world = load_world("office")
-    nav = navigators()["fused (DIF)"]()
-    eps: list[Episode] = []
-    t0 = time.perf_counter()
-    for s in range(seeds):
-        eps.append(run_episode(world, nav, seed=s, noise=True, max_time=max_time))
-    wall = time.perf_counter() - t0
-    ms = [e.metrics for e in eps]
-    print(
-        f"== Office world (control-notes §2), {seeds} seeds, sonar+odometry noise on "
-        f"({wall:.1f} s wall) =="
-    )
-    print(" seed  ok  coll  safety_mm  speed_mm/s  smooth_deg  dist_m  time_s  goal_err_m")
-    for s, m in enumerate(ms):
+    nav = navigators()["fused"]()
+    all_met = True
+    out["office"] = {}
+    for model in models:
+        eps: list[Episode] = []
+        t0 = time.perf_counter()
+        for s in range(seeds):
+            eps.append(
+                run_episode(world, nav, seed=s, noise=True, max_time=max_time, sonar_model=model)
+            )
+        wall = time.perf_counter() - t0
+        ms = [e.metrics for e in eps]
         print(
-            f" {s:4d}  {'y' if m.success else 'N'}  {m.collisions:4d}  {m.safety * 1e3:9.0f}"
-            f"  {m.avg_speed * 1e3:10.0f}  {m.smoothness:10.2f}  {m.distance:6.2f}"
-            f"  {m.time:6.1f}  {m.final_goal_distance:10.2f}"
+            f"\n== Office world, sonar model {model}, {seeds} seeds, sonar+odometry noise on, "
+            f"fused ({wall:.1f} s wall) =="
         )
-    succ = sum(m.success for m in ms)
-    coll = sum(m.collisions for m in ms)
-    med, spread = summarize(ms)
-    print(
-        f"\nTable I, median [min-max] over the successful runs; success {succ}/{seeds}, "
-        f"collisions {coll}"
-    )
-    print(format_table_i(med, spread))
-    met = (
-        succ == seeds
-        and coll == 0
-        and all(
-            (med[k] >= PAPER_TABLE_I[k][0])
-            if HIGHER_IS_BETTER[k]
-            else (med[k] <= PAPER_TABLE_I[k][0])
-            for k in KEYS
+        print(
+            " seed  ok  outcome            coll  safety_mm  speed_mm/s  smooth_deg  dist_m"
+            "  time_s  true_m  est_err  odo_err"
         )
-    )
-    print(f"targets met: {'YES' if met else 'NO'}")
-    if plots:
-        from control.plots import plot_energy, plot_path, plot_states
+        for s, e in enumerate(eps):
+            m = e.metrics
+            assert e.estimate_error is not None and e.odometry_error is not None
+            print(
+                f" {s:4d}  {'y' if m.success else 'N'}   {e.outcome:<17}  {m.collisions:4d}"
+                f"  {m.safety * 1e3:9.0f}  {m.avg_speed * 1e3:10.0f}  {m.smoothness:10.2f}"
+                f"  {m.distance:6.2f}  {m.time:6.1f}  {m.final_goal_distance:6.2f}"
+                f"  {e.estimate_error.position:7.2f}  {e.odometry_error.position:7.2f}"
+            )
+        succ = sum(m.success for m in ms)
+        coll = sum(m.collisions for m in ms)
+        med, spread = summarize(ms)
+        rows = [record(e, seed=s) for s, e in enumerate(eps)]
+        sm = summary(rows)
+        print(
+            f"\nTable I ({model}), median [min-max] over the truly successful runs; success "
+            f"{succ}/{seeds} (true pose within {TOL} m), collisions {coll}; reached "
+            f"{sm['reached']} (precision {100 * sm['reached_precision']:.0f} %), uncertain "
+            f"{sm['uncertain']}, timeout {sm['timeout']}; end-pose error p50/p90 estimate "
+            f"{sm['est_error_p50']:.2f}/{sm['est_error_p90']:.2f} m, odometry "
+            f"{sm['odom_error_p50']:.2f}/{sm['odom_error_p90']:.2f} m"
+        )
+        print(format_table_i(med, spread))
+        met = (
+            succ == seeds
+            and coll == 0
+            and all(
+                (med[k] >= PAPER_TABLE_I[k][0])
+                if HIGHER_IS_BETTER[k]
+                else (med[k] <= PAPER_TABLE_I[k][0])
+                for k in KEYS
+            )
+        )
+        all_met &= met
+        print(f"targets met ({model}): {'YES' if met else 'NO'}")
+        out["office"][model] = {
+            "seeds": seeds,
+            "wall_s": wall,
+            "table_i_median": med,
+            "table_i_spread": spread,
+            "targets_met": met,
+            "summary": sm,
+            "runs": rows,
+        }
+        if plots and model == models[0]:
+            from control.plots import plot_energy, plot_path, plot_states
 
-        ok = sorted((e for e in eps if e.metrics.success), key=lambda e: e.metrics.time)
-        best = ok[len(ok) // 2] if ok else eps[0]  # the median-time run
-        plot_path(world, best, f"{plots}/fig10_path.png")
-        plot_energy(best, f"{plots}/fig8_energy.png")
-        plot_states(best, f"{plots}/fig9_states.png")
-        print(f"figures 8-10 (median-time run, seed {best.seed}) written to {plots}/")
-    return met
+            ok = sorted((e for e in eps if e.metrics.success), key=lambda e: e.metrics.time)
+            best = ok[len(ok) // 2] if ok else eps[0]  # the median-time run
+            plot_path(world, best, f"{plots}/fig10_path.png")
+            plot_energy(best, f"{plots}/fig8_energy.png")
+            plot_states(best, f"{plots}/fig9_states.png")
+            print(f"figures 8-10 ({model}, median-time run, seed {best.seed}) written to {plots}/")
+    return all_met
 
 
-def _suite_run(job: tuple[str, int, int, float]) -> tuple[str, int, RunMetrics]:
+@lru_cache(maxsize=64)
+def _world(family: str, seed: int) -> Any:
     from control.worldgen import generate_world
 
-    name, seed, i, max_time = job
-    world = generate_world(seed * 1000 + i, None, f"gen{seed}-{i}")  # = generate_suite
+    return generate_world(seed, None, None, family=family)
+
+
+Job = tuple[str, str, str, str, int, int, float]  # part, family, model, nav, suite, i, max_time
+
+
+def _suite_run(job: Job) -> Record:
+    part, family, model, nav, suite, i, max_time = job
+    world = _world(family, suite * 1000 + i)
     ep = run_episode(
         world,
-        navigators()[name](),
+        navigators()[nav](),
         seed=i,
         noise=True,
         max_time=max_time,
         record_diagnostics=False,
+        sonar_model=model,
     )
-    return name, seed, ep.metrics
+    return record(
+        ep,
+        part=part,
+        family=family,
+        model=model,
+        nav=nav,
+        suite=suite,
+        world=i,
+        world_seed=suite * 1000 + i,
+        shortest_path=world.shortest_path,
+    )
 
 
 def suites(
-    n: int, max_time: float, seeds: Sequence[int], jobs: int, dev: Sequence[int] = ()
+    n: int,
+    families: Sequence[str],
+    models: Sequence[str],
+    navs: Sequence[str],
+    baselines: bool,
+    parts: dict[str, Sequence[int]],
+    max_time: float,
+    jobs: int,
+    out: dict[str, Any],
 ) -> None:
-    """Every navigator on every suite (worlds seed*1000+i, control.worldgen, noise on).
-    ``seeds[0]`` is the tuning suite, ``dev`` the suites looked at while developing; the
-    rest are held out: the target is judged on those, per suite and pooled."""
-    names = list(navigators())
-    work = [(name, sd, i, max_time) for sd in seeds for name in names for i in range(n)]
+    work: list[Job] = []
+    for part, seeds in parts.items():
+        for fam in families:
+            for model in models:
+                names = list(navs) + (list(BASELINES) if baselines and model == "cone" else [])
+                for nav in names:
+                    for sd in seeds:
+                        work += [(part, fam, model, nav, sd, i, max_time) for i in range(n)]
     t0 = time.perf_counter()
-    res: dict[tuple[str, int], list[RunMetrics]] = {(a, b): [] for a in names for b in seeds}
     if jobs > 1:
         with ProcessPoolExecutor(jobs) as ex:
-            out = list(ex.map(_suite_run, work, chunksize=4))
+            rows = list(ex.map(_suite_run, work, chunksize=2))
     else:
-        out = [_suite_run(j) for j in work]
-    for name, sd, m in out:
-        res[(name, sd)].append(m)
+        rows = [_suite_run(j) for j in work]
     wall = time.perf_counter() - t0
+    seeds_txt = "; ".join(f"{p} suites {','.join(map(str, s))}" for p, s in parts.items())
+    print(
+        f"\n== Generated suites: {n} worlds per suite and family ({seeds_txt}), noise on, "
+        f"time limit {max_time:g} s, judged by the true pose; {len(rows)} runs, "
+        f"{wall:.1f} s wall =="
+    )
+    print(
+        "succ: true final position within 0.25 m of the goal; prec: truly within / reported "
+        "'reached'; R/unc: runs ended 'reached' / 'reached_uncertain'; est, odo: end-pose "
+        "position error (m) of the navigator's estimate and of raw odometry; cont: runs with "
+        "contact. Baselines on cone only."
+    )
+    part_names = list(parts)
+    head = f"{'family':<9}{'model':<9}{'navigator':<11}" + "".join(
+        f"| {p:<{len(CELL_HEAD) - 1}}" for p in part_names
+    )
+    print(head)
+    print(f"{'':<29}" + "".join(f"|{CELL_HEAD}" for _ in part_names))
+    summ: list[Record] = []
+    keyset = sorted(
+        {(r["family"], r["model"], r["nav"]) for r in rows},
+        key=lambda k: (
+            list(families).index(k[0]),
+            list(models).index(k[1]),
+            list(navigators()).index(k[2]),
+        ),
+    )
+    for fam in [*families, "all"]:
+        for model in models:
+            for nav in navigators():
+                if fam != "all" and (fam, model, nav) not in keyset:
+                    continue
+                cells = []
+                for part in part_names:
+                    sel = [
+                        r
+                        for r in rows
+                        if r["part"] == part
+                        and r["model"] == model
+                        and r["nav"] == nav
+                        and (fam == "all" or r["family"] == fam)
+                    ]
+                    if not sel:
+                        cells.append(f"| {'':<{len(CELL_HEAD) - 1}}")
+                        continue
+                    s = summary(sel)
+                    summ.append({"part": part, "family": fam, "model": model, "nav": nav, **s})
+                    cells.append("| " + _fmt_cell(s))
+                if any(c.strip("| ") for c in cells):
+                    print(f"{fam:<9}{model:<9}{nav:<11}" + "".join(cells))
+    out["suites"] = {
+        "worlds_per_suite": n,
+        "parts": {p: list(s) for p, s in parts.items()},
+        "families": list(families),
+        "models": list(models),
+        "max_time": max_time,
+        "wall_s": wall,
+        "summary": summ,
+        "runs": rows,
+    }
 
-    def role(sd: int) -> str:
-        return "tuning" if sd == seeds[0] else "development" if sd in dev else "held out"
 
-    for sd in seeds:
-        print(f"\n== Generated suite seed {sd} ({role(sd)}): {n} worlds, noise on ==")
-        print(
-            f"{'navigator':<13}{'success':>9}{'coll':>6}{'runs w/ coll':>13}"
-            + "".join(f"{k:>12}" for k in KEYS)
-        )
-        for name in names:
-            ms = res[(name, sd)]
-            succ = sum(m.success for m in ms)
-            med, _ = summarize(ms)
-            print(
-                f"{name:<13}{100 * succ / len(ms):8.0f}%{sum(m.collisions for m in ms):6d}"
-                f"{sum(m.collisions > 0 for m in ms):13d}"
-                f"{med['safety'] * 1e3:10.0f}mm{med['avg_speed'] * 1e3:8.0f}mm/s"
-                f"{med['smoothness']:10.2f}deg{med['distance']:9.2f}m{med['time']:9.1f}s"
-            )
-    print("(Table I medians over each navigator's successful runs)")
-    print(f"\n== Suites side by side: success % / runs with contact ({wall:.1f} s wall) ==")
-    roles = ("tuning", "development", "held out")
-    groups = {r: [sd for sd in seeds if role(sd) == r] for r in roles}
-    cols = [f"{sd} {role(sd)[:4]}" for sd in seeds]
-    pooled = [g for r, g in groups.items() if g and r != "tuning"]
-    cols += [f"all {r[:4]}" for r, g in groups.items() if g and r != "tuning"]
-    print(f"{'navigator':<13}" + "".join(f"{c:>13}" for c in cols))
+def _csv(v: str) -> list[str]:
+    return [x.strip() for x in v.split(",") if x.strip()]
 
-    def cell(ms: Sequence[RunMetrics]) -> str:
-        ok = 100 * sum(m.success for m in ms) / len(ms)
-        return f"{ok:.1f}% / {sum(m.collisions > 0 for m in ms)}"
 
-    for name in names:
-        cells = [cell(res[(name, sd)]) for sd in seeds]
-        cells += [cell([m for sd in g for m in res[(name, sd)]]) for g in pooled]
-        print(f"{name:<13}" + "".join(f"{c:>13}" for c in cells))
-    held = groups["held out"]
-
-    def met(sds: Sequence[int]) -> bool:
-        f = [m for sd in sds for m in res[("fused (DIF)", sd)]]
-        wins = sum(m.success for m in f)
-        return (
-            wins >= 0.9 * len(f)
-            and all(m.collisions == 0 for m in f)
-            and all(
-                wins >= sum(m.success for sd in sds for m in res[(b, sd)])
-                for b in names
-                if b != "fused (DIF)"
-            )
-        )
-
-    if held:  # paired by world: a 50-world suite resolves about +-4 points, pairs say more
-        f = [m.success for sd in held for m in res[("fused (DIF)", sd)]]
-        for b in names[1:]:
-            o = [m.success for sd in held for m in res[(b, sd)]]
-            only_f = sum(x and not y for x, y in zip(f, o, strict=True))
-            only_b = sum(y and not x for x, y in zip(f, o, strict=True))
-            print(f"held out, paired with {b}: fused only {only_f} worlds, {b} only {only_b}")
-        each = [sd for sd in held if met([sd])]
-        print(
-            "held-out target (fused >= 90 %, 0 contacts, >= every baseline): "
-            f"pooled {'YES' if met(held) else 'NO'}; per suite {len(each)}/{len(held)} "
-            f"({', '.join(str(sd) for sd in held if sd not in each) or 'none'} short)"
-        )
+def _json_safe(o: Any) -> Any:
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _json_safe(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_json_safe(v) for v in o]
+    return o
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--suite", type=int, default=50, help="worlds per suite (0: no suites)")
-    ap.add_argument(
-        "--suites",
-        default="2004,17,19,23,29,31,37,41,43,47,53,0,59,61,67,71,73",
-        help="suite seeds, comma separated; the first is the tuning suite (README)",
+    from control.harness import SONAR_MODELS
+    from control.worldgen import FAMILIES
+
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument(
-        "--dev",
-        default="17,19,23,29,31,37,41,43,47,53,0",
-        help="suites looked at while developing (the rest after the first are held out)",
-    )
+    ap.add_argument("--seeds", type=int, default=20, help="office seeds (0: no office)")
+    ap.add_argument("--office-models", default="cone,polaroid")
+    ap.add_argument("--suite", type=int, default=20, help="worlds per suite (0: no suites)")
+    ap.add_argument("--families", default="office,diagonal,trap,clutter,classic")
+    ap.add_argument("--models", default=",".join(SONAR_MODELS))
+    ap.add_argument("--navs", default="fused,paper", help="navigators on every sonar model")
+    ap.add_argument("--no-baselines", action="store_true", help="skip the cone baselines")
+    ap.add_argument("--dev", default="17", help="development suite seeds, comma separated")
+    ap.add_argument("--held", default="59", help="held-out suite seeds (run with --held-out)")
+    ap.add_argument("--held-out", action="store_true", help="also run the held-out part")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for the suites")
     ap.add_argument("--max-time", type=float, default=120.0)
+    ap.add_argument("--json", default=None, help="write every figure (and every run) here")
     ap.add_argument("--plots", default=None, help="directory for Figs. 8-10 (needs matplotlib)")
     a = ap.parse_args(argv)
-    office(a.seeds, a.max_time, a.plots)
+    out: dict[str, Any] = {"argv": list(sys.argv[1:] if argv is None else argv)}
+    notes: list[str] = []
+
+    def usable(models: Sequence[str]) -> list[str]:
+        ok = []
+        for m in models:
+            if m not in SONAR_MODELS:
+                ap.error(f"unknown sonar model {m!r} (expected {', '.join(SONAR_MODELS)})")
+            if sonar_model_available(m):
+                ok.append(m)
+            else:
+                notes.append(f"sonar model {m!r} skipped: this sim_firmware has no such model")
+        return ok
+
+    families = _csv(a.families)
+    for f in families:
+        if f not in FAMILIES:
+            ap.error(f"unknown family {f!r} (expected {', '.join(FAMILIES)})")
+    navs = []
+    for nv in _csv(a.navs):
+        if nv not in navigators():
+            ap.error(f"unknown navigator {nv!r} (expected {', '.join(navigators())})")
+        navs.append(nv)
+    t0 = time.perf_counter()
+    if a.seeds > 0:
+        office(a.seeds, usable(_csv(a.office_models)), a.max_time, a.plots, out)
     if a.suite > 0:
-        seeds = [int(v) for v in a.suites.split(",") if v.strip()]
-        dev = [int(v) for v in a.dev.split(",") if v.strip()]
-        suites(a.suite, a.max_time * 2, seeds, a.jobs, dev)
+        parts: dict[str, Sequence[int]] = {"development": [int(v) for v in _csv(a.dev)]}
+        if a.held_out:
+            parts["held out"] = [int(v) for v in _csv(a.held)]
+        suites(
+            a.suite,
+            families,
+            usable(_csv(a.models)),
+            navs,
+            not a.no_baselines,
+            parts,
+            a.max_time * 2,
+            a.jobs,
+            out,
+        )
+    out["notes"] = notes
+    out["wall_s"] = time.perf_counter() - t0
+    for note in dict.fromkeys(notes):
+        print(f"note: {note}")
+    if a.json:
+        with open(a.json, "w", encoding="utf-8") as fh:
+            json.dump(_json_safe(out), fh, indent=1)
+        print(f"figures written to {a.json}")
 
 
 if __name__ == "__main__":

@@ -275,6 +275,7 @@ class GenWorld(World):
     family: str = "classic"
     seed: int = 0
     shortest_path: float = math.nan  # m, robot-disc free space (see module docstring)
+    path: tuple[Vec, ...] = ()  # its waypoints, start to goal
     rotation: float = 0.0  # rad, whole building (0 for classic)
     dead_end: Vec | None = None  # trap: centre of the closed end the corridor points at
     obstacles: int = 0  # closed obstacle polygons (chamfers included)
@@ -352,8 +353,10 @@ def _hull(pts: Sequence[Vec]) -> Poly:
     return lo[:-1] + hi[:-1]
 
 
-def _clip_inside(a: Vec, b: Vec, poly: Poly) -> tuple[float, float] | None:
-    """Parameter interval of segment a->b strictly inside the convex CCW ``poly``."""
+def _clip_inside(a: Vec, b: Vec, poly: Poly, first: bool) -> tuple[float, float] | None:
+    """Parameter interval of the edge a->b (of a CCW polygon) strictly inside the convex CCW
+    ``poly``. Lying on an edge of ``poly`` counts as inside if the two polygons are on
+    opposite sides (a seam), or on the same side and ``poly`` comes first (drawn once)."""
     t0, t1 = 0.0, 1.0
     dx, dy = b[0] - a[0], b[1] - a[1]
     n = len(poly)
@@ -363,9 +366,14 @@ def _clip_inside(a: Vec, b: Vec, poly: Poly) -> tuple[float, float] | None:
         nx, ny = wy - vy, vx - wx  # outward normal of a CCW edge
         num = nx * (a[0] - vx) + ny * (a[1] - vy)  # > 0: a is outside this edge
         den = nx * dx + ny * dy
-        if abs(den) < 1e-12:
-            if num >= -1e-9:
-                return None  # parallel, outside or on the edge line
+        if abs(den) < 1e-12 * math.hypot(nx, ny) * math.hypot(dx, dy):
+            if abs(num) <= 1e-9 * math.hypot(nx, ny):  # on this edge's line
+                same_side = nx * dy - ny * dx > 0.0
+                if not same_side or first:
+                    continue
+                return None
+            if num > 0.0:
+                return None  # parallel and outside
             continue
         t = -num / den
         if den < 0:
@@ -400,16 +408,17 @@ def _bbox_overlap(a: Poly, b: Poly, pad: float = 0.0) -> bool:
 
 def union_boundary(polys: Sequence[Poly]) -> list[Segment]:
     """The boundary of a union of convex CCW polygons as segments: each edge minus the parts
-    strictly inside another polygon, minus seams (another polygon right outside it)."""
+    inside another polygon, minus seams (another polygon right outside it); an edge shared
+    by two polygons on the same side is drawn once."""
     out: list[Segment] = []
     for i, p in enumerate(polys):
-        others = [q for j, q in enumerate(polys) if j != i and _bbox_overlap(p, q, 1e-6)]
+        others = [(j, q) for j, q in enumerate(polys) if j != i and _bbox_overlap(p, q, 1e-6)]
         n = len(p)
         for k in range(n):
             a, b = p[k], p[(k + 1) % n]
             keep = [(0.0, 1.0)]
-            for q in others:
-                iv = _clip_inside(a, b, q)
+            for j, q in others:
+                iv = _clip_inside(a, b, q, j < i)
                 if iv is None:
                     continue
                 nxt: list[tuple[float, float]] = []
@@ -432,7 +441,7 @@ def union_boundary(polys: Sequence[Poly]) -> list[Segment]:
                     continue
                 tm = 0.5 * (s0 + s1)
                 probe = (a[0] + tm * dx + 0.01 * nx, a[1] + tm * dy + 0.01 * ny)
-                if any(_inside(probe, q) for q in others):
+                if any(_inside(probe, q) for _, q in others):
                     continue  # a seam between two pieces of free space
                 out.append((a[0] + s0 * dx, a[1] + s0 * dy, a[0] + s1 * dx, a[1] + s1 * dy))
     return out
@@ -549,10 +558,12 @@ def shortest_path(raster: Raster, start: Vec, goal: Vec) -> list[Vec] | None:
 
     def sight(a: Vec, b: Vec) -> bool:
         n = max(2, math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / (0.5 * cs)))
-        return all(
-            raster.free_at(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
-            for k in range(n + 1)
-        )
+        t = np.linspace(0.0, 1.0, n + 1)
+        c = np.floor((a[0] + (b[0] - a[0]) * t - raster.x0) / cs).astype(np.int64)
+        r = np.floor((a[1] + (b[1] - a[1]) * t - raster.y0) / cs).astype(np.int64)
+        if c.min() < 0 or r.min() < 0 or c.max() >= w_cols or r.max() >= h_rows:
+            return False
+        return bool(ok[r, c].all())
 
     taut = [pts[0]]
     i = 0
@@ -885,6 +896,7 @@ def _build(seed: int, family: str, cfg: FamilyConfig, name: str) -> GenWorld:
             family=family,
             seed=seed,
             shortest_path=path_length(path),
+            path=tuple(path),
             rotation=phi,
             dead_end=_rot(lay.dead_end, c, s) if lay.dead_end is not None else None,
             obstacles=len(lay.obstacles),
@@ -929,6 +941,7 @@ def generate_world(
             family="classic",
             seed=seed,
             shortest_path=path_length(path) if path is not None else math.nan,
+            path=tuple(path or ()),
         )
     if config is not None and not isinstance(config, FamilyConfig):
         raise TypeError(f"the {family} family takes a FamilyConfig")
