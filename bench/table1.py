@@ -3,7 +3,7 @@ by the TRUE pose (control/harness.py: a run ends when the navigator's own estima
 arrived, ``control.outcome.judge_arrival``, or at the time limit).
 
 python -m bench.table1 [--seeds 20] [--office-models cone,polaroid]
-                       [--suite 20] [--families office,diagonal,trap,clutter,classic]
+                       [--suite 20] [--families classic,rotated,office,diagonal,trap,clutter]
                        [--models cone,ray,polaroid] [--navs fused,paper] [--no-baselines]
                        [--dev 17] [--held 59] [--held-out] [--jobs 2] [--max-time 120]
                        [--json FILE] [--plots DIR]
@@ -369,7 +369,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--seeds", type=int, default=20, help="office seeds (0: no office)")
     ap.add_argument("--office-models", default="cone,polaroid")
     ap.add_argument("--suite", type=int, default=20, help="worlds per suite (0: no suites)")
-    ap.add_argument("--families", default="office,diagonal,trap,clutter,classic")
+    ap.add_argument("--families", default=",".join(FAMILIES))
     ap.add_argument("--models", default=",".join(SONAR_MODELS))
     ap.add_argument("--navs", default="fused,paper", help="navigators on every sonar model")
     ap.add_argument("--no-baselines", action="store_true", help="skip the cone baselines")

@@ -542,9 +542,7 @@ class HeadingCorrector:
         if d.established:
             return  # within dir_tol but past snap_tol cannot happen; nothing to learn
         d.add(psi, r, hh, s, th, grid)
-        if len(d.fits) < cfg.dir_fits or (
-            d.s1 - d.s0 < cfg.dir_travel and d.turn < cfg.dir_turn
-        ):
+        if len(d.fits) < cfg.dir_fits or (d.s1 - d.s0 < cfg.dir_travel and d.turn < cfg.dir_turn):
             return
         if d.prune(cfg.dir_tol):
             return  # not yet consistent: outliers dropped, the rest wait for more

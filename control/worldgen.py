@@ -7,6 +7,9 @@ free/occupied cell boundaries merged into maximal segments. The start and the go
 verified connected by a grid BFS for a disc of ``robot_radius`` + ``margin``. Every classic
 world is axis-aligned and starts exactly on a wall axis.
 
+``rotated`` is the classic world of the same seed turned as a whole by a uniform random angle
+about the start, with a uniform start heading (the direct comparison with classic).
+
 The other families are built so that a navigator cannot lean on those regularities. Free space
 is a union of convex polygons in a building frame (corridor legs at any angle with mitred
 joints, dead-end branches, rooms, door openings through 0.2 m walls); walls are the exact
@@ -262,7 +265,7 @@ def _classic(seed: int, cfg: GenConfig, name: str) -> tuple[World, Grid]:
 
 
 # ---------------------------------------------------------------------------- families
-FAMILIES = ("classic", "office", "diagonal", "trap", "clutter")
+FAMILIES = ("classic", "rotated", "office", "diagonal", "trap", "clutter")
 Vec = tuple[float, float]
 Poly = list[Vec]  # convex, counter-clockwise (obstacles: any simple polygon)
 Segment = tuple[float, float, float, float]
@@ -309,6 +312,12 @@ class FamilyConfig:
 
 def _rot(p: Vec, c: float, s: float) -> Vec:
     return (c * p[0] - s * p[1], s * p[0] + c * p[1])
+
+
+def _rotate_segments(seg: NDArray[np.float64], c: float, s: float) -> NDArray[np.float64]:
+    """Segments (N, 4) turned about the origin by the angle of cosine c, sine s."""
+    x1, y1, x2, y2 = seg[:, 0], seg[:, 1], seg[:, 2], seg[:, 3]
+    return np.column_stack([c * x1 - s * y1, s * x1 + c * y1, c * x2 - s * y2, s * x2 + c * y2])
 
 
 def _frame(x: float, y: float, a: float, pts: Sequence[Vec]) -> Poly:
@@ -870,14 +879,7 @@ def _build(seed: int, family: str, cfg: FamilyConfig, name: str) -> GenWorld:
         seg = np.vstack([walls, *obst]) if obst else walls
         phi = rng.uniform(0.0, math.tau) if cfg.rotate else 0.0
         c, s = math.cos(phi), math.sin(phi)
-        seg = np.column_stack(
-            [
-                c * seg[:, 0] - s * seg[:, 1],
-                s * seg[:, 0] + c * seg[:, 1],
-                c * seg[:, 2] - s * seg[:, 3],
-                s * seg[:, 2] + c * seg[:, 3],
-            ]
-        )
+        seg = _rotate_segments(seg, c, s)
         free = [[_rot(p, c, s) for p in f] for f in lay.free]
         obs = [[_rot(p, c, s) for p in f] for f in lay.obstacles]
         goal = _rot(lay.goal, c, s)
@@ -913,9 +915,10 @@ def generate_world(
     family: str = "classic",
 ) -> GenWorld:
     """A world of ``family`` (FAMILIES) with a verified-reachable goal and its shortest path
-    length, deterministic per (family, seed). ``config`` is a GenConfig for ``classic``, a
-    FamilyConfig for the others (None: defaults). ``classic`` gives the same worlds as before
-    the families existed."""
+    length, deterministic per (family, seed). ``config`` is a GenConfig for ``classic`` and
+    ``rotated``, a FamilyConfig for the others (None: defaults). ``classic`` gives the same
+    worlds as before the families existed; ``rotated`` is the classic world of the same seed
+    turned by a uniform angle about its start, with a uniform start heading."""
     if family not in FAMILIES:
         raise ValueError(f"family {family!r}: expected one of {FAMILIES}")
     if family == "classic":
@@ -942,6 +945,27 @@ def generate_world(
             seed=seed,
             shortest_path=path_length(path) if path is not None else math.nan,
             path=tuple(path or ()),
+        )
+    if family == "rotated":
+        if config is not None and not isinstance(config, GenConfig):
+            raise TypeError("the rotated family takes a GenConfig")
+        base = generate_world(seed, config, name or f"rotated{seed}")
+        rng = random.Random(f"rotated:{seed}")
+        phi = rng.uniform(0.0, math.tau)
+        c, s = math.cos(phi), math.sin(phi)
+        seg = base.segments
+        goal = base.goal
+        assert goal is not None
+        return GenWorld(
+            segments=_rotate_segments(seg, c, s),
+            start=(0.0, 0.0, rng.uniform(-math.pi, math.pi)),
+            goal=_rot(goal, c, s),
+            name=base.name,
+            family="rotated",
+            seed=seed,
+            shortest_path=base.shortest_path,
+            path=tuple(_rot(p, c, s) for p in base.path),
+            rotation=phi,
         )
     if config is not None and not isinstance(config, FamilyConfig):
         raise TypeError(f"the {family} family takes a FamilyConfig")

@@ -129,6 +129,20 @@ def test_rotated_building_has_rotated_walls() -> None:
         assert not np.any(np.abs(_mod90(ang[along])) < 0.01)
 
 
+def test_rotated_is_the_classic_world_turned() -> None:
+    base, rot = generate_world(11), generate_world(11, family="rotated")
+    assert rot.goal is not None and base.goal is not None
+    c, s = math.cos(rot.rotation), math.sin(rot.rotation)
+    b = base.segments
+    turned = np.column_stack(
+        [c * b[:, 0] - s * b[:, 1], s * b[:, 0] + c * b[:, 1],
+         c * b[:, 2] - s * b[:, 3], s * b[:, 2] + c * b[:, 3]]
+    )  # fmt: skip
+    assert np.allclose(turned, rot.segments) and abs(_mod90(rot.rotation)) > 1.0
+    assert rot.shortest_path == base.shortest_path
+    assert math.dist(rot.goal, rot.start[:2]) == pytest.approx(math.dist(base.goal, (0, 0)))
+
+
 def test_start_heading_is_not_on_an_axis() -> None:
     """Start headings are uniform: neither on the world axes nor on the building's."""
     ws = [generate_world(s, family=f) for f in NEW for s in range(5)]
