@@ -138,6 +138,11 @@ def _fmt_cell(s: dict[str, Any]) -> str:
     )
 
 
+def _prec(s: dict[str, Any]) -> str:
+    p = s["reached_precision"]
+    return "n/a" if math.isnan(p) else f"{100 * p:.0f} %"
+
+
 CELL_HEAD = " succ  prec  R/unc  est p50/p90 odo p50/p90 cont"
 
 
@@ -183,7 +188,7 @@ def office(
         print(
             f"\nTable I ({model}), median [min-max] over the truly successful runs; success "
             f"{succ}/{seeds} (true pose within {TOL} m), collisions {coll}; reached "
-            f"{sm['reached']} (precision {100 * sm['reached_precision']:.0f} %), uncertain "
+            f"{sm['reached']} (precision {_prec(sm)}), uncertain "
             f"{sm['uncertain']}, timeout {sm['timeout']}; end-pose error p50/p90 estimate "
             f"{sm['est_error_p50']:.2f}/{sm['est_error_p90']:.2f} m, odometry "
             f"{sm['odom_error_p50']:.2f}/{sm['odom_error_p90']:.2f} m"

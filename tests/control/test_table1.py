@@ -1,0 +1,46 @@
+"""bench/table1 end to end on the smallest subset: every figure is in the JSON and agrees
+with the runs it summarises."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from bench.table1 import main
+
+
+def test_one_world_per_family_and_model_to_json(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "t1.json"
+    main(["--seeds", "0", "--suite", "1", "--families", "clutter", "--models", "cone,ray",
+          "--navs", "fused,paper", "--no-baselines", "--jobs", "1", "--max-time", "15",
+          "--json", str(out)])  # fmt: skip
+    text = capsys.readouterr().out
+    assert "clutter  ray      paper" in text and "held out" not in text
+    data = json.loads(out.read_text())
+    runs = data["suites"]["runs"]
+    assert len(runs) == 2 * 2  # models x navigators, one world
+    assert {r["part"] for r in runs} == {"development"}
+    for r in runs:
+        assert r["outcome"] in ("reached", "reached_uncertain", "timeout")
+        assert r["success"] == (r["true_distance"] <= 0.25)
+        assert r["shortest_path"] > 0 and r["est_error"] >= 0 and r["odom_error"] >= 0
+    for s in data["suites"]["summary"]:
+        sel = [
+            r
+            for r in runs
+            if r["model"] == s["model"]
+            and r["nav"] == s["nav"]
+            and s["family"] in ("all", r["family"])
+        ]
+        assert s["runs"] == len(sel)
+        assert s["success"] == pytest.approx(sum(r["success"] for r in sel) / len(sel))
+        reached = [r for r in sel if r["outcome"] == "reached"]
+        assert s["reached"] == len(reached)
+        if reached:
+            assert s["reached_precision"] == pytest.approx(
+                sum(r["success"] for r in reached) / len(reached)
+            )
+        else:
+            assert s["reached_precision"] is None  # no claim, no precision (not 0, not 100)
