@@ -666,6 +666,27 @@ def _obstacle(rng: random.Random, x: float, y: float, cfg: FamilyConfig) -> tupl
     return _ngon(x, y, r, [rng.uniform(0, math.tau) for _ in range(n)]), r
 
 
+def _corridor_side(
+    rng: random.Random, poly: Poly, a: float, w: float, passage: float, both: bool = True
+) -> float | None:
+    """Lateral offset for an obstacle (``poly`` about the origin) in a corridor of width w
+    along heading a: flush against a wall (2 cm into it, no slit behind it), or, when
+    ``both`` and there is room, free-standing with >= ``passage`` on both sides; None if
+    the gap left beside it would be narrower than ``passage`` + 5 cm."""
+    nx, ny = -math.sin(a), math.cos(a)
+    across = [u * nx + v * ny for u, v in poly]
+    hi, lo = max(across), min(across)
+    free = w - (hi - lo)
+    if both and free >= 2 * passage + 0.1 and rng.random() < 0.5:
+        room = 0.5 * free - passage
+        return rng.uniform(-room, room) - 0.5 * (hi + lo)
+    if free + 0.02 < passage + 0.05:
+        return None
+    if rng.random() < 0.5:
+        return 0.5 * w - hi + 0.02
+    return -0.5 * w - lo - 0.02
+
+
 def _corridors(rng: random.Random, cfg: FamilyConfig, diagonal: bool) -> _Layout | None:
     w = round(rng.uniform(*cfg.width), 2)
     h = w / 2
@@ -750,12 +771,9 @@ def _corridors(rng: random.Random, cfg: FamilyConfig, diagonal: bool) -> _Layout
             continue
         t = rng.uniform(1.5, leg.length - 1.0)
         px, py = leg.x + t * math.cos(leg.a), leg.y + t * math.sin(leg.a)
-        poly, r = _obstacle(rng, 0.0, 0.0, cfg)
-        if w - 2 * r >= 2 * cfg.passage + 0.1 and rng.random() < 0.5:
-            side = rng.uniform(-1, 1) * (h - r - cfg.passage)  # gaps on both sides
-        elif w - 1.6 * r >= cfg.passage + 0.05:
-            side = rng.choice((1, -1)) * (h - 0.8 * r)  # against a wall
-        else:
+        poly, _ = _obstacle(rng, 0.0, 0.0, cfg)
+        side = _corridor_side(rng, poly, leg.a, w, cfg.passage)
+        if side is None:
             continue
         ox, oy = px - side * math.sin(leg.a), py + side * math.cos(leg.a)
         if math.hypot(ox, oy) < 1.5 or math.hypot(ox - goal[0], oy - goal[1]) < 1.5:
@@ -796,11 +814,9 @@ def _trap(rng: random.Random, cfg: FamilyConfig) -> _Layout | None:
     for _ in range(rng.randint(0, 2)):
         px = rng.uniform(1.5, length - 0.5)
         poly, r = _obstacle(rng, 0.0, 0.0, cfg)
-        if w - 1.6 * r < cfg.passage + 0.05:
-            continue
-        py = rng.choice((1, -1)) * (h - 0.8 * r)
-        if abs(px - xb) < h + r + 0.2:
-            continue  # keep the branch mouth open
+        py = _corridor_side(rng, poly, 0.0, w, cfg.passage, both=False)
+        if py is None or abs(px - xb) < h + r + 0.2:
+            continue  # too big, or in the branch mouth
         obstacles.append([(px + u, py + v) for u, v in poly])
     lay = _Layout(free, obstacles, (0.0, 0.0), (gx, gy), dead_end=(length + h, 0.0))
     if rng.random() < 0.5:  # the detour on the right instead
