@@ -134,7 +134,7 @@ def _fmt_cell(s: dict[str, Any]) -> str:
         f"{100 * s['success']:4.0f}% {prec} {s['reached']:3d}/{s['uncertain']:<3d}"
         f"{s['est_error_p50']:5.2f}/{s['est_error_p90']:<5.2f}"
         f"{s['odom_error_p50']:5.2f}/{s['odom_error_p90']:<5.2f}"
-        f"{s['runs_with_contact']:3d}"
+        f"{s['runs_with_contact']:3d} "
     )
 
 
@@ -143,7 +143,7 @@ def _prec(s: dict[str, Any]) -> str:
     return "n/a" if math.isnan(p) else f"{100 * p:.0f} %"
 
 
-CELL_HEAD = " succ  prec  R/unc  est p50/p90 odo p50/p90 cont"
+CELL_HEAD = " succ  prec  R/unc  est p50/p90 odo p50/p90 cont "
 
 
 def office(
