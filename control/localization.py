@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 from .perception import SonarPoseLike
+from .sonar_beam import beam_model
 
 Pose = tuple[float, float, float]
 
@@ -75,14 +77,18 @@ class HeadingFixConfig:
     # cone closest to the wall normal, Leonard & Durrant-Whyte's "region of constant depth"),
     # fitted by least squares. The oblique +-50/130 deg discs widen the baseline from 0.23 m
     # to about 1 m. Off: the lateral pair's angle (perception) with wall_sigma.
-    wall_fit: bool = True
-    fit_cone: float = math.radians(7.5)  # half-angle of a disc's cone (the emulator's 15 deg)
+    wall_fit: bool | None = None  # None: per sonar model (_MODEL_FIT)
+    # half-angle of the lobe an echo can come from; None: the sonar model's (control/sonar_beam)
+    fit_cone: float | None = None
     fit_bearing: tuple[float, float] = (math.radians(40.0), math.radians(140.0))  # |disc heading|
     fit_range: float = 2.0  # m, longer returns are not used
     fit_gate: float = 0.035  # m, + fit_gate_rel * range: residual beyond which a point is dropped
     fit_gate_rel: float = 0.02
     range_sigma: tuple[float, float] = (0.01, 0.01)  # m + fraction of range (sonar noise)
-    fit_min_sigma: float = math.radians(1.0)  # floor on a fit's angle std (model error)
+    # floor on a fit's angle std (model error); None: per sonar model (_MODEL_FIT, measured on
+    # a straight wall at 0-40 deg: cone 0.7-2 deg, ray 0.02 deg, polaroid 5 deg)
+    fit_min_sigma: float | None = None
+    fit_min_discs: int | None = None  # discs that must see the wall; None: per sonar model
     innovation_gate: float = 3.0  # a fix further than this many std from the estimate is dropped
     # fits are honest only near the robot's heading (docs/localization.md): a wall at phi
     # has its variance scaled by 1 + (phi / fit_phi)^6 (measured: sd 0.7 deg up to 25 deg,
@@ -94,6 +100,7 @@ class HeadingFixConfig:
     # the guard: a fix may not take the heading further from raw odometry's than guard_k
     # standard deviations of odometry's own heading error (docs/localization.md)
     guard_k: float = 3.0
+    max_step: float = 1.0  # m: a longer odometry increment is a new frame (reset, not motion)
     front_fit: bool = True  # also fit a wall ahead (the +-10/30/50 deg discs) when no side fits
     dir_info: float = math.radians(1.0)  # a reference needs the fits' combined sd below this
     scale_floor: float = 0.004  # sd of the scale after any number of runs (model error)
@@ -105,6 +112,15 @@ class HeadingFixConfig:
 
 
 _Disc = tuple[int, float, float, float, tuple[float, float], tuple[float, float]]
+# Per sonar model, for the HeadingFixConfig fields left None (docs/localization.md): a
+# straight wall at 0-40 deg, noise on, measured the fit's sd at cone 0.7-2 deg, ray 0.02 deg;
+# on polaroid only the two 90 deg discs echo from a wall near the heading (sd 5.2 deg, unbiased
+# when placed along the normal; the pair's axis placement was biased by 1-2 deg past 15 deg)
+_MODEL_FIT: dict[str, dict[str, Any]] = {
+    "cone": {"wall_fit": True, "fit_min_sigma": math.radians(1.0), "fit_min_discs": 3},
+    "ray": {"wall_fit": True, "fit_min_sigma": math.radians(0.5), "fit_min_discs": 3},
+    "polaroid": {"wall_fit": True, "fit_min_sigma": math.radians(5.0), "fit_min_discs": 2},
+}
 
 
 def _wrap_grid(a: float, grid: float) -> float:
@@ -164,7 +180,9 @@ class WallFit:
     def __init__(self, sonar_poses: Sequence[SonarPoseLike], config: HeadingFixConfig) -> None:
         self.cfg = config
         lo, hi = config.fit_bearing
-        cone = config.fit_cone
+        cone = config.fit_cone if config.fit_cone is not None else beam_model("cone").half_angle
+        self.cone = cone
+        self.min_discs = config.fit_min_discs or 3
         # per disc: index, position, heading, (cos, sin) of its two cone edges
         self.discs = {
             side: tuple(
@@ -188,10 +206,10 @@ class WallFit:
         cfg = self.cfg
         lim = cfg.fit_range
         seen = [(r, d) for d in self.discs[side] if (r := ranges[d[0]]) < lim]
-        if len(seen) < 3:
+        if len(seen) < self.min_discs:
             return None
         got = self._fit(seen, side, phi)
-        if got is not None and abs(got[0] - phi) > cfg.fit_cone:
+        if got is not None and abs(got[0] - phi) > self.cone:
             got = self._fit(seen, side, got[0])  # echo directions depend on phi: redo
         return got
 
@@ -202,7 +220,7 @@ class WallFit:
         cfg = self.cfg
         rs0, rs1 = cfg.range_sigma
         g0, g1 = cfg.fit_gate, cfg.fit_gate_rel
-        cone = cfg.fit_cone
+        cone = self.cone
         cp, sp = math.cos(phi), -math.sin(phi)  # wall direction psi = -phi
         normal = side * 0.5 * math.pi - phi
         cn, sn = -side * sp, side * cp  # (cos, sin) of the wall normal
@@ -237,7 +255,7 @@ class WallFit:
                     worst, excess = k, e
             if worst < 0:
                 break
-            if len(pts) <= 3:
+            if len(pts) <= self.min_discs:
                 return None
             px, py, w, _ = pts.pop(worst)
             sw -= w
@@ -246,7 +264,8 @@ class WallFit:
             swxx -= w * px * px
             swxy -= w * px * py
         var = 1.0 / (sxx * (1.0 + t * t) ** 2)  # var(atan t) = var(t) / (1 + t^2)^2
-        return -math.atan(t), max(var, cfg.fit_min_sigma**2)
+        floor = cfg.fit_min_sigma if cfg.fit_min_sigma is not None else math.radians(1.0)
+        return -math.atan(t), max(var, floor**2)
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,8 +286,8 @@ class _ScaleRun:
     range changes by ``sign`` times the true distance; ``add`` returns (S_xy, S_xx) of the
     range against the odometric distance when a long enough run ends, else None."""
 
-    def __init__(self, cfg: HeadingFixConfig, sign: float) -> None:
-        self.cfg, self.sign = cfg, sign
+    def __init__(self, cfg: HeadingFixConfig, sign: float, gain: float = 1.0) -> None:
+        self.cfg, self.sign, self.gain = cfg, sign, gain
         self.pts: list[tuple[float, float]] = []  # (odometric distance, range)
         self.s = self.th = 0.0
         self.skips = 0
@@ -312,8 +331,16 @@ class HeadingCorrector:
         self,
         config: HeadingFixConfig | None = None,
         sonar_poses: Sequence[SonarPoseLike] | None = None,
+        sonar_model: str = "cone",
+        pair_offsets: tuple[float, float] = (math.radians(10.0), math.radians(10.0)),
     ) -> None:
-        self.cfg = config or HeadingFixConfig()
+        cfg = config or HeadingFixConfig()
+        if cfg.fit_cone is None:
+            cfg = replace(cfg, fit_cone=beam_model(sonar_model).half_angle)
+        defaults = _MODEL_FIT.get(sonar_model, _MODEL_FIT["polaroid"])
+        cfg = replace(cfg, **{k: v for k, v in defaults.items() if getattr(cfg, k) is None})
+        self.cfg = cfg
+        self._pair_offsets = pair_offsets
         self.wall_fit: WallFit | None = None
         self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)
         if self.cfg.wall_fit and sonar_poses is not None:
@@ -342,8 +369,13 @@ class HeadingCorrector:
         self.rot = 0.0  # estimated rotation scale error (removed from each turn)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
-        self._front = _ScaleRun(self.cfg, -1.0)
-        self._rear = _ScaleRun(self.cfg, 1.0)
+        # the scale pairs' discs (``pair_offsets``: rad off straight ahead / behind) range a
+        # square surface along the lobe ray nearest its normal: r = d / cos(max(0, off -
+        # half-angle)), so r changes by that factor times the true distance (ray: 1.5 %)
+        cone = self.cfg.fit_cone or 0.0
+        gain = [math.cos(max(0.0, off - cone)) for off in self._pair_offsets]
+        self._front = _ScaleRun(self.cfg, -1.0, gain[0])
+        self._rear = _ScaleRun(self.cfg, 1.0, gain[1])
         # covariance of the random part of (x, y, theta) (row-major 3x3, theta var = hh)
         self._cov = [[1e-8, 0.0, 0.0], [0.0, 1e-8, 0.0], [0.0, 0.0, self._P[0][0]]]
 
@@ -383,7 +415,14 @@ class HeadingCorrector:
         done = run.add(self.last_fwd, self.last_dth, r, ok and lo < b < hi)
         if done is not None:
             sxy, sxx = done
-            self._num += run.sign * sxy  # slope (-dr/ds ahead, +dr/ds behind) times Sxx
+            # the guard for the scale: a run whose slope is implausible for the wheel-scale
+            # prior (scale_sigma) and its own range noise is another surface, not evidence
+            slope = run.sign * run.gain * sxy / sxx
+            var = cfg.scale_sigma**2 + (cfg.range_sigma[0] + cfg.range_sigma[1] * r) ** 2 / sxx
+            if (slope - self.scale) ** 2 > cfg.innovation_gate**2 * var:
+                self.rejected += 1
+                return
+            self._num += slope * sxx  # slope (-dr/ds ahead, +dr/ds behind) x Sxx
             self._den += sxx
             p = cfg.scale_prior
             lo, hi = cfg.scale_bounds
@@ -391,8 +430,14 @@ class HeadingCorrector:
             self._scaled()
 
     def update(self, odom: Pose) -> Pose:
-        """Re-integrate the odometry increment with the corrected heading."""
+        """Re-integrate the odometry increment with the corrected heading. An increment
+        longer than ``max_step`` is no motion but a new odometry frame: start over there."""
         self.last_fwd = self.last_dth = 0.0
+        if (
+            self.prev is not None
+            and math.hypot(odom[0] - self.prev[0], odom[1] - self.prev[1]) > self.cfg.max_step
+        ):
+            self.reset()
         if self.prev is None:
             self.prev = odom
             self.pose = self.raw = odom

@@ -50,6 +50,8 @@ class NavigatorConfig:
     u_max: float = 0.3
     w_max: float = 1.0
     heading_fix: HeadingFixConfig = field(default_factory=HeadingFixConfig)
+    # the ring's physics (control/sonar_beam.py: cone, ray, polaroid): where echoes come from
+    sonar_model: str = "cone"
     memory: MemoryConfig = field(default_factory=MemoryConfig)
     governor: GovernorConfig = field(default_factory=GovernorConfig)  # after the DIFs
     goal_hold_rate: float = 1.0  # m/s, release rate of the goal-direction clearance hold
@@ -147,13 +149,20 @@ class FusedNavigator:
         self.fuzzy = FuzzyCovariance(cfg.rules)
         self._fuzzy_inputs = tuple(cfg.rules.inputs)
         self.supervisor = Supervisor(self.names, cfg.supervisor)
-        self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses)
         # the disc pairs either side of straight ahead and straight behind (distance scale)
         front = _pair(sonar_poses, 0.0)
         if front is None:
             raise ValueError("the sonar ring needs discs either side of straight ahead")
         self._front = front
         self._rear = _pair(sonar_poses, math.pi)
+
+        def off(pair: tuple[int, int] | None, direction: float) -> float:
+            if pair is None:
+                return 0.0
+            return abs(math.remainder(sonar_poses[pair[0]].heading - direction, math.tau))
+
+        offsets = (off(self._front, 0.0), off(self._rear, math.pi))
+        self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses, cfg.sonar_model, offsets)
         self.memory = DeadEndMemory(cfg.memory)
         self.safety = SafetyGovernor(self.perception, cfg.governor)
         self.dif_u = InformationFilter(len(self.names), cfg.q_u)
@@ -162,6 +171,13 @@ class FusedNavigator:
         self.reset()
 
     def reset(self) -> None:
+        """A new run in a new odometry frame: control state and the pose estimate."""
+        self.new_goal()
+        self.localizer.reset()
+
+    def new_goal(self) -> None:
+        """A new goal in the same odometry frame: controllers, supervisor, filters, escape
+        and dead-end memory start over; the pose estimate and its covariance carry on."""
         self.perception.reset()
         for c in self.ctrl.values():
             c.reset()
@@ -176,7 +192,6 @@ class FusedNavigator:
         self._escape_side = 1.0
         self._stuck_at: tuple[float, float] | None = None
         self._stuck_count = 0
-        self.localizer.reset()
         self.memory.reset()
         self.safety.reset()
 
@@ -187,16 +202,7 @@ class FusedNavigator:
         self.t += dt
         odom = pose
         loc = self.localizer
-        loc.update(odom)
-        loc.observe_front(float(ranges[self._front[0]]), float(ranges[self._front[1]]))
-        if self._rear is not None:
-            loc.observe_rear(float(ranges[self._rear[0]]), float(ranges[self._rear[1]]))
-        pose = loc.pose
-        f = self.perception.features(ranges, pose[2])
-        walls = [(1, f.phi_l)] if f.wall_l else []
-        if f.wall_r:
-            walls.append((-1, f.phi_r))
-        loc.observe_walls(ranges, walls, loc.last_dth / dt if dt > 0.0 else 0.0)
+        pose, f = self._localize(ranges, odom, dt)
         rho, alpha = goal_polar(pose, goal)
         # clearance toward the goal with peak hold (released at goal_hold_rate m/s), so an
         # opening on the goal side stays "seen" while the robot turns into it (PROPOSAL)
@@ -260,6 +266,26 @@ class FusedNavigator:
             pose_cov=loc.covariance,
         )
         return u, w, diag
+
+    def _localize(self, ranges: Sequence[float], odom: Pose, dt: float) -> tuple[Pose, Features]:
+        """Odometry in, the corrected pose (before this step's wall fix) and the features."""
+        loc = self.localizer
+        loc.update(odom)
+        loc.observe_front(float(ranges[self._front[0]]), float(ranges[self._front[1]]))
+        if self._rear is not None:
+            loc.observe_rear(float(ranges[self._rear[0]]), float(ranges[self._rear[1]]))
+        pose = loc.pose
+        f = self.perception.features(ranges, pose[2])
+        walls = [(1, f.phi_l)] if f.meas_l else []  # this sweep's walls, not the held ones
+        if f.meas_r:
+            walls.append((-1, f.phi_r))
+        loc.observe_walls(ranges, walls, loc.last_dth / dt if dt > 0.0 else 0.0)
+        return pose, f
+
+    def track(self, ranges: Sequence[float], odom: Pose, dt: float) -> Pose:
+        """Between goals (idle, teleop, stopped): keep the pose estimate and its covariance
+        current, so the next goal starts from them. Returns the corrected pose."""
+        return self._localize(ranges, odom, dt)[0]
 
     def _escape(
         self, odom: Pose, pose: Pose, rho: float, f: Features, w: float, dt: float
