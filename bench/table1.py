@@ -28,9 +28,9 @@ import math
 import statistics
 import sys
 import time
-from dataclasses import replace
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from functools import lru_cache
 from typing import Any
 
