@@ -1,0 +1,77 @@
+"""control/planned.py: the planned navigator over the fused controllers, and the mode switch."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from bench.planned import trap_world
+from control.navigator import FusedNavigator, NavigatorConfig
+from control.outcome import judge_arrival
+from control.planned import PlannedDiagnostics, PlannedNavigator, make_navigator
+from protocol import params_for
+from sim_firmware.robot import SimRobot
+
+
+def test_make_navigator_picks_the_mode() -> None:
+    poses = params_for("p2dx").sonars
+    assert type(make_navigator("paper", sonar_poses=poses)) is FusedNavigator
+    assert isinstance(make_navigator("planned", sonar_poses=poses), PlannedNavigator)
+    with pytest.raises(ValueError, match=r"unknown nav\.mode"):
+        make_navigator("astar", sonar_poses=poses)
+    with pytest.raises(ValueError, match="does not use a map"):
+        make_navigator("paper", sonar_poses=poses, map_data=trap_world(0))
+
+
+def _drive(nav: PlannedNavigator | FusedNavigator, model: str, max_time: float) -> tuple:
+    """Run on the dead-end trap until judge_arrival ends the goal (as the daemon does)."""
+    world = trap_world(0)
+    assert world.goal is not None
+    sim = SimRobot(world, params_for("p2dx"), seed=2, noise=True, sonar_model=model)
+    nav.reset()
+    outcome, diag, ys = None, None, []
+    for _ in range(round(max_time / 0.1)):
+        u, w, diag = nav.step(list(sim.sonar_ranges()), sim.odom_pose, world.goal, 0.1)
+        est = diag.pose
+        j = judge_arrival(math.dist(est[:2], world.goal), diag.pose_cov, 0.25)
+        if j is not None:
+            outcome = j.outcome
+            break
+        sim.command(u, w)
+        sim.step(0.1)
+        ys.append(sim.true_pose[1])
+    true = math.dist(sim.true_pose[:2], world.goal)
+    return outcome, true, diag, max(ys), sim.collisions
+
+
+def test_planned_navigator_leaves_the_dead_end_and_reaches_the_goal_room() -> None:
+    """No map: the grid learns the closed end, the planner sends the robot back and around
+    through the parallel corridor; the goal ends by the estimate and the TRUE pose is within
+    0.25 m, without contact. Diagnostics carry the path and the waypoint."""
+    poses = params_for("p2dx").sonars
+    nav = PlannedNavigator(NavigatorConfig(sonar_model="cone"), sonar_poses=poses)
+    outcome, true, diag, y_max, contacts = _drive(nav, "cone", 150.0)
+    assert outcome is not None and true <= 0.25
+    assert y_max > 3.0 and contacts == 0
+    assert isinstance(diag, PlannedDiagnostics) and diag.localizer == "odometry"
+    assert diag.path and math.dist(diag.path[-1], trap_world(0).goal or (0, 0)) < 1e-6
+    assert math.dist(diag.waypoint, diag.pose[:2]) < 1.5
+
+
+def test_with_the_map_given_mcl_localises_from_a_wrong_start_and_plans_on_the_map() -> None:
+    """The world given as a map, the initial pose 1 m and 20 deg off: MCL's pose drives the
+    plan (the detour from the start, never into the trap's far end) and ends the goal."""
+    world = trap_world(0)
+    poses = params_for("p2dx").sonars
+    x, y, th = world.start
+    init = (x - 0.6, y + 0.8, th + math.radians(20.0))
+    nav = PlannedNavigator(
+        NavigatorConfig(sonar_model="polaroid"),
+        sonar_poses=poses,
+        map_data=world,
+        initial_pose=init,
+    )
+    outcome, true, diag, y_max, contacts = _drive(nav, "polaroid", 120.0)
+    assert outcome == "reached" and true <= 0.2
+    assert diag.localizer == "mcl" and y_max > 3.0 and contacts == 0

@@ -1,0 +1,95 @@
+"""control/planner.py: A* on the inflated grid, the dead-end detour, replanning, slices."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bench.planned import trap_world
+from control.occupancy import GridConfig, OccupancyGrid
+from control.planner import PlannerConfig, Replanner, Search, cost_grid
+
+
+def _grid(segments: np.ndarray) -> OccupancyGrid:
+    g = OccupancyGrid([], "ray", GridConfig(size=40.0))
+    g.add_segments(segments)
+    return g
+
+
+def _length(path: list[tuple[float, float]]) -> float:
+    p = np.asarray(path)
+    return float(np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1])).sum())
+
+
+def test_the_planner_takes_the_detour_around_a_dead_end_trap() -> None:
+    """The corridor straight at the goal is closed 0.2 m before the goal room: the path goes up
+    the side branch, along the parallel corridor and down into the room, clear of the walls."""
+    world = trap_world(0)
+    assert world.goal is not None
+    g = _grid(world.segments)
+    rp = Replanner()
+    rp.plan([g], world.start[:2], world.goal)
+    assert rp.found
+    path = rp.path
+    assert max(y for _, y in path) > 3.0  # through the parallel corridor (y 3 .. 4.5)
+    assert math.dist(path[-1], world.goal) < 1e-9
+    clear = min(world.clearance(x, y) for x, y in path[1:-1])
+    assert clear >= PlannerConfig().lethal - 0.05  # never inside the lethal inflation
+    # not much longer than the shortest route (~17 m: 3 up, 8 across, 4 down, 2 in)
+    assert 15.0 < _length(path) < 1.3 * 17.0
+
+
+def test_unknown_cells_are_passable_and_a_wall_seen_later_triggers_a_replan() -> None:
+    """The corridor's closed end and the room's wall behind it not yet seen: the plan runs
+    straight through the unknown end of the corridor; when those walls appear on the path,
+    the replanner plans again (after min_period) and the new path leaves through the side
+    branch."""
+    world = trap_world(0)
+    assert world.goal is not None
+    seg = world.segments
+    vertical = np.abs(seg[:, 0] - seg[:, 2]) < 1e-9
+    end = vertical & ((np.abs(seg[:, 0] - 8.0) < 1e-6) | (np.abs(seg[:, 0] - 8.2) < 1e-6))
+    g = _grid(seg[~end])
+    cfg = PlannerConfig()
+    rp = Replanner(cfg)
+    rp.step([g], (0.0, 0.0), world.goal, 0.1)
+    while rp.search is not None:
+        rp.step([g], (0.0, 0.0), world.goal, 0.1)
+    first = list(rp.path)
+    assert rp.found and max(abs(y) for _, y in first) < 0.6  # straight along the trap
+    g.add_segments(seg[end])  # the closed end is seen
+    for _ in range(round(cfg.min_period / 0.1) + 1 + 60):
+        rp.step([g], (0.5, 0.0), world.goal, 0.1)
+        if rp.plans > 1 and rp.search is None:
+            break
+    assert rp.plans == 2
+    assert rp.found and max(y for _, y in rp.path) > 3.0
+    wp = rp.waypoint((0.5, 0.0), world.goal)
+    assert math.dist(wp, (0.5, 0.0)) <= cfg.lookahead + 0.15
+
+
+def test_a_search_in_slices_finds_the_same_path_as_one_run() -> None:
+    world = trap_world(1)
+    assert world.goal is not None
+    g = _grid(world.segments)
+    cfg = PlannerConfig()
+    cg = cost_grid([g], cfg, (-4.0, -8.0, 16.0, 4.0))
+    whole = Search(cg, world.start[:2], world.goal, cfg.weight)
+    assert whole.run(10**6)
+    sliced = Search(cg, world.start[:2], world.goal, cfg.weight)
+    rounds = 1
+    while not sliced.run(300):
+        rounds += 1
+    assert rounds > 3
+    assert sliced.result().path == whole.result().path
+    assert whole.result().found and min(y for _, y in whole.result().path) < -3.0  # mirrored
+
+
+def test_no_path_when_the_goal_is_walled_in() -> None:
+    box = np.array([[4, -1, 6, -1], [6, -1, 6, 1], [6, 1, 4, 1], [4, 1, 4, -1]], dtype=float)
+    g = _grid(box)
+    rp = Replanner(PlannerConfig(max_expand=200_000))
+    rp.plan([g], (0.0, 0.0), (5.0, 0.0))
+    assert not rp.found and rp.path == []
+    assert rp.waypoint((0.0, 0.0), (5.0, 0.0)) == (5.0, 0.0)  # no path: the goal itself
