@@ -154,6 +154,11 @@ class NavSection(_Section):
         description="the ring's echo physics (docs/sonar-models.md): cone = the bundled emulator, "
         "ray = MobileSim/AMRISim, polaroid = a real Pioneer ring",
     )
+    mode: Literal["paper", "planned"] = Field(
+        default="paper",
+        description="navigator (docs/planning.md): paper = the reactive fused controllers, "
+        "planned = sonar occupancy grid + A* waypoints over them",
+    )
     # localisation corrections (control/localization.py, HeadingFixConfig); each can be turned
     # off, one line each
     heading_fix: bool = _loc("enabled", True, "localisation: heading fixed on sonar walls")
