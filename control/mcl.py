@@ -73,7 +73,7 @@ def _segment_distance(px: FloatArray, py: FloatArray, seg: FloatArray, cap: floa
     ax, ay = seg[:, 0], seg[:, 1]
     ex, ey = seg[:, 2] - ax, seg[:, 3] - ay
     l2 = np.maximum(ex * ex + ey * ey, 1e-12)
-    chunk = max(1, 2_000_000 // seg.shape[0])
+    chunk = max(1, 250_000 // seg.shape[0])  # (points x segments) temporaries: 2 MB each
     for s in range(0, px.shape[0], chunk):
         x = px[s : s + chunk, None]
         y = py[s : s + chunk, None]
@@ -105,14 +105,22 @@ class LikelihoodField:
         self.y0 = math.floor((ally.min() - pad) / cell) * cell
         self.w = math.ceil((allx.max() + pad - self.x0) / cell)
         self.h = math.ceil((ally.max() + pad - self.y0) / cell)
-        jj, ii = np.meshgrid(np.arange(self.w), np.arange(self.h))
-        cx = (self.x0 + (jj.ravel() + 0.5) * cell).astype(np.float64)
-        cy = (self.y0 + (ii.ravel() + 0.5) * cell).astype(np.float64)
         segs = seg
         if pts.size:  # scan points as zero-length segments
             segs = np.r_[seg, np.c_[pts, pts]]
-        d = _segment_distance(cx, cy, segs, cap)
-        self.dist = d.reshape(self.h, self.w).astype(np.float32)
+        cx = self.x0 + (np.arange(self.w) + 0.5) * cell
+        self.dist = np.empty((self.h, self.w), dtype=np.float32)
+        lo_y = np.minimum(segs[:, 1], segs[:, 3])
+        hi_y = np.maximum(segs[:, 1], segs[:, 3])
+        rows = max(1, 20_000 // self.w)
+        for i0 in range(0, self.h, rows):  # row blocks: bounded temporaries, and only the
+            i1 = min(i0 + rows, self.h)  # segments within cap of the block count
+            cy = self.y0 + (np.arange(i0, i1) + 0.5) * cell
+            near = (hi_y >= cy[0] - cap) & (lo_y <= cy[-1] + cap)
+            px = np.tile(cx, i1 - i0)
+            py = np.repeat(cy, self.w)
+            d = _segment_distance(px, py, segs[near], cap)
+            self.dist[i0:i1] = d.reshape(i1 - i0, self.w)
         self.segments = seg
 
     def lookup(self, x: FloatArray, y: FloatArray) -> FloatArray:
