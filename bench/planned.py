@@ -2,6 +2,7 @@
 
 python -m bench.planned [--worlds 10] [--suite 11] [--models cone,ray,polaroid]
                         [--modes paper,planned,planned+map] [--max-time 180] [--jobs 1]
+                        [--family classic] [--verbose]
 
 Worlds: hand-built dead-end traps (``trap_world``: the corridor that points at the goal is
 closed, the goal room is reached around it) and the seeded generator (``control.worldgen``).
@@ -23,6 +24,7 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -66,10 +68,14 @@ def trap_world(variant: int = 0) -> World:
     return World(segments=seg, start=(0.0, 0.0, 0.0), goal=goal, name=f"trap{variant}")
 
 
-def worlds(n: int, suite: int) -> list[World]:
-    """Half hand-built traps, half generated worlds (suite seed ``suite``)."""
+def worlds(n: int, suite: int, family: str = "classic") -> list[World]:
+    """Half hand-built traps, half generated worlds (suite seed ``suite``; ``family`` other
+    than classic needs control.worldgen's families)."""
     out = [trap_world(v) for v in range((n + 1) // 2)]
-    out += [generate_world(suite * 1000 + i, None, f"gen{suite}-{i}") for i in range(n // 2)]
+    kw: dict[str, Any] = {} if family == "classic" else {"family": family}
+    out += [
+        generate_world(suite * 1000 + i, None, f"{family}{suite}-{i}", **kw) for i in range(n // 2)
+    ]
     return out
 
 
@@ -127,7 +133,7 @@ def run(world: World, mode: str, model: str, seed: int, max_time: float, dt: flo
             sonar_poses=params.sonars,
             map_data=mdata,
             initial_pose=init,
-            timer=time.perf_counter,
+            timer=time.process_time,  # CPU time: the machine is shared
         )
     nav.reset()
     costs: list[float] = []
@@ -163,9 +169,9 @@ def run(world: World, mode: str, model: str, seed: int, max_time: float, dt: flo
     )
 
 
-def _job(args: tuple[int, str, str, int, int, float]) -> Run:
-    i, mode, model, n, suite, max_time = args
-    return run(worlds(n, suite)[i], mode, model, seed=i, max_time=max_time)
+def _job(args: tuple[int, str, str, int, int, float, str]) -> Run:
+    i, mode, model, n, suite, max_time, family = args
+    return run(worlds(n, suite, family)[i], mode, model, seed=i, max_time=max_time)
 
 
 def _pct(v: Sequence[float], q: float) -> float:
@@ -180,11 +186,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--modes", default="paper,planned,planned+map")
     ap.add_argument("--max-time", type=float, default=180.0)
     ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--family", default="classic", help="control.worldgen family (classic, ...)")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args(argv)
     models, modes = a.models.split(","), a.modes.split(",")
     jobs = [
-        (i, m, s, a.worlds, a.suite, a.max_time)
+        (i, m, s, a.worlds, a.suite, a.max_time, a.family)
         for m in modes
         for s in models
         for i in range(a.worlds)
@@ -197,7 +204,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         res = [_job(j) for j in jobs]
     print(
         f"{len(res)} runs, {time.perf_counter() - t0:.0f} s wall; worlds: "
-        f"{(a.worlds + 1) // 2} traps + {a.worlds // 2} generated (suite {a.suite})"
+        f"{(a.worlds + 1) // 2} traps + {a.worlds // 2} generated ({a.family}, suite {a.suite})"
     )
     if a.verbose:
         for r in res:

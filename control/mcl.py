@@ -166,6 +166,8 @@ class SonarMCL:
         self._odom: Pose | None = None
         self._moved = (0.0, 0.0)
         self._first = True
+        self._version = 0
+        self._cache: tuple[tuple[int, int], Pose, Cov3] | None = None
         self.updates = 0
         self.resamples = 0
         self._w_slow = self._w_fast = 0.0
@@ -178,6 +180,7 @@ class SonarMCL:
         self.p = np.asarray(pose, dtype=np.float64) + self.rng.standard_normal((cfg.n_max, 3)) * s
         self.p[:, 2] = _wrap(self.p[:, 2])
         self.wts = np.full(cfg.n_max, 1.0 / cfg.n_max)
+        self._version += 1
         self._odom = None
         self._moved = (0.0, 0.0)
         self._first = True
@@ -218,6 +221,7 @@ class SonarMCL:
         self.p[:, 0] += tr * np.cos(th)
         self.p[:, 1] += tr * np.sin(th)
         self.p[:, 2] = _wrap(th + r2)
+        self._version += 1
         m0, m1 = self._moved
         self._moved = (m0 + abs(trans), m1 + abs(dth))
 
@@ -273,6 +277,7 @@ class SonarMCL:
         self._w_slow += cfg.alpha_slow * (w_avg - self._w_slow)
         self._w_fast += cfg.alpha_fast * (w_avg - self._w_fast)
         self.wts = w / total
+        self._version += 1
         self.updates += 1
         neff = 1.0 / float(np.sum(self.wts**2))
         if neff < cfg.resample_neff * self.n:
@@ -302,6 +307,7 @@ class SonarMCL:
             new[-k:] = rnd
         self.p = new
         self.wts = np.full(n, 1.0 / n)
+        self._version += 1
         self.resamples += 1
 
     def _kld_count(self, cand: FloatArray) -> int:
@@ -322,24 +328,33 @@ class SonarMCL:
         return int(min(max(n, cfg.n_min), cfg.n_max))
 
     # ------------------------------------------------------------------ estimate
-    @property
-    def pose(self) -> Pose:
+    def estimate(self) -> tuple[Pose, Cov3]:
+        """Weighted mean (circular for theta) and covariance of the particles; cached until
+        the particles move."""
+        key = (id(self.p), self._version)
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1], self._cache[2]
         w = self.wts
         x = float(np.dot(w, self.p[:, 0]))
         y = float(np.dot(w, self.p[:, 1]))
         th = math.atan2(
             float(np.dot(w, np.sin(self.p[:, 2]))), float(np.dot(w, np.cos(self.p[:, 2])))
         )
-        return (x, y, th)
+        d = self.p - np.array([x, y, th])
+        d[:, 2] = _wrap(d[:, 2])
+        c = (d * w[:, None]).T @ d
+        r0, r1, r2 = (tuple(float(v) for v in row) for row in c)
+        cov = ((r0[0], r0[1], r0[2]), (r1[0], r1[1], r1[2]), (r2[0], r2[1], r2[2]))
+        self._cache = (key, (x, y, th), cov)
+        return (x, y, th), cov
+
+    @property
+    def pose(self) -> Pose:
+        return self.estimate()[0]
 
     @property
     def covariance(self) -> Cov3:
-        x, y, th = self.pose
-        d = self.p - np.array([x, y, th])
-        d[:, 2] = _wrap(d[:, 2])
-        c = (d * self.wts[:, None]).T @ d
-        r0, r1, r2 = (tuple(float(v) for v in row) for row in c)
-        return ((r0[0], r0[1], r0[2]), (r1[0], r1[1], r1[2]), (r2[0], r2[1], r2[2]))
+        return self.estimate()[1]
 
 
 __all__ = ["LikelihoodField", "MclConfig", "SonarMCL"]

@@ -51,6 +51,7 @@ class GridConfig:
     # glancing incidence by other discs are not erased by a few lobes sweeping over them)
     max_range: float = 5.0  # m, readings >= max_range - 0.05 carry no echo
     min_range: float = 0.05  # m, shorter readings are ignored (ring noise)
+    free_rays: int = 5  # lobe rays traced for free space (the arc uses all the model's rays)
 
 
 # Per model (free_scale, clear_limit): the Polaroid lobe loses echoes of walls beyond 15 deg
@@ -88,9 +89,14 @@ class OccupancyGrid:
         fs, cl = _MODEL_FREE.get(self.beam.name, (1.0, 2.0))
         self.free_scale = fs if c.free_scale is None else c.free_scale
         self.clear_limit = cl if c.clear_limit is None else c.clear_limit
-        # sample spacing along a ray: below a cell, so no cell on the way is skipped
-        self._step = 0.7 * c.cell
-        self._steps = np.arange(0.0, c.max_range + c.cell, self._step)
+        # free space is traced along at most free_rays rays of the lobe (its edges and axis
+        # kept), one sample per cell length (a diagonal may skip a corner cell; the next sweep,
+        # 3 cm on, fills it)
+        off = self.beam.offsets
+        if off.shape[0] > c.free_rays:
+            off = off[np.round(np.linspace(0, off.shape[0] - 1, c.free_rays)).astype(int)]
+        self._free_off = off
+        self._steps = np.arange(0.0, c.max_range + c.cell, c.cell)
 
     # ------------------------------------------------------------------ geometry
     def _place(self, centre: tuple[float, float]) -> None:
@@ -164,15 +170,16 @@ class OccupancyGrid:
         ox = x + ct * self._sx - st * self._sy
         oy = y + st * self._sx + ct * self._sy
         reach = np.where(echo, r, self.clear_limit)  # free up to here (exclusive near an echo)
-        off = self.beam.offsets
-        ang = (th + self._sh)[:, None] + off[None, :]  # (s, k)
+        base = th + self._sh
+        ang = base[:, None] + self.beam.offsets[None, :]  # (s, k): every ray of the lobe
         ca, sa = np.cos(ang), np.sin(ang)
-        # free samples: d < reach - half a cell, along every ray of the lobe
+        # free samples: d < reach - half a cell, along the lobe's (thinned) rays
+        fang = base[:, None] + self._free_off[None, :]
         d = self._steps[None, None, :]
         lim = (reach - 0.5 * c.cell)[:, None, None]
         mask = (d < lim) & ok[:, None, None]
-        fx = ox[:, None, None] + ca[:, :, None] * d
-        fy = oy[:, None, None] + sa[:, :, None] * d
+        fx = ox[:, None, None] + np.cos(fang)[:, :, None] * d
+        fy = oy[:, None, None] + np.sin(fang)[:, :, None] * d
         mask = np.broadcast_to(mask, fx.shape)
         free = self._flat(fx[mask], fy[mask])
         # occupied: the arc at the range (every ray's end point)

@@ -158,8 +158,7 @@ class PlannedNavigator:
             if self.mcl.n == 0:
                 self.mcl.init(self.initial_pose if self.initial_pose is not None else odom)
             self.mcl.update(odom, ranges)
-            est = self.mcl.pose
-            cov = self.mcl.covariance
+            est, cov = self.mcl.estimate()
             loc = "mcl"
         else:
             est = inner_pred

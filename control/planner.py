@@ -44,7 +44,8 @@ class PlannerConfig:
     max_expand: int = 60000  # A* expansions per plan (then: no path)
     step_expand: int = 600  # ... per control cycle (the per-cycle CPU budget of a search)
     weight: float = 2.0  # weighted A*: heuristic x this (paths at most 2 x the cheapest)
-    check_range: float = 4.0  # m, the path is checked for new obstacles this far ahead
+    check_range: float = 4.0  # m, the path is checked for new obstacles this far ahead ...
+    check_every: int = 2  # ... every this many cycles
     period: float = 2.0  # s, replan at least this often
     min_period: float = 0.5  # s, ... and not more often than this
     off_path: float = 0.6  # m, replan when the robot is this far from the path
@@ -312,6 +313,7 @@ class Replanner:
 
     def reset(self) -> None:
         self.path: list[Point] = []
+        self._xy = np.zeros((0, 2))  # the path as an array
         self.costs: CostGrid | None = None
         self.goal: Point | None = None
         self.t = 0.0
@@ -321,6 +323,7 @@ class Replanner:
         self.found = False
         self.search: Search | None = None
         self.fallback_used = False
+        self._cycle = 0
 
     def _due(self, pos: Point, goal: Point, blocked: bool) -> bool:
         cfg = self.cfg
@@ -336,7 +339,7 @@ class Replanner:
         return self._off_path(pos) > cfg.off_path
 
     def _off_path(self, pos: Point) -> float:
-        p = np.asarray(self.path)
+        p = self._xy
         return float(np.hypot(p[:, 0] - pos[0], p[:, 1] - pos[1]).min())
 
     def step(
@@ -352,10 +355,14 @@ class Replanner:
         ``fallback`` (e.g. the given map alone, without the online grid's phantoms) follows."""
         self.t += dt
         new_goal = self.goal is None or goal != self.goal
+        self._cycle += 1
         if self.search is None or new_goal:
             if new_goal:
                 self.path = []
-            if self._due(pos, goal, self._path_blocked(grids, pos)):
+                self._xy = np.zeros((0, 2))
+            # the path ahead is checked every check_every cycles (the grid changes gradually)
+            check = self._cycle % self.cfg.check_every == 0
+            if self._due(pos, goal, check and self._path_blocked(grids, pos)):
                 self.begin(grids, pos, goal)
                 self.fallback_used = False
         if self.search is not None and self.search.run(self.cfg.step_expand):
@@ -389,6 +396,7 @@ class Replanner:
         res = self.search.result()
         self.costs = self._pending
         self.path = res.path
+        self._xy = np.asarray(res.path, dtype=np.float64).reshape(-1, 2)
         self.found = res.found
         self.plans += 1
         self.last_expanded = res.expanded
@@ -400,7 +408,7 @@ class Replanner:
         at +-lethal/2 around them, checked without rebuilding the cost grid."""
         if not self.path:
             return False
-        p = np.asarray(self.path)
+        p = self._xy
         near = np.hypot(p[:, 0] - pos[0], p[:, 1] - pos[1])
         k = int(np.argmin(near))
         p = p[k:][near[k:] < self.cfg.check_range]
@@ -421,7 +429,7 @@ class Replanner:
         robot) in line of sight; the goal if there is no path."""
         if not self.path or self.costs is None:
             return goal
-        p = np.asarray(self.path)
+        p = self._xy
         k = int(np.argmin(np.hypot(p[:, 0] - pos[0], p[:, 1] - pos[1])))
         seg = np.hypot(np.diff(p[k:, 0]), np.diff(p[k:, 1]))
         along = np.r_[0.0, np.cumsum(seg)]
