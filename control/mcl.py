@@ -41,7 +41,7 @@ Cov3 = tuple[tuple[float, float, float], ...]
 
 @dataclass(frozen=True, slots=True)
 class MclConfig:
-    n_max: int = 600
+    n_max: int = 2000  # the start: a 1 m / 20 deg error must hold particles near the truth
     n_min: int = 150
     init_sigma: tuple[float, float, float] = (0.6, 0.6, math.radians(15.0))  # m, m, rad
     alpha: tuple[float, float, float, float] = (0.05, 0.02, 0.08, 0.02)  # rr, rt, tt, tr
@@ -50,7 +50,7 @@ class MclConfig:
     max_rays: int = 5  # lobe rays scored per disc (the model's, evenly thinned to this)
     field_cell: float = 0.05  # m
     field_max: float = 1.0  # m, the likelihood field is clipped here
-    sigma_map: float = 0.06  # m, map / beam mismatch added to the model's range sigma
+    sigma_map: float = 0.1  # m, map / beam mismatch added to the model's range sigma
     z_hit: float = 0.8
     z_rand: float = 0.2
     max_range: float = 5.0  # m, readings >= max_range - 0.05 carry no echo

@@ -47,19 +47,20 @@ class GridConfig:
     clear_limit: float | None = None  # m, a no-echo reading clears only this far (None: model)
     free_scale: float | None = None  # x l_free for the lobe's free cells (None: per model)
     arc_full: float = 0.3  # m, arcs up to this long give each cell the full l_occ
-    protect: float = 0.25  # x the free update of a cell already occupied (walls seen at
-    # glancing incidence by other discs are not erased by a few lobes sweeping over them)
+    protect: float | None = None  # x the free update of a cell already occupied (None: per
+    # model; polaroid: walls seen at normal incidence are not erased by oblique lobes)
     max_range: float = 5.0  # m, readings >= max_range - 0.05 carry no echo
     min_range: float = 0.05  # m, shorter readings are ignored (ring noise)
     free_rays: int = 5  # lobe rays traced for free space (the arc uses all the model's rays)
 
 
-# Per model (free_scale, clear_limit): the Polaroid lobe loses echoes of walls beyond 15 deg
-# incidence, so its free space is weaker evidence, and a missing echo is mostly a specular wall.
-_MODEL_FREE: dict[str, tuple[float, float]] = {
-    "cone": (1.0, 2.0),
-    "ray": (1.0, 2.0),
-    "polaroid": (0.4, 0.5),
+# Per model (free_scale, clear_limit, protect): the Polaroid lobe loses echoes of walls beyond
+# 15 deg incidence, so its free space is weaker evidence (and weaker still on a cell already
+# occupied), and a missing echo is mostly a specular wall.
+_MODEL_FREE: dict[str, tuple[float, float, float]] = {
+    "cone": (1.0, 2.0, 1.0),
+    "ray": (1.0, 2.0, 1.0),
+    "polaroid": (0.4, 0.5, 0.25),
 }
 
 
@@ -86,9 +87,10 @@ class OccupancyGrid:
         self._sy = np.array([p.y for p in sonar_poses])
         self._sh = np.array([p.heading for p in sonar_poses])
         self._place(centre)
-        fs, cl = _MODEL_FREE.get(self.beam.name, (1.0, 2.0))
+        fs, cl, pr = _MODEL_FREE.get(self.beam.name, (1.0, 2.0, 1.0))
         self.free_scale = fs if c.free_scale is None else c.free_scale
         self.clear_limit = cl if c.clear_limit is None else c.clear_limit
+        self.protect = pr if c.protect is None else c.protect
         # free space is traced along at most free_rays rays of the lobe (its edges and axis
         # kept), one sample per cell length (a diagonal may skip a corner cell; the next sweep,
         # 3 cm on, fills it)
@@ -202,7 +204,7 @@ class OccupancyGrid:
             flat[occ] = np.minimum(flat[occ] + c.l_occ * wk, c.l_max)
         if free.size:
             cur = flat[free]
-            step = c.l_free * self.free_scale * np.where(cur > c.occupied, c.protect, 1.0)
+            step = c.l_free * self.free_scale * np.where(cur > c.occupied, self.protect, 1.0)
             flat[free] = np.maximum(cur + step, c.l_min)
 
     def _flat(self, x: FloatArray, y: FloatArray) -> IntArray:

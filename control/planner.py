@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,6 +35,7 @@ _SQ2 = math.sqrt(2.0)
 class PlannerConfig:
     cell: float = 0.1  # m, planning cell (a whole multiple of the grid's cell)
     lethal: float = 0.2  # m, impassable within this of an obstacle
+    lethal_relaxed: float = 0.1  # m, ... in the second search after one found no path
     inflate: float = 0.35  # m ...
     inflate_cost: float = 8.0  # ... extra cost per metre within it
     soft: float = 0.6  # m ...
@@ -367,14 +368,25 @@ class Replanner:
                 self.fallback_used = False
         if self.search is not None and self.search.run(self.cfg.step_expand):
             self._finish()
-            if not self.found and fallback and not self.fallback_used:
+            if not self.found and not self.fallback_used:
+                # no path: once more on the given map alone, or (no map) with the lethal
+                # margin relaxed (sonar smear may close a door the robot fits through)
                 self.fallback_used = True
-                self.begin(fallback, pos, goal)
+                if fallback:
+                    self.begin(fallback, pos, goal)
+                else:
+                    self.begin(grids, pos, goal, replace(self.cfg, lethal=self.cfg.lethal_relaxed))
         return self.waypoint(pos, goal)
 
-    def begin(self, grids: list[OccupancyGrid], pos: Point, goal: Point) -> None:
+    def begin(
+        self,
+        grids: list[OccupancyGrid],
+        pos: Point,
+        goal: Point,
+        cfg: PlannerConfig | None = None,
+    ) -> None:
         """Snapshot the grids into a cost grid and start a search from ``pos``."""
-        cfg = self.cfg
+        cfg = cfg or self.cfg
         boxes = [b for b in (known_box(g) for g in grids) if b is not None]
         xs = [pos[0], goal[0], *(b[0] for b in boxes), *(b[2] for b in boxes)]
         ys = [pos[1], goal[1], *(b[1] for b in boxes), *(b[3] for b in boxes)]
