@@ -93,3 +93,25 @@ def test_no_path_when_the_goal_is_walled_in() -> None:
     rp.plan([g], (0.0, 0.0), (5.0, 0.0))
     assert not rp.found and rp.path == []
     assert rp.waypoint((0.0, 0.0), (5.0, 0.0)) == (5.0, 0.0)  # no path: the goal itself
+
+
+def test_a_door_closed_by_the_lethal_margin_is_retried_with_it_relaxed() -> None:
+    """A 0.5 m gap (a door narrowed by the sonar's smear of its frame): with 0.2 m lethal
+    margins on both sides nothing passes at 10 cm cells; the second search, with 0.1 m, goes
+    through the gap (the only way to the goal)."""
+    walls = np.array(
+        [
+            [2.0, -5.0, 2.0, -0.25],  # a wall across x = 2 with a gap y in (-0.25, 0.25)
+            [2.0, 0.25, 2.0, 5.0],
+            [-1.0, -5.0, 5.0, -5.0],  # closed box around it
+            [-1.0, 5.0, 5.0, 5.0],
+            [-1.0, -5.0, -1.0, 5.0],
+            [5.0, -5.0, 5.0, 5.0],
+        ]
+    )
+    g = _grid(walls)
+    rp = Replanner(PlannerConfig(step_expand=10**6))
+    rp.step([g], (0.0, 0.0), (4.0, 0.0), 0.1)  # first search: no path; the retry starts
+    assert not rp.found and rp.fallback_used and rp.search is not None
+    rp.step([g], (0.0, 0.0), (4.0, 0.0), 0.1)
+    assert rp.found and all(abs(y) < 0.25 for x, y in rp.path if abs(x - 2.0) < 0.05)
