@@ -323,7 +323,7 @@ class Replanner:
         self.last_expanded = 0
         self.found = False
         self.search: Search | None = None
-        self.fallback_used = False
+        self.fallback_used = 0  # retries of the current plan (no path found)
         self._cycle = 0
 
     def _due(self, pos: Point, goal: Point, blocked: bool) -> bool:
@@ -365,13 +365,15 @@ class Replanner:
             check = self._cycle % self.cfg.check_every == 0
             if self._due(pos, goal, check and self._path_blocked(grids, pos)):
                 self.begin(grids, pos, goal)
-                self.fallback_used = False
+                self.fallback_used = 0
         if self.search is not None and self.search.run(self.cfg.step_expand):
-            self._finish()
-            if not self.found and not self.fallback_used:
-                # no path: once more on the given map alone, or (no map) with the lethal
-                # margin relaxed (sonar smear may close a door the robot fits through)
-                self.fallback_used = True
+            retry = not self.search.found and not self.fallback_used
+            self._finish(keep_old=retry)  # the old path is followed while the retry runs
+            if retry:
+                # no path: once more on the given map alone (sonar phantoms must not close a
+                # door the map knows), or, without a map, with the lethal margin relaxed (the
+                # sonar's smear of a door frame may close a door the robot fits through)
+                self.fallback_used = 1
                 if fallback:
                     self.begin(fallback, pos, goal)
                 else:
@@ -403,12 +405,13 @@ class Replanner:
         self.search.run(self.cfg.max_expand)
         self._finish()
 
-    def _finish(self) -> None:
+    def _finish(self, keep_old: bool = False) -> None:
         assert self.search is not None
         res = self.search.result()
-        self.costs = self._pending
-        self.path = res.path
-        self._xy = np.asarray(res.path, dtype=np.float64).reshape(-1, 2)
+        if res.found or not keep_old:
+            self.costs = self._pending
+            self.path = res.path
+            self._xy = np.asarray(res.path, dtype=np.float64).reshape(-1, 2)
         self.found = res.found
         self.plans += 1
         self.last_expanded = res.expanded
