@@ -37,6 +37,8 @@ from protocol.session import (
     SwitchBaud,
 )
 
+from .config import LAB_HANDLERS, LAB_SCHEMES
+
 log = logging.getLogger(__name__)
 
 LinkState = Literal["disconnected", "connecting", "connected", "refused"]
@@ -44,10 +46,6 @@ READ_SLICE = 0.02  # wall seconds per blocking wait, so signals are noticed quic
 READ_CHUNK = 4096
 DEVICE_POLL = 0.2  # s between stat() calls while the device path is absent (unplugged)
 REFUSED_MAX = 1.0  # s, backoff cap while a socket:// robot refuses connections (cheap to retry)
-# URL schemes served by the lab (in-process emulator, fault injection; sim_firmware/urlhandler):
-# registered with pyserial by name only when used, so the daemon never imports the lab otherwise
-LAB_SCHEMES = ("sim", "faulty")
-LAB_HANDLERS = "sim_firmware.urlhandler"
 
 
 @dataclass

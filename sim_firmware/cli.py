@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from control.clock import ScaledClock
 from control.sonar_beam import MODELS as SONAR_MODELS
 from protocol.errors import ProtocolError
-from protocol.geometry import params_for
+from protocol.geometry import ROBOT_PARAMS, params_for
 from protocol.packets import SyncReply
 
 from .firmware import MOBILESIM_NAMES, Firmware
@@ -31,7 +31,7 @@ from .world import BUNDLED_WORLDS, RobotObstacles, World, load_world
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8101  # MobileSim's port (§7.1)
 DEFAULT_TCP = f"{DEFAULT_HOST}:{DEFAULT_PORT}"
-ROBOTS = ("p2dx", "p3dx", "p3dx-sh")
+ROBOTS = tuple(sorted(ROBOT_PARAMS))  # every geometry the daemon knows (its SYNC2 subclass)
 ROBOT_SPACING = 1.0  # m: robots without their own RobotHome stand this far apart, side by side
 
 
@@ -53,6 +53,15 @@ def _start(text: str) -> tuple[float, float, float]:
     if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
         raise argparse.ArgumentTypeError(f"expected X,Y,TH (three numbers), got {text!r}")
     return vals[0], vals[1], vals[2]
+
+
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return f"pioneer-bridge {metadata.version('pioneer-bridge')}"
+    except metadata.PackageNotFoundError:
+        return "pioneer-bridge (not installed)"
 
 
 def _host_port(text: str) -> tuple[str, int]:
@@ -152,6 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=1, help="RNG seed (default 1)")
     p.add_argument("--robot", choices=ROBOTS, default="p3dx-sh", help="robot model")
+    p.add_argument("--version", action="version", version=f"%(prog)s: {_version()}")
     p.add_argument("--noise", choices=("on", "off"), default="on", help="sensor/odometry noise")
     p.add_argument(
         "--sonar-model",
