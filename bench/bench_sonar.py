@@ -18,12 +18,14 @@ import time
 
 import numpy as np
 
-from bench.common import Figure, Stats, base_parser, emit, print_header
 from protocol import params_for
 from sim_firmware.grid import auto_cell_size
 from sim_firmware.robot import SimRobot
 from sim_firmware.sonar import SONAR_MODELS, SonarModel, SonarNoise
 from sim_firmware.world import World, load_world
+
+from .figures import Figure, Stats, emit
+from .machine import base_parser, print_header
 
 ARENA = 20.0  # m, square arena side
 SIZES = (10, 100, 1_000, 10_000)

@@ -17,7 +17,8 @@ from protocol import params_for
 from sim_firmware.robot import SimRobot
 from sim_firmware.world import load_world
 
-from .common import Figure, Stats, base_parser, emit, print_header
+from .figures import Figure, Stats, emit
+from .machine import base_parser, print_header
 
 GOAL = (5.0, 5.5)
 TARGET_MEDIAN_US = 100.0

@@ -13,22 +13,11 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from .common import (
-    OFFICE_GOAL,
-    CpuWindow,
-    Figure,
-    Fleet,
-    GoalPinger,
-    TelemetryTap,
-    base_parser,
-    emit,
-    nice_note,
-    print_header,
-    rss_mb,
-    start_stack,
-    wait_connected,
-    zenoh_session,
-)
+from .figures import Figure, emit
+from .machine import CpuWindow, base_parser, nice_note, print_header, rss_mb
+from .procs import Fleet
+from .stack import OFFICE_GOAL, GoalPinger, start_stack, wait_connected
+from .ztap import TelemetryTap, zenoh_session
 
 RATES = (10.0, 50.0)
 CPU_TARGET = {10.0: 5.0, 50.0: 15.0}

@@ -16,31 +16,23 @@ import json
 import time
 from typing import Any
 
-from .common import (
+from .figures import Figure, Stats, emit
+from .latency import telemetry_latency
+from .machine import CpuWindow, base_parser, nice_note, print_header
+from .procs import Fleet, wait_for
+from .stack import (
     OFFICE_GOAL,
-    CpuWindow,
-    Figure,
-    Fleet,
     GoalPinger,
     Stack,
-    Stats,
-    TelemetryTap,
-    base_parser,
     counter_delta,
     cycle_rate,
-    emit,
     in_window,
-    nice_note,
     period_errors,
-    print_header,
-    sip_to_command,
     start_stack,
-    tap_log,
     wait_connected,
-    wait_for,
-    zenoh_session,
 )
-from .latency import telemetry_latency
+from .taplog import sip_to_command, tap_log
+from .ztap import TelemetryTap, zenoh_session
 
 RATE = 10.0
 CPU_RATIO_TARGET = 1.5

@@ -18,19 +18,11 @@ import time
 
 from protocol import Command, StreamDecoder, encode_command
 from protocol.laser import LASER_EXT_ID, LaserPacket, LaserScanAssembler
+from sim_firmware.launch import read_ready_line
 
-from .common import (
-    PY,
-    CpuWindow,
-    Figure,
-    Fleet,
-    Stats,
-    base_parser,
-    emit,
-    nice_note,
-    print_header,
-    read_line,
-)
+from .figures import Figure, Stats, emit
+from .machine import CpuWindow, base_parser, nice_note, print_header
+from .procs import PY, Fleet
 
 HANDSHAKE = [
     bytes.fromhex("fa fb 03 00 00 00"),
@@ -50,7 +42,7 @@ def run(fleet: Fleet, laser: bool, duration: float) -> dict[str, object]:
     argv = [PY, "-m", "sim_firmware", "--world", "office", "--tcp", "127.0.0.1:0"]
     argv += ["--log-level", "WARNING", "--laser" if laser else "--no-laser"]
     proc, popen = fleet.spawn(f"sim-laser-{'on' if laser else 'off'}", argv)
-    line = read_line(popen, 30.0, prefix="TCP ")
+    line = read_ready_line(popen, 30.0, prefix="TCP ")
     if line is None:
         raise RuntimeError(f"emulator not ready:\n{proc.tail()}")
     host, port = line.split()[1].rsplit(":", 1)

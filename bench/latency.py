@@ -19,27 +19,15 @@ import json
 import time
 from typing import Any
 
-from .common import (
-    OFFICE_GOAL,
-    Figure,
-    Fleet,
-    Stats,
-    TelemetryTap,
-    base_parser,
-    emit,
-    endpoint,
-    free_port,
-    in_window,
-    nice_note,
-    print_header,
-    send_goal,
-    sip_to_command,
-    start_stack,
-    tap_log,
-    wait_connected,
-    zenoh_session,
-)
+from sim_firmware.launch import free_port
+
+from .figures import Figure, Stats, emit
+from .machine import base_parser, nice_note, print_header
+from .procs import Fleet, endpoint
+from .stack import OFFICE_GOAL, in_window, start_stack, wait_connected
+from .taplog import sip_to_command, tap_log
 from .zenoh_floor import KEY
+from .ztap import TelemetryTap, send_goal, zenoh_session
 
 WARMUP = 2.0
 

@@ -12,22 +12,11 @@ from __future__ import annotations
 
 import itertools
 
-from .common import (
-    SIP_IDS,
-    Figure,
-    Fleet,
-    Stats,
-    base_parser,
-    emit,
-    in_window,
-    navigate_window,
-    nice_note,
-    period_errors,
-    print_header,
-    start_stack,
-    tap_log,
-    wire_periods,
-)
+from .figures import Figure, Stats, emit
+from .machine import base_parser, nice_note, print_header
+from .procs import Fleet
+from .stack import in_window, navigate_window, period_errors, start_stack, wire_periods
+from .taplog import SIP_IDS, tap_log
 
 RATES = (10.0, 50.0)
 SIP_PERIOD = 0.1

@@ -25,16 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .common import (
-    JSON_TAG,
-    PY,
-    ROOT,
-    Figure,
-    Stats,
-    machine_info,
-    machine_line,
-    parse_figures,
-)
+from .figures import JSON_TAG, Figure, Stats, parse_figures
+from .machine import machine_info, machine_line
+from .procs import PY, ROOT
 
 # (module, accepts --duration, default timeout s). Others' scripts run only if present.
 SCRIPTS: list[tuple[str, bool, float]] = [

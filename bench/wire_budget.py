@@ -25,23 +25,11 @@ from protocol.commands import Command
 from protocol.geometry import params_for
 from sim_firmware.fw_packets import SipInputs, build_sip
 
-from .common import (
-    SIP_IDS,
-    Figure,
-    Fleet,
-    Stats,
-    base_parser,
-    counter_delta,
-    cycle_rate,
-    emit,
-    in_window,
-    navigate_window,
-    nice_note,
-    period_errors,
-    print_header,
-    start_stack,
-    tap_log,
-)
+from .figures import Figure, Stats, emit
+from .machine import base_parser, nice_note, print_header
+from .procs import Fleet
+from .stack import counter_delta, cycle_rate, in_window, navigate_window, period_errors, start_stack
+from .taplog import SIP_IDS, tap_log
 
 BAUDS = (9600, 38400, 115200)
 CYCLE = 0.1  # s, SIP period (§2.5)
