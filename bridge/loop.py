@@ -16,8 +16,9 @@ from dataclasses import dataclass, replace
 from importlib import metadata
 from typing import Any
 
-from control.navigator import FusedNavigator, NavigatorConfig
+from control.navigator import NavigatorConfig
 from control.outcome import ArrivalConfig, position_sigma
+from control.planned import make_navigator
 from protocol import RobotState, commands_si
 from protocol.laser import DEFAULT_MOUNT, MAX_RANGE, LaserScan
 
@@ -215,7 +216,9 @@ class Daemon:
             params = self.link.params
             assert params is not None
             if self._nav_geometry != params.name:
-                self.machine.navigator = FusedNavigator(self.nav_config, sonar_poses=params.sonars)
+                self.machine.navigator = make_navigator(
+                    self.cfg.nav.mode, self.nav_config, sonar_poses=params.sonars
+                )
                 self._nav_geometry = params.name
             self.ring = SonarRing(len(params.sonars), params.sonar_max_range)
             self.reflector.reset()

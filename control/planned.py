@@ -126,6 +126,29 @@ class PlannedNavigator:
         if self.mcl is not None and self.initial_pose is not None:
             self.mcl.init(self.initial_pose)
 
+    def new_goal(self) -> None:
+        """A new goal in the same frame: the plan and the controllers start over; the grid,
+        MCL and the pose estimate carry on."""
+        self.inner.new_goal()
+        self.replanner.reset()
+
+    def track(self, ranges: Sequence[float], pose: Pose, dt: float) -> Pose:
+        """Between goals: keep the pose estimate, MCL and the grid current (no command)."""
+        odom = (float(pose[0]), float(pose[1]), float(pose[2]))
+        self._inner_pose = self.inner.track(ranges, odom, dt)
+        self._odom = odom
+        est = self._inner_pose
+        if self.mcl is not None:
+            if self.mcl.n == 0:
+                self.mcl.init(self.initial_pose if self.initial_pose is not None else odom)
+            self.mcl.update(odom, ranges)
+            est = self.mcl.estimate()[0]
+        self._grids((est[0], est[1]))
+        assert self.grid is not None
+        if not self.grid.scroll_to(est[0], est[1]) or self.map_grid is None:
+            self.grid.update(est, ranges)
+        return est
+
     def set_initial_pose(self, pose: Pose, sigma: tuple[float, float, float] | None = None) -> None:
         """Re-seed MCL (map frame), e.g. from the map's home or a user's initial pose."""
         self.initial_pose = pose

@@ -75,3 +75,23 @@ def test_with_the_map_given_mcl_localises_from_a_wrong_start_and_plans_on_the_ma
     outcome, true, diag, y_max, contacts = _drive(nav, "polaroid", 120.0)
     assert outcome == "reached" and true <= 0.2
     assert diag.localizer == "mcl" and y_max > 3.0 and contacts == 0
+
+
+def test_between_goals_the_planned_navigator_keeps_its_map_and_estimate() -> None:
+    """As the daemon uses it: tracked while idle (the grid fills, the estimate follows the
+    odometry), then a new goal keeps the grid and the pose instead of starting over."""
+    world = trap_world(0)
+    sim = SimRobot(world, params_for("p2dx"), seed=1, noise=False)
+    nav = PlannedNavigator(sonar_poses=params_for("p2dx").sonars)
+    sim.command(0.2, 0.0)
+    for _ in range(20):
+        est = nav.track(list(sim.sonar_ranges()), sim.odom_pose, 0.1)
+        sim.step(0.1)
+    assert nav.grid is not None and (nav.grid.log_odds > 0).any()
+    assert math.dist(est[:2], sim.odom_pose[:2]) < 0.05
+    filled = int((nav.grid.log_odds != 0).sum())
+    nav.new_goal()
+    assert world.goal is not None
+    _, _, d = nav.step(list(sim.sonar_ranges()), sim.odom_pose, world.goal, 0.1)
+    assert math.dist(d.pose[:2], sim.odom_pose[:2]) < 0.05
+    assert int((nav.grid.log_odds != 0).sum()) >= filled
