@@ -38,6 +38,7 @@ from control.baselines import LowestCovarianceNavigator, PriorityNavigator, Sche
 from control.harness import Episode, run_episode, sonar_model_available
 from control.metrics import HIGHER_IS_BETTER, PAPER_TABLE_I, RunMetrics
 from control.navigator import FusedNavigator, NavigatorConfig
+from control.planned import PlannedNavigator
 from control.plots import format_table_i
 from protocol import params_for
 from sim_firmware.world import load_world
@@ -58,6 +59,7 @@ def navigators(sonar_model: str = "cone") -> dict[str, Factory]:
     return {
         "fused": lambda: FusedNavigator(cfg, sonar_poses=poses),
         "paper": lambda: FusedNavigator(paper, sonar_poses=poses),
+        "planned": lambda: PlannedNavigator(cfg, sonar_poses=poses),
         "priority": lambda: PriorityNavigator(cfg, sonar_poses=poses),
         "schema": lambda: SchemaNavigator(sonar_poses=poses),
         "lowest-cov": lambda: LowestCovarianceNavigator(cfg, sonar_poses=poses),
