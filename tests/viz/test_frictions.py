@@ -181,7 +181,7 @@ def test_readme_figures_are_quoted_with_date_and_command() -> None:
     control = (ROOT / "control" / "README.md").read_text()
     nav_rows = [ln for ln in sec.splitlines() if "bench.table1" in ln and ln.startswith("|")]
     assert len(nav_rows) == 2
-    assert "17 suites" in nav_rows[1] and "17 suites" in control
+    assert "2026-12-17" in nav_rows[1] and "Fifth round (lead, 2026-12-17)" in control
     for row in nav_rows:
         measured = row.split("|")[2]
         for num in re.findall(r"\d+\.\d+", measured):
