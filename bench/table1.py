@@ -35,6 +35,7 @@ from functools import lru_cache
 from typing import Any
 
 from control.navigator import FusedNavigator, NavigatorConfig
+from control.planned import PlannedNavigator
 from protocol import params_for
 from sim_firmware.lab.baselines import LowestCovarianceNavigator, PriorityNavigator, SchemaNavigator
 from sim_firmware.lab.harness import Episode, run_episode, sonar_model_available
@@ -58,6 +59,7 @@ def navigators(sonar_model: str = "cone") -> dict[str, Factory]:
     return {
         "fused": lambda: FusedNavigator(cfg, sonar_poses=poses),
         "paper": lambda: FusedNavigator(paper, sonar_poses=poses),
+        "planned": lambda: PlannedNavigator(cfg, sonar_poses=poses),
         "priority": lambda: PriorityNavigator(cfg, sonar_poses=poses),
         "schema": lambda: SchemaNavigator(sonar_poses=poses),
         "lowest-cov": lambda: LowestCovarianceNavigator(cfg, sonar_poses=poses),

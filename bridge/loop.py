@@ -15,8 +15,9 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from control.clock import ScaledClock
-from control.navigator import FusedNavigator, NavigatorConfig
+from control.navigator import NavigatorConfig
 from control.outcome import ArrivalConfig
+from control.planned import make_navigator
 from protocol import RobotState
 from protocol.session import LinkDown, LinkUp, Scanned, Sensed
 
@@ -174,7 +175,9 @@ class Daemon:
     def _on_link_up(self, ev: LinkUp) -> None:
         params = ev.params
         if self._nav_geometry != params.name:
-            self.machine.navigator = FusedNavigator(self.nav_config, sonar_poses=params.sonars)
+            self.machine.navigator = make_navigator(
+                self.cfg.nav.mode, self.nav_config, sonar_poses=params.sonars
+            )
             self._nav_geometry = params.name
         self.limiter.reset()
         self.robot = None
