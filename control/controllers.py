@@ -23,7 +23,7 @@ def sat(v: float, lim: float) -> float:
 
 
 def sinc(phi: float) -> float:
-    """sin(phi)/phi, 1 at 0 (docs/control-notes.md §1.3)."""
+    """sin(phi)/phi, 1 at 0 (docs/control-design.md §1.3)."""
     return 1.0 - phi * phi / 6.0 if abs(phi) < 1e-4 else math.sin(phi) / phi
 
 
@@ -43,7 +43,7 @@ class Controller(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class CorridorGains:
-    """Eq. 3 gains; |w| <= k1 + k2*u (Sec. III-A). docs/control-notes.md §1.3 PROPOSAL values."""
+    """Eq. 3 gains; |w| <= k1 + k2*u (Sec. III-A). docs/control-design.md §1.3 PROPOSAL values."""
 
     k1: float = 0.5  # rad/s
     a1: float = 0.5  # rad
@@ -105,7 +105,7 @@ class WallFollower:
 
 @dataclass(frozen=True, slots=True)
 class GoalGains:
-    """Sec. III-C, saturated (docs/control-notes.md §1.4): u = u_max tanh(k_rho rho) c(alpha).
+    """Sec. III-C, saturated (docs/control-design.md §1.4): u = u_max tanh(k_rho rho) c(alpha).
 
     c = cos(alpha) (paper), (1 + cos(alpha))/2 or 1: with w = k_a alpha + u sin(alpha)/rho,
     alpha' = -k_a alpha holds for any u >= 0, and V' = -rho u cos(alpha) - k_a alpha^2 < 0
@@ -159,7 +159,7 @@ class GoalSeeker:
 
 @dataclass(frozen=True, slots=True)
 class ImpedanceGains:
-    """Sec. III-D / docs/control-notes.md §1.2 PROPOSAL (force law, stiffness, local goal)."""
+    """Sec. III-D / docs/control-design.md §1.2 PROPOSAL (force law, stiffness, local goal)."""
 
     u_max: float = 0.3
     l0: float = 1.0  # m, local goal ahead (Sec. III-D)
@@ -167,7 +167,7 @@ class ImpedanceGains:
     d_min: float = 0.3  # m, force saturates
     path_half: float = 0.25  # m, echo points this close to the motion line push fully
     path_fade: float = 0.45  # m, ... and not at all beyond this
-    cos_slow: bool = True  # u ~ cos(alpha) while steering (docs/control-notes.md §1.2 step 4)
+    cos_slow: bool = True  # u ~ cos(alpha) while steering (docs/control-design.md §1.2 step 4)
     radius: float = 0.25  # m, robot disc
     ahead: float = 0.1  # m, echoes beyond this x count for the speed cap
     stop_range: float = 0.04  # m, body clearance of the closest echo ahead: stop ...

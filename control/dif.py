@@ -1,4 +1,4 @@
-"""Scalar decentralized information filter (paper Sec. II-A, docs/control-notes.md §1.6).
+"""Scalar decentralized information filter (paper Sec. II-A, docs/control-design.md §1.6).
 
 One DIF fuses u, another w. Controller i "measures" the command z_i with variance R_i:
 local filter i: i_i = S_i z_i / R_i, I_i = S_i / R_i (R_i = inf or S_i = 0 -> no information);

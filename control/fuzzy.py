@@ -1,4 +1,4 @@
-"""Fuzzy covariance assignment (paper Sec. II-B, refs [7], [8]; docs/control-notes.md §1.1).
+"""Fuzzy covariance assignment (paper Sec. II-B, refs [7], [8]; docs/control-design.md §1.1).
 
 The rule base is DATA: membership functions per input variable and rules as tables
 (antecedent in conjunctive normal form, consequents as singleton log10-covariance terms),
@@ -73,7 +73,7 @@ def NOT(var: str, term: str) -> Atom:
     return Atom(var, term, True)
 
 
-# docs/control-notes.md §1.1 rule table (R1..R8); d_f is the path clearance d_path, R2 gives OA LOW.
+# docs/control-design.md §1.1 rule table (R1..R8); d_f is the path clearance d_path, R2: OA LOW.
 PAPER_RULES = RuleBase(
     inputs={
         "d_path": _DIST,

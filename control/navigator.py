@@ -41,7 +41,7 @@ _GUIDES = ("CN", "WF_L", "WF_R")  # the controllers that follow the environment
 class NavigatorConfig:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     corridor: CorridorGains = field(default_factory=CorridorGains)
-    d_wall: float = 0.7  # m, wall-following distance (docs/control-notes.md §1.3)
+    d_wall: float = 0.7  # m, wall-following distance (docs/control-design.md §1.3)
     goal: GoalGains = field(default_factory=GoalGains)
     impedance: ImpedanceGains = field(default_factory=ImpedanceGains)
     rules: RuleBase = PAPER_RULES

@@ -1,4 +1,4 @@
-"""Sonar-ring features for the fused navigator (paper Sec. III, docs/control-notes.md §1.3, §1.5).
+"""Sonar-ring features for the fused navigator (paper Sec. III, docs/control-design.md §1.3, §1.5).
 
 Pure Python scalars: 16-element work is faster without numpy. Robot frame: x forward, y left.
 """
@@ -24,7 +24,7 @@ class SonarPoseLike(Protocol):
     def heading(self) -> float: ...
 
 
-# docs/control-notes.md §1.5: the 8 front discs plus the two lateral rear discs (10 sonars,
+# docs/control-design.md §1.5: the 8 front discs plus the two lateral rear discs (10 sonars,
 # paper Sec. V).
 PAPER_SONARS: tuple[int, ...] = (0, 1, 2, 3, 4, 5, 6, 7, 8, 15)
 
@@ -274,7 +274,7 @@ class Perception:
             width = dist_l + dist_r
             phi = 0.5 * (phi_l + phi_r)
         else:
-            width = d_l + d_r + ring.lateral_span  # docs/control-notes.md §1.1 W
+            width = d_l + d_r + ring.lateral_span  # docs/control-design.md §1.1 W
             phi = phi_l if wall_l else phi_r
         x_tilde = 0.5 * (dist_r - dist_l)
         corridor = wall_l and wall_r and cfg.corridor_min < width < cfg.corridor_max

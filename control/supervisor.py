@@ -1,4 +1,4 @@
-"""Supervisor of paper Sec. IV (docs/control-notes.md §1.7, PROPOSAL thresholds tuned in README).
+"""Supervisor of paper Sec. IV (docs/control-design.md §1.7, PROPOSAL thresholds tuned in README).
 
 (a) out-of-context controllers get S_i = 0 (infinite covariance);
 (b) if V = sum S_i V_i (eq. 9) grows, every controller whose V_i grows is deactivated;

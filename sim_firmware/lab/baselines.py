@@ -1,4 +1,4 @@
-"""Behaviour-coordination baselines on the navigator interface (docs/control-notes.md §4).
+"""Behaviour-coordination baselines on the navigator interface (docs/control-design.md §4).
 
 - PriorityNavigator: subsumption-style fixed priorities OA > CN > WF > GS with hysteresis.
 - LowestCovarianceNavigator: same controllers, covariances and supervisor as the fused
@@ -80,7 +80,7 @@ class PriorityNavigator(FusedNavigator):
 
 @dataclass(frozen=True, slots=True)
 class SchemaConfig:
-    """docs/control-notes.md §4.1 PROPOSAL gains."""
+    """docs/control-design.md §4.1 PROPOSAL gains."""
 
     g_goal: float = 1.0
     g_obs: float = 1.5

@@ -1,4 +1,4 @@
-"""Table I performance indexes exactly as paper Sec. V defines them (docs/control-notes.md §1.8).
+"""Table I performance indexes exactly as paper Sec. V defines them (docs/control-design.md §1.8).
 
 safety = min sonar reading over the run; average linear speed = travelled distance / elapsed
 time; smoothness = mean |theta_k - theta_{k-1}| per 0.1 s sample, degrees; travelled distance;

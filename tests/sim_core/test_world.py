@@ -11,7 +11,7 @@ import pytest
 
 from sim_firmware.world import BUNDLED_WORLDS, World, WorldFormatError, load_world
 
-# the office walls as reconstructed (docs/control-notes.md §2), verbatim.
+# the office walls as reconstructed (docs/control-design.md §2), verbatim.
 OFFICE_WALLS = [
     (-1.0, -0.7, -1.0, 0.7),
     (-1.0, 0.7, 7.8, 0.7),
