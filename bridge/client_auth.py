@@ -9,8 +9,11 @@ Passwords are only ever read from files (never a flag: it would show in ``ps``).
 from __future__ import annotations
 
 import argparse
+import signal
+import threading
 from collections.abc import Mapping
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import zenoh
@@ -70,3 +73,15 @@ def auth_fragment(ap: argparse.ArgumentParser, args: argparse.Namespace) -> dict
     except ValueError as e:
         ap.error(str(e))
     return frag or None
+
+
+def stop_on_signals() -> threading.Event:
+    """An event that SIGTERM or SIGINT sets: the long-running tools' clean stop."""
+    stop = threading.Event()
+
+    def on_signal(_s: int, _f: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    return stop

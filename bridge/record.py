@@ -15,18 +15,16 @@ from __future__ import annotations
 import argparse
 import json
 import queue
-import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import zenoh
 
-from .client_auth import add_client_flags, client_setup
+from .client_auth import add_client_flags, client_setup, stop_on_signals
 from .runreport import Recording
 from .version import add_version_flag
 
@@ -155,13 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_version_flag(ap)
     args = ap.parse_args(argv)
     prefix, conf = client_setup(ap, args)
-    stop = threading.Event()
-
-    def on_signal(_s: int, _f: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop = stop_on_signals()
     rec = McapRecorder(Path(args.out))
     rc, state = EXIT_OK, dict[str, Any]()
     start = time.monotonic()

@@ -15,15 +15,12 @@ from __future__ import annotations
 
 import argparse
 import queue
-import signal
 import sys
-import threading
 from collections.abc import Sequence
-from types import FrameType
 
 import zenoh
 
-from .client_auth import add_client_flags, client_setup
+from .client_auth import add_client_flags, client_setup, stop_on_signals
 from .version import add_version_flag
 
 
@@ -113,13 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .record import Tap
 
     prefix, conf = client_setup(ap, args)
-    stop = threading.Event()
-
-    def on_signal(_s: int, _f: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop = stop_on_signals()
     ctx = foxglove.Context()
     out = FoxgloveOut(ctx)
     server = foxglove.start_server(
