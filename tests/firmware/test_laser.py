@@ -24,7 +24,8 @@ from sim_firmware.robot import SimRobot
 from sim_firmware.world import World, load_world
 
 from .conftest import Link, SimProcess, wall_world
-from .test_replay import collapse
+from .test_replay import collapse, feed_capture
+from .test_replay import read_capture as read_replay_capture
 
 LOG = Path(__file__).resolve().parents[1] / "protocol" / "data" / "aria-amrisim-laser-session.log"
 # The issue's byte strings: start -90, end +90, increment 1 deg (x 100), enable (extended).
@@ -43,12 +44,7 @@ HANDSHAKE = [
 
 
 def read_capture() -> list[tuple[float, str, bytes]]:
-    rows = []
-    for line in LOG.read_text().splitlines():
-        parts = line.split()
-        if len(parts) >= 3 and parts[1] in ("C>R", "R>C"):
-            rows.append((float(parts[0]), parts[1], bytes.fromhex("".join(parts[2:]))))
-    return rows
+    return read_replay_capture(LOG)
 
 
 def test_capture_contains_the_issue_laser_commands() -> None:
@@ -63,19 +59,8 @@ def replay(world: World) -> tuple[list[tuple[float, Packet]], Firmware]:
     fw = Firmware(
         robot, p, SyncReply("AMRISim", "Pioneer", "p3dx-sh"), transport="tcp", laser=SimLaser()
     )
-    dec = StreamDecoder()
-    out: list[tuple[float, Packet]] = []
-    inputs = [(t, b) for t, d, b in read_capture() if d == "C>R"]
-    t, i = 0.0, 0
-    end = read_capture()[-1][0]
-    while t < end:
-        t = round(t + 0.001, 6)
-        while i < len(inputs) and inputs[i][0] <= t:
-            fw.receive_data(inputs[i][1], t)
-            i += 1
-        fw.advance(t)
-        out.extend((t, pk) for pk in dec.feed(fw.data_to_send()))
-    return out, fw
+    cap = read_capture()
+    return feed_capture(fw, cap, cap[-1][0]), fw
 
 
 def test_replay_laser_capture_reply_types_in_capture_order() -> None:

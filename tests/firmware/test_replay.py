@@ -22,9 +22,10 @@ from sim_firmware.world import load_world
 LOG = Path(__file__).resolve().parents[1] / "protocol" / "data" / "aria-amrisim-session.log"
 
 
-def read_capture() -> list[tuple[float, str, bytes]]:
+def read_capture(log: Path = LOG) -> list[tuple[float, str, bytes]]:
+    """A capture's packets as (seconds, direction, bytes)."""
     rows = []
-    for line in LOG.read_text().splitlines():
+    for line in log.read_text().splitlines():
         parts = line.split()
         if len(parts) >= 3 and parts[1] in ("C>R", "R>C"):
             rows.append((float(parts[0]), parts[1], bytes.fromhex("".join(parts[2:]))))
@@ -40,11 +41,18 @@ def replay() -> tuple[list[tuple[float, Packet]], Firmware]:
     p = params_for("p3dx-sh")
     robot = SimRobot(load_world("empty"), p, seed=1, noise=False)
     fw = Firmware(robot, p, SyncReply("AMRISim", "Pioneer", "p3dx-sh"), transport="tcp")
+    return feed_capture(fw, read_capture(), 4.6), fw
+
+
+def feed_capture(
+    fw: Firmware, capture: list[tuple[float, str, bytes]], end: float
+) -> list[tuple[float, Packet]]:
+    """The capture's C>R bytes into ``fw`` at their times (1 ms steps) until ``end``; the
+    packets it answers with, stamped."""
     dec = StreamDecoder()
     out: list[tuple[float, Packet]] = []
-    inputs = [(t, b) for t, d, b in read_capture() if d == "C>R"]
+    inputs = [(t, b) for t, d, b in capture if d == "C>R"]
     t, i = 0.0, 0
-    end = 4.6
     while t < end:
         t = round(t + 0.001, 6)
         while i < len(inputs) and inputs[i][0] <= t:
@@ -52,7 +60,7 @@ def replay() -> tuple[list[tuple[float, Packet]], Firmware]:
             i += 1
         fw.advance(t)
         out.extend((t, pk) for pk in dec.feed(fw.data_to_send()))
-    return out, fw
+    return out
 
 
 def test_replay_reply_ids_in_capture_order() -> None:
