@@ -18,7 +18,18 @@ to merge into the daemon's session config:
 usrpwd is one-way: whoever opens a link proves itself to the side that accepts it. Links the
 daemon opens (``zenoh.connect``) authenticate the daemon (``user`` + ``password_file``) but give
 it no name for the other side, so this ACL denies all traffic on them (measured). Remote tools
-must connect *to* the daemon's ``listen`` endpoint.
+must connect *to* the daemon's ``listen`` endpoint, or the daemon connects out to a fleet router
+(``bridge/router.py``, docs/fleet.md) that enforces the ACL for it:
+
+* ``auth = "mtls"`` + ``router = "<router certificate CN>"``: TLS is mutual on the link the daemon
+  opens too, so the daemon sees the router's verified common name (measured, 1.10.2) and its own
+  ACL admits that router as operator and reader; everything else stays denied.
+* usrpwd behind a router: ``enabled = false`` (no ACL on the daemon; the router's applies) with
+  ``user`` + ``password_file`` (and ``tls_root_ca`` for a ``tls/`` endpoint): the disabled
+  fragment still carries these outgoing credentials.
+
+The ``tls_*`` files apply to every ``tls/`` endpoint, whatever ``auth`` is: the certificate and
+key serve ``listen`` (and are the client certificate under mTLS), the CA verifies the other side.
 
 The fragment holds the daemon's own password in clear (Zenoh has no password-file key): never log
 the fragment or the resulting ``zenoh.Config`` (its ``str()`` shows the password).
@@ -75,9 +86,20 @@ class AccessConfig(BaseModel):
     viewers: list[str] = Field(
         default_factory=list, description="user names (or certificate CNs) allowed to read only"
     )
-    tls_root_ca: Path | None = Field(default=None, description="mtls: CA that signs client certs")
-    tls_certificate: Path | None = Field(default=None, description="mtls: daemon certificate")
-    tls_private_key: Path | None = Field(default=None, description="mtls: daemon private key")
+    tls_root_ca: Path | None = Field(
+        default=None, description="tls/ links: CA that signs the other side's certificate"
+    )
+    tls_certificate: Path | None = Field(
+        default=None, description="tls/ links: this node's certificate (PEM)"
+    )
+    tls_private_key: Path | None = Field(
+        default=None, description="tls/ links: this node's private key (PEM, chmod 600)"
+    )
+    router: str | None = Field(
+        default=None,
+        description="mtls: certificate CN of the fleet router this daemon connects out to; "
+        "its traffic passes this ACL (the router enforces the fleet's)",
+    )
 
     @field_validator("operators", "viewers")
     @classmethod
@@ -86,7 +108,7 @@ class AccessConfig(BaseModel):
             _check_name(name)
         return v
 
-    @field_validator("user")
+    @field_validator("user", "router")
     @classmethod
     def _user(cls, v: str | None) -> str | None:
         if v is not None:
@@ -97,9 +119,17 @@ class AccessConfig(BaseModel):
     def _complete(self) -> AccessConfig:
         if (self.user is None) != (self.password_file is None):
             raise ValueError("user and password_file go together (set both or neither)")
+        if (self.tls_certificate is None) != (self.tls_private_key is None):
+            raise ValueError("tls_certificate and tls_private_key go together")
+        if self.router is not None and not (self.enabled and self.auth == "mtls"):
+            raise ValueError(
+                "router needs enabled = true and auth = 'mtls' (only a certificate names the "
+                "router on a link the daemon opens); behind a usrpwd router set enabled = false "
+                "and keep user + password_file"
+            )
         if not self.enabled:
             return self
-        if not self.operators and not self.viewers:
+        if not self.operators and not self.viewers and self.router is None:
             raise ValueError("access enabled but operators and viewers are both empty")
         if self.auth == "usrpwd" and self.users_file is None:
             raise ValueError("auth = 'usrpwd' needs users_file (a user:password dictionary)")
@@ -271,14 +301,47 @@ def acl_json5(prefix: str, operators: Sequence[str], readers: Sequence[str], fie
     }
 
 
+def tls_json5(cfg: AccessConfig, mtls: bool) -> dict:
+    """``transport.link.tls`` for the files set in ``cfg`` ({} when none): the certificate and key
+    serve ``tls/`` listen endpoints and are the client certificate under mTLS; the CA verifies
+    the other side (server certificates, and client certificates under mTLS)."""
+    tls: dict[str, Any] = {}
+    if cfg.tls_root_ca is not None:
+        tls["root_ca_certificate"] = _readable(cfg.tls_root_ca, "tls_root_ca")
+    if cfg.tls_certificate is not None and cfg.tls_private_key is not None:
+        cert = _readable(cfg.tls_certificate, "tls_certificate")
+        key = _private(cfg.tls_private_key, "tls_private_key")
+        tls.update(
+            listen_certificate=cert,
+            listen_private_key=key,
+            connect_certificate=cert,
+            connect_private_key=key,
+        )
+    if mtls:
+        tls["enable_mtls"] = True
+    return {"link": {"tls": tls}} if tls else {}
+
+
+def outgoing_json5(cfg: AccessConfig) -> dict:
+    """Credentials and TLS for links this node opens, with no ACL and no dictionary: what a
+    daemon behind a router (``enabled = false``) or a tool presents ({} when nothing is set)."""
+    transport: dict[str, Any] = tls_json5(cfg, mtls=cfg.auth == "mtls")
+    if cfg.user is not None and cfg.password_file is not None:
+        transport["auth"] = {
+            "usrpwd": {"user": cfg.user, "password": read_password(cfg.password_file)}
+        }
+    return {"transport": transport} if transport else {}
+
+
 def access_json5(prefix: str, cfg: AccessConfig) -> dict:
-    """Zenoh config fragment for the daemon ({} when disabled); files are checked here.
+    """Zenoh config fragment for the daemon; files are checked here. Disabled: only the
+    outgoing credentials (``outgoing_json5``, usually {}).
 
     Raises ValueError naming the file and the problem (missing, unreadable, mode, format, or an
     operator/viewer absent from users_file).
     """
     if not cfg.enabled:
-        return {}
+        return outgoing_json5(cfg)
     if cfg.auth == "usrpwd":
         assert cfg.users_file is not None  # model validator
         known = set(read_users(cfg.users_file))
@@ -288,24 +351,18 @@ def access_json5(prefix: str, cfg: AccessConfig) -> dict:
         usrpwd: dict[str, Any] = {"dictionary_file": str(cfg.users_file.resolve())}
         if cfg.user is not None and cfg.password_file is not None:
             usrpwd.update(user=cfg.user, password=read_password(cfg.password_file))
-        transport: dict[str, Any] = {"auth": {"usrpwd": usrpwd}}
+        transport: dict[str, Any] = {"auth": {"usrpwd": usrpwd}} | tls_json5(cfg, mtls=False)
         field = "usernames"
     else:
         assert cfg.tls_root_ca and cfg.tls_certificate and cfg.tls_private_key
-        transport = {
-            "link": {
-                "tls": {
-                    "root_ca_certificate": _readable(cfg.tls_root_ca, "tls_root_ca"),
-                    "listen_certificate": _readable(cfg.tls_certificate, "tls_certificate"),
-                    "listen_private_key": _private(cfg.tls_private_key, "tls_private_key"),
-                    "enable_mtls": True,
-                }
-            }
-        }
+        transport = tls_json5(cfg, mtls=True)
         field = "cert_common_names"
+    router = [cfg.router] if cfg.router else []
     return {
         "transport": transport,
-        "access_control": acl_json5(prefix, cfg.operators, cfg.viewers, field),
+        "access_control": acl_json5(
+            prefix, [*cfg.operators, *router], [*cfg.viewers, *router], field
+        ),
     }
 
 
@@ -333,6 +390,15 @@ def client_tls_json5(root_ca: Path, certificate: Path, private_key: Path) -> dic
     }
 
 
+def merge_json5(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
+    """``a`` with ``b`` merged in, nested objects key by key (``b`` wins on a leaf)."""
+    out = dict(a)
+    for k, v in b.items():
+        old = out.get(k)
+        out[k] = merge_json5(old, v) if isinstance(v, Mapping) and isinstance(old, Mapping) else v
+    return out
+
+
 def apply_json5(conf: zenoh.Config, fragment: Mapping[str, Any], _path: str = "") -> None:
     """Merge ``fragment`` into ``conf`` leaf by leaf (``insert_json5`` on each non-dict value)."""
     for key, value in fragment.items():
@@ -343,30 +409,50 @@ def apply_json5(conf: zenoh.Config, fragment: Mapping[str, Any], _path: str = ""
             conf.insert_json5(path, json.dumps(value))
 
 
-def exposure_warning(
-    listen: Sequence[str], cfg: AccessConfig, connect: Sequence[str] = ()
-) -> str | None:
-    """A warning for ``check-config``: API reachable unprotected, or a setting the ACL defeats."""
+def _remote(endpoints: Sequence[str]) -> list[str]:
     loopback = ("127.", "[::1]", "localhost")
-    remote = [
+    return [
         ep
-        for ep in listen
+        for ep in endpoints
         if not ep.startswith("unixsock-stream/") and not ep.split("/", 1)[-1].startswith(loopback)
     ]
+
+
+def exposure_warning(
+    listen: Sequence[str],
+    cfg: AccessConfig,
+    connect: Sequence[str] = (),
+    mode: str = "peer",
+) -> str | None:
+    """A warning for ``check-config``: API reachable unprotected, credentials in the clear, or a
+    setting the ACL defeats."""
+    remote = _remote(listen)
     if remote and not cfg.enabled:
         return (
             f"listening on {', '.join(remote)} without [access]: anyone on the network "
             "can command the robot"
         )
-    if cfg.enabled and connect:
+    usrpwd = cfg.user is not None or (cfg.enabled and cfg.auth == "usrpwd")
+    plain = [ep for ep in _remote([*listen, *connect]) if not ep.startswith(("tls/", "quic/"))]
+    if usrpwd and plain:
+        return (
+            f"user/password authentication over {', '.join(plain)}: credentials would travel "
+            "without TLS; use tls/ endpoints (and tls_root_ca, tls_certificate, tls_private_key)"
+        )
+    if cfg.enabled and connect and cfg.router is None:
         return (
             f"[access] enabled with connect = {list(connect)}: links the daemon opens carry "
             "no peer identity, so the ACL denies all traffic on them; let tools connect to the "
-            "daemon instead"
+            "daemon, or name the fleet router (access.router, auth = 'mtls')"
+        )
+    if connect and mode != "client" and (cfg.router is not None or cfg.user is not None):
+        return (
+            f"zenoh.mode = {mode!r} behind a router: use mode = 'client' (two peers that only "
+            "reach each other through a router exchange nothing with scouting off, measured)"
         )
     if cfg.enabled and cfg.auth == "mtls":
         plain = [ep for ep in listen if not ep.startswith(("tls/", "quic/"))]
-        if plain:
+        if plain and mode != "client":
             return (
                 f"auth = 'mtls' but {', '.join(plain)} is not tls/: sessions there carry no "
                 "certificate and are denied everything"

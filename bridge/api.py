@@ -18,7 +18,7 @@ from typing import Any
 import zenoh
 from pydantic import BaseModel, ValidationError
 
-from .access import AccessConfig, access_json5
+from .access import AccessConfig, access_json5, merge_json5
 from .config import ZenohSection
 from .messages import SCHEMA_VERSION, EstopCmd, GoalCmd, GoalReply, StopCmd, VelCmd
 from .zconf import session_config
@@ -116,8 +116,7 @@ class ZenohApi:
             listen=cfg.listen,
             connect=cfg.connect,
             multicast_scouting=cfg.multicast_scouting,
-            extra=_no_shm()
-            | (access_json5(prefix, access) if access is not None and access.enabled else {}),
+            extra=merge_json5(_no_shm(), access_json5(prefix, access) if access else {}),
         )
         self.session = zenoh.open(conf)
         try:

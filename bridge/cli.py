@@ -61,7 +61,7 @@ def check_access(cfg: BridgeConfig) -> str | None:
         access_json5(cfg.key_prefix, cfg.access)
     except ValueError as e:
         raise ConfigError(f"invalid configuration (access): {e}") from None
-    return exposure_warning(cfg.zenoh.listen, cfg.access, cfg.zenoh.connect)
+    return exposure_warning(cfg.zenoh.listen, cfg.access, cfg.zenoh.connect, cfg.zenoh.mode)
 
 
 def zenoh_error_text(err: Exception, listen: Sequence[str]) -> str:
@@ -111,10 +111,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     if cfg.access.enabled:
         log.info(
-            "access control on (%s): operators %s, viewers %s",
+            "access control on (%s): operators %s, viewers %s, router %s",
             cfg.access.auth,
             cfg.access.operators,
             cfg.access.viewers,
+            cfg.access.router or "-",
         )
     try:
         daemon.run()

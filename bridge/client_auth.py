@@ -11,14 +11,13 @@ from __future__ import annotations
 import argparse
 import signal
 import threading
-from collections.abc import Mapping
 from pathlib import Path
 from types import FrameType
 from typing import Any
 
 import zenoh
 
-from .access import client_tls_json5, client_usrpwd_json5
+from .access import client_tls_json5, client_usrpwd_json5, merge_json5
 from .zconf import DEFAULT_ENDPOINT, client_config
 
 
@@ -50,13 +49,6 @@ def add_auth_flags(ap: argparse.ArgumentParser) -> None:
     g.add_argument("--tls-key", type=Path, metavar="PEM", help="client private key (chmod 600)")
 
 
-def _merge(a: dict[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and k in out else v
-    return out
-
-
 def auth_fragment(ap: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, Any] | None:
     """Zenoh config fragment for the flags given (None: none); bad flags or files -> ap.error."""
     frag: dict[str, Any] = {}
@@ -64,12 +56,12 @@ def auth_fragment(ap: argparse.ArgumentParser, args: argparse.Namespace) -> dict
         if (args.user is None) != (args.password_file is None):
             ap.error("--user and --password-file go together")
         if args.user is not None:
-            frag = _merge(frag, client_usrpwd_json5(args.user, args.password_file))
+            frag = merge_json5(frag, client_usrpwd_json5(args.user, args.password_file))
         tls = (args.tls_ca, args.tls_cert, args.tls_key)
         if any(t is not None for t in tls) and not all(t is not None for t in tls):
             ap.error("--tls-ca, --tls-cert and --tls-key go together")
         if all(t is not None for t in tls):
-            frag = _merge(frag, client_tls_json5(*tls))
+            frag = merge_json5(frag, client_tls_json5(*tls))
     except ValueError as e:
         ap.error(str(e))
     return frag or None

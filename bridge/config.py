@@ -242,6 +242,14 @@ class ZenohSection(_Section):
         return v
 
 
+class StateSection(_Section):
+    dir: Path | None = Field(
+        default=None,
+        description="e-stop state file directory (unset: $STATE_DIRECTORY from systemd "
+        "StateDirectory=, else not persisted; bridge/estop_state.py)",
+    )
+
+
 class LogSection(_Section):
     level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
 
@@ -255,6 +263,7 @@ class BridgeConfig(_Section):
     nav: NavSection = NavSection()
     zenoh: ZenohSection = ZenohSection()
     access: AccessConfig = AccessConfig()  # remote access: README, 'Remote access'
+    state: StateSection = StateSection()  # the e-stop across restarts
     log: LogSection = LogSection()
 
     @property

@@ -23,6 +23,7 @@ from protocol.session import LinkDown, LinkUp, Scanned, Sensed
 
 from .api import EstopRequest, GoalRequest, Request, StopRequest, VelRequest, ZenohApi
 from .config import BridgeConfig, NavSection, localization_fields
+from .estop_state import EstopStore, state_dir
 from .limits import VelocityLimiter
 from .link import LinkEvent, LinkSettings, RobotLink, StateChanged
 from .messages import GoalReply, Info, LoopStats, Nav, Status
@@ -138,6 +139,11 @@ class Daemon:
         self.session = self.link.session
         self.api: ZenohApi | None = None
         self._last_out = Output(0.0, 0.0, motion=False)
+        # the latched e-stop survives a restart (bridge/estop_state.py)
+        self.estop_store = EstopStore(state_dir(cfg.state.dir))
+        restored = self.estop_store.load()
+        if restored.engaged:
+            self.machine.engage_estop(self.clock.now(), restored.detail)
 
     # --- link events ------------------------------------------------------------------------
 
@@ -268,9 +274,11 @@ class Daemon:
             if req.engage:
                 log.warning("e-stop engaged")
                 m.engage_estop(now)
+                self.estop_store.save(True, "engaged on cmd/estop")
             else:
                 log.warning("e-stop cleared")
                 m.clear_estop()
+                self.estop_store.save(False, "cleared on cmd/estop")
 
     def goal_reply(self, d: Decision) -> GoalReply:
         """The answer on ``<p>/goal``: an accepted goal states the acceptance rule in force."""
@@ -351,7 +359,7 @@ class Daemon:
         api.publish("nav", self.nav(now))
 
     def status(self, now: float) -> Status:
-        return status_msg(
+        msg = status_msg(
             now,
             self.link,
             self.robot,
@@ -366,6 +374,8 @@ class Daemon:
             ),
             self.api.bad_commands if self.api else 0,
         )
+        err = self.estop_store.error
+        return msg.model_copy(update={"state_error": err}) if err else msg
 
     def nav(self, now: float) -> Nav:
         return nav_msg(now, self.machine, self._last_out)

@@ -123,6 +123,7 @@ class Status(_Msg):
     bumpers_rear: int = 0
     robot_estop: bool = False  # the robot's own e-stop button (flags bit 5)
     estop: bool = False  # the daemon's latched e-stop
+    state_error: str | None = None  # e-stop state file missing/corrupt/unwritable (estop held)
     mode: Mode
     mode_detail: str = ""  # why the mode was entered (e.g. "rear bumper pressed")
     loop: LoopStats

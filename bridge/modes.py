@@ -161,10 +161,10 @@ class ModeMachine:
             self._set("stopped", "stop requested")
         self._pending_stop = True
 
-    def engage_estop(self, now: float) -> None:
+    def engage_estop(self, now: float, detail: str = "e-stop engaged") -> None:
         if self.goal is not None:
             self._end_goal("estop", now, "e-stop engaged")
-        self._set("estop", "e-stop engaged")
+        self._set("estop", detail)
         self._pending_estop = True
 
     def clear_estop(self) -> None:
