@@ -358,12 +358,25 @@ def access_json5(prefix: str, cfg: AccessConfig) -> dict:
         transport = tls_json5(cfg, mtls=True)
         field = "cert_common_names"
     router = [cfg.router] if cfg.router else []
-    return {
-        "transport": transport,
-        "access_control": acl_json5(
-            prefix, [*cfg.operators, *router], [*cfg.viewers, *router], field
-        ),
-    }
+    acl = acl_json5(prefix, [*cfg.operators, *router], [*cfg.viewers, *router], field)
+    if cfg.router:
+        # the router forwards its clients' subscriptions as they are: a tool subscribing
+        # pioneer/*/status declares a key outside <p>/**, which reader-subscribe would deny (and
+        # the daemon would never send); only the daemon's own keys still go out (daemon-out)
+        acl["rules"].append(
+            {
+                "id": "router-declarations",
+                "messages": list(READER_IN),
+                "flows": ["ingress"],
+                "permission": "allow",
+                "key_exprs": ["**"],
+            }
+        )
+        acl["subjects"].append({"id": "router", field: router})
+        acl["policies"].append(
+            {"id": "router", "rules": ["router-declarations"], "subjects": ["router"]}
+        )
+    return {"transport": transport, "access_control": acl}
 
 
 def client_usrpwd_json5(user: str, password_file: Path) -> dict:

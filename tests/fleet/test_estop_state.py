@@ -1,0 +1,88 @@
+"""The latched e-stop across daemon restarts: the state file itself (in-process), then a real
+daemon process killed with SIGKILL and started again on the same state directory."""
+
+from __future__ import annotations
+
+import json
+import signal
+from pathlib import Path
+
+from bridge.estop_state import MARKER, STATE_FILE, EstopStore, state_dir
+from sim_firmware.launch import free_port
+from tests.bridge.procs import start_daemon, watcher
+from tests.fleet.rig import SCALE, sim_url, write_toml
+
+
+def test_state_dir_from_config_or_systemd() -> None:
+    assert state_dir(Path("/x"), {"STATE_DIRECTORY": "/var/lib/a"}) == Path("/x")
+    assert state_dir(None, {"STATE_DIRECTORY": "/var/lib/a:/var/lib/b"}) == Path("/var/lib/a")
+    assert state_dir(None, {}) is None
+
+
+def test_first_start_then_engaged_then_errors(tmp_path: Path) -> None:
+    d = tmp_path / "state"
+    first = EstopStore(d)
+    assert not first.load().engaged and first.error is None  # first start: clear, file written
+    assert (d / MARKER).exists() and not json.loads((d / STATE_FILE).read_text())["engaged"]
+    first.save(True, "engaged on cmd/estop")
+    again = EstopStore(d).load()
+    assert again.engaged and "before the restart" in again.detail
+    assert [p.name for p in d.iterdir() if p.name.startswith(f".{STATE_FILE}.")] == []  # no tmp
+    (d / STATE_FILE).write_text('{"engaged": fal')  # corrupt
+    bad = EstopStore(d)
+    r = bad.load()
+    assert r.engaged and bad.error is not None and "corrupt" in bad.error
+    bad.save(False, "cleared on cmd/estop")  # clearing heals the file and the error
+    assert bad.error is None and not EstopStore(d).load().engaged
+    (d / STATE_FILE).unlink()  # it existed (marker), now gone: an error, not a first start
+    gone = EstopStore(d)
+    assert gone.load().engaged and gone.error is not None and "missing" in gone.error
+
+
+def test_estop_survives_sigkill_and_restart(tmp_path: Path) -> None:
+    state = tmp_path / "state"
+    conf = write_toml(tmp_path / "bridge.toml", {"state": {"dir": state}})
+    ep = f"tcp/127.0.0.1:{free_port()}"
+
+    def daemon():  # type: ignore[no-untyped-def]
+        return start_daemon(
+            tmp_path, port=sim_url(1), endpoint=ep, scale=SCALE, extra=("--config", str(conf))
+        )
+
+    d = daemon()
+    try:
+        with watcher(ep, "pioneer/t1") as w:
+            w.wait_for(lambda w: w.status.link == "connected", 20, "link")
+            assert w.status.state_error is None and not w.status.estop
+            w.put("cmd/estop", {"action": "engage"})
+            w.wait_for(lambda w: w.status.estop, 5, "e-stop engaged")
+        assert json.loads((state / STATE_FILE).read_text())["engaged"]
+        d.stop(signal.SIGKILL)
+        d = daemon()
+        with watcher(ep, "pioneer/t1") as w:
+            w.wait_for(lambda w: w.status.link == "connected", 20, "link after restart")
+            st = w.status
+            assert st.estop and st.mode == "estop" and "before the restart" in st.mode_detail
+            assert st.state_error is None
+            reply = w.goal(0.5, 0.0)
+            assert not reply.accepted and "e-stop" in (reply.reason or "")
+            w.put("cmd/estop", {"action": "clear"})
+            w.wait_for(lambda w: not w.status.estop, 5, "e-stop cleared")
+            assert w.goal(0.5, 0.0).accepted
+        d.stop(signal.SIGKILL)
+        (state / STATE_FILE).write_text("not json")
+        d = daemon()
+        with watcher(ep, "pioneer/t1") as w:
+            w.wait_for(lambda w: w.status.link == "connected", 20, "link, corrupt file")
+            st = w.status
+            assert st.estop and st.state_error is not None and "corrupt" in st.state_error
+            assert not w.goal(0.5, 0.0).accepted
+        d.stop(signal.SIGKILL)
+        (state / STATE_FILE).unlink()
+        d = daemon()
+        with watcher(ep, "pioneer/t1") as w:
+            w.wait_for(lambda w: w.status.link == "connected", 20, "link, file gone")
+            assert w.status.estop and "missing" in (w.status.state_error or "")
+    finally:
+        d.stop()
+    assert "Traceback" not in d.text()
