@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-UNITS = ("pioneer-bridge.service", "pioneer-sim.service")
+UNITS = ("pioneer-bridge.service", "pioneer-sim.service", "pioneer-router.service")
 INSTALL_VENV = "/opt/pioneer-bridge/venv"
 
 
@@ -44,6 +44,17 @@ def test_bridge_unit_contract() -> None:
     assert "WatchdogSec" in s and s["SupplementaryGroups"] == "dialout"
     assert s["ProtectSystem"] == "strict" and "PrivateDevices" not in s
     assert s["ExecStart"].startswith(INSTALL_VENV + "/bin/pioneer-bridge run")
+
+
+def test_router_unit_contract() -> None:
+    s = _service("pioneer-router.service")
+    assert s["Type"] == "notify" and s["Restart"] == "on-failure" and "WatchdogSec" in s
+    assert (
+        s["ExecStart"]
+        == INSTALL_VENV + "/bin/pioneer-router --config /etc/pioneer-router/router.toml"
+    )
+    assert s["ExecStartPre"] == s["ExecStart"] + " --check"
+    assert s["PrivateDevices"] == "yes" and s["ProtectSystem"] == "strict"
 
 
 def test_udev_rule_makes_dev_pioneer() -> None:
