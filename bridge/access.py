@@ -403,6 +403,14 @@ def client_tls_json5(root_ca: Path, certificate: Path, private_key: Path) -> dic
     }
 
 
+def client_server_tls_json5(root_ca: Path) -> dict:
+    """Fragment for a tool that only verifies the other side's certificate (no client
+    certificate: user/password over TLS)."""
+    return {
+        "transport": {"link": {"tls": {"root_ca_certificate": _readable(root_ca, "tls root CA")}}}
+    }
+
+
 def merge_json5(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
     """``a`` with ``b`` merged in, nested objects key by key (``b`` wins on a leaf)."""
     out = dict(a)

@@ -2,7 +2,8 @@
 to authenticate with it.
 
 `--user U --password-file F` (both or neither) authenticate with the daemon's usrpwd dictionary;
-`--tls-ca/--tls-cert/--tls-key` (all or none) with a client certificate on a ``tls/`` endpoint.
+`--tls-ca/--tls-cert/--tls-key` with a client certificate on a ``tls/`` endpoint (mutual TLS);
+`--tls-ca` alone only verifies the other side (user/password over TLS to a fleet router).
 Passwords are only ever read from files (never a flag: it would show in ``ps``).
 """
 
@@ -17,7 +18,12 @@ from typing import Any
 
 import zenoh
 
-from .access import client_tls_json5, client_usrpwd_json5, merge_json5
+from .access import (
+    client_server_tls_json5,
+    client_tls_json5,
+    client_usrpwd_json5,
+    merge_json5,
+)
 from .zconf import DEFAULT_ENDPOINT, client_config
 
 
@@ -58,10 +64,14 @@ def auth_fragment(ap: argparse.ArgumentParser, args: argparse.Namespace) -> dict
         if args.user is not None:
             frag = merge_json5(frag, client_usrpwd_json5(args.user, args.password_file))
         tls = (args.tls_ca, args.tls_cert, args.tls_key)
-        if any(t is not None for t in tls) and not all(t is not None for t in tls):
-            ap.error("--tls-ca, --tls-cert and --tls-key go together")
+        if (args.tls_cert is None) != (args.tls_key is None) or (
+            args.tls_cert is not None and args.tls_ca is None
+        ):
+            ap.error("--tls-cert and --tls-key go together, with --tls-ca")
         if all(t is not None for t in tls):
             frag = merge_json5(frag, client_tls_json5(*tls))
+        elif args.tls_ca is not None:
+            frag = merge_json5(frag, client_server_tls_json5(args.tls_ca))
     except ValueError as e:
         ap.error(str(e))
     return frag or None

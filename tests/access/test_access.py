@@ -10,9 +10,6 @@ proved the path live; loopback latency measured here is < 1 ms, so the bound is 
 from __future__ import annotations
 
 import contextlib
-import os
-import shutil
-import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -33,6 +30,7 @@ from bridge.access import (
     read_users,
 )
 from bridge.zconf import session_config
+from sim_firmware.lab.certs import TestCA
 from sim_firmware.launch import free_port
 
 P = "pioneer/acl1"
@@ -323,28 +321,13 @@ def test_links_the_daemon_opens_carry_its_credentials_but_get_no_traffic(
 # --- mutual TLS -----------------------------------------------------------------------------
 
 
-def _openssl(*args: str, cwd: Path) -> None:
-    subprocess.run(["openssl", *args], cwd=cwd, check=True, capture_output=True, timeout=30)
-
-
 @pytest.fixture(scope="module")
 def pki(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    if shutil.which("openssl") is None:
-        pytest.skip("openssl CLI not installed")
+    """ca.pem and <cn>.pem / <cn>.key (X.509 v3, SANs localhost and 127.0.0.1), made now."""
     d = tmp_path_factory.mktemp("pki")
-    _openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out",
-             "ca.pem", "-days", "1", "-subj", "/CN=test-ca", cwd=d)  # fmt: skip
+    ca = TestCA(d, name="ca")
     for cn in ("robot", "operator", "viewer"):
-        _openssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", f"{cn}.key", "-out",
-                 f"{cn}.csr", "-subj", f"/CN={cn}", cwd=d)  # fmt: skip
-        # X.509 v3 needed (a v1 client cert, i.e. no -extfile, was refused); the server needs a
-        # SAN for the address it is reached at, a client cert only needs the CN.
-        ext = "subjectAltName=IP:127.0.0.1" if cn == "robot" else "extendedKeyUsage=clientAuth"
-        (d / f"{cn}.ext").write_text(ext + "\n")
-        _openssl("x509", "-req", "-in", f"{cn}.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
-                 "-CAcreateserial", "-out", f"{cn}.pem", "-days", "1", "-extfile", f"{cn}.ext",
-                 cwd=d)  # fmt: skip
-        os.chmod(d / f"{cn}.key", 0o600)
+        ca.issue(cn)
     return d
 
 

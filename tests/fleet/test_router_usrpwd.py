@@ -146,3 +146,19 @@ def test_check_config_warns_about_passwords_without_tls(tmp_path: Path) -> None:
         timeout=30,
     )
     assert r.returncode == 0 and "warning" not in r.stdout, r.stdout
+
+
+def test_cli_tools_through_the_router(rig: tuple[str, Pki, dict, Proc]) -> None:
+    """pioneer-goal with user/password and --tls-ca alone (server-side TLS) via the router."""
+    ep, pki, pw, r1 = rig
+    base = [sys.executable, "-m", "bridge.goal_cli", "0.3", "0", "--name", "r1"]
+    base += ["--connect", ep, "--tls-ca", str(pki.ca.cert), "--wait", "2"]
+
+    def goal_as(user: str) -> subprocess.CompletedProcess[str]:
+        cmd = [*base, "--user", user, "--password-file", str(pw[user])]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=30)
+
+    r = goal_as("viewer")
+    assert r.returncode == 3, (r.returncode, r.stdout, r.stderr)  # no answer: refused
+    r = goal_as("op")
+    assert r.returncode in (0, 5) and "accepted" in r.stdout, (r.returncode, r.stdout, r.stderr)
