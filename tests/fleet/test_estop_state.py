@@ -1,5 +1,6 @@
-"""The latched e-stop across daemon restarts: the state file itself (in-process), then a real
-daemon process killed with SIGKILL and started again on the same state directory."""
+"""The latched e-stop across daemon restarts: the state file itself (in-process: first start,
+engaged, corrupt, deleted), then a real daemon process killed with SIGKILL and started again on
+the same state directory (engaged and refusing goals; cleared; a corrupt file reported)."""
 
 from __future__ import annotations
 
@@ -77,12 +78,7 @@ def test_estop_survives_sigkill_and_restart(tmp_path: Path) -> None:
             st = w.status
             assert st.estop and st.state_error is not None and "corrupt" in st.state_error
             assert not w.goal(0.5, 0.0).accepted
-        d.stop(signal.SIGKILL)
-        (state / STATE_FILE).unlink()
-        d = daemon()
-        with watcher(ep, "pioneer/t1") as w:
-            w.wait_for(lambda w: w.status.link == "connected", 20, "link, file gone")
-            assert w.status.estop and "missing" in (w.status.state_error or "")
+        # a deleted file is the same kind of error: test_first_start_then_engaged_then_errors
     finally:
         d.stop()
     assert "Traceback" not in d.text()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -121,19 +122,15 @@ def mtls(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
         assert "Traceback" not in p.text(), p.text()
 
 
-def _stop_arrives(fleet: Fleet, robot: str, tag: int) -> None:
+def _stop_arrives(fleet: Fleet, robot: str) -> None:
     """Operator control: a stop put on ``robot`` must be delivered (its log says so)."""
     before = fleet.robots[robot].text().count("stop requested")
     with zenoh.open(tool_config(fleet.endpoint, fleet.pki, "op")) as s:
         s.put(f"pioneer/{robot}/cmd/stop", json.dumps({}))
-        end_count = before + 1
-        wait_log_count(fleet.robots[robot], "stop requested", end_count)
-    _ = tag
+        wait_log_count(fleet.robots[robot], "stop requested", before + 1)
 
 
 def wait_log_count(p: Proc, text: str, n: int, timeout: float = TIMEOUT) -> None:
-    import time
-
     end = time.monotonic() + timeout
     while p.text().count(text) < n:
         if time.monotonic() > end:
@@ -163,7 +160,7 @@ def test_viewer_reads_but_its_commands_are_refused(mtls: Fleet) -> None:
         assert len(info) == 1 and json.loads(info[0])["key_prefix"] == "pioneer/r1"
         assert goal(s, "pioneer/r1", 0.3, timeout=NEGATIVE_WAIT) == []  # refused at the router
         s.put("pioneer/r1/cmd/estop", json.dumps({"action": "engage"}))
-        _stop_arrives(mtls, "r1", 1)  # the path is live: an operator's command got through
+        _stop_arrives(mtls, "r1")  # the path is live: an operator's command got through
         assert not inbox.wait(
             lambda _: bool((status_of(inbox, "pioneer/r1") or {})["estop"]), NEGATIVE_WAIT
         )
@@ -178,7 +175,7 @@ def test_no_certificate_or_another_ca_gets_nothing(mtls: Fleet, who: str | None)
     fails, a client-mode open() raises (measured with 1.10.2)."""
     with pytest.raises(zenoh.ZError):
         zenoh.open(tool_config(mtls.endpoint, mtls.pki, who))
-    _stop_arrives(mtls, "r1", 2)
+    _stop_arrives(mtls, "r1")
     assert "e-stop engaged" not in mtls.robots["r1"].text()
 
 
@@ -211,7 +208,7 @@ def test_robot2_cannot_publish_under_robot1(mtls: Fleet) -> None:
         assert _put_until_seen(r2, inbox, "pioneer/r2/forged", "own")
         r2.put("pioneer/r1/forged", "by-r2")
         r2.put("pioneer/r1/cmd/estop", json.dumps({"action": "engage"}))
-        _stop_arrives(mtls, "r1", 3)
+        _stop_arrives(mtls, "r1")
         assert not inbox.wait(lambda items: ("pioneer/r1/forged", "by-r2") in items, NEGATIVE_WAIT)
         # nor may it command robot 1 or read robot 1's telemetry
         assert goal(r2, "pioneer/r1", 0.2, timeout=NEGATIVE_WAIT) == []
@@ -221,8 +218,6 @@ def test_robot2_cannot_publish_under_robot1(mtls: Fleet) -> None:
 
 def _put_until_seen(s: zenoh.Session, inbox: Inbox, key: str, tag: str) -> bool:
     """Publish until the subscriber sees it (its declaration may still be on its way)."""
-    import time
-
     end = time.monotonic() + TIMEOUT
     while time.monotonic() < end:
         s.put(key, tag)

@@ -79,7 +79,9 @@ def test_bad_configs_are_refused(tmp_path: Path) -> None:
     base = EXAMPLE.read_text()
     assert "is not tls/" in _bad(base.replace('"tls/0.0.0.0', '"tcp/0.0.0.0'), tmp_path)
     assert "robots may not also be" in _bad(base.replace('["bob"]', '["pioneer1"]'), tmp_path)
-    assert "router.robots is empty" in _bad(base.replace('["pioneer1", "pioneer2"]', "[]"), tmp_path)
+    assert "router.robots is empty" in _bad(
+        base.replace('["pioneer1", "pioneer2"]', "[]"), tmp_path
+    )
     assert "one key chunk" in _bad(base.replace('"pioneer2"]', '"a/b"]'), tmp_path)
 
 
@@ -102,7 +104,7 @@ def test_usrpwd_router_checks_users_and_never_prints_passwords(tmp_path: Path) -
             },
         }
     )
-    with pytest.raises(ValueError, match="not in users_file .*pioneer2"):
+    with pytest.raises(ValueError, match=r"not in users_file .*pioneer2"):
         router_json5(cfg)
     users.write_text(users.read_text() + "pioneer2:pw-2\n")
     doc = router_json5(cfg)

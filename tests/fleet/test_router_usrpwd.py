@@ -162,3 +162,5 @@ def test_cli_tools_through_the_router(rig: tuple[str, Pki, dict, Proc]) -> None:
     assert r.returncode == 3, (r.returncode, r.stdout, r.stderr)  # no answer: refused
     r = goal_as("op")
     assert r.returncode in (0, 5) and "accepted" in r.stdout, (r.returncode, r.stdout, r.stderr)
+    gid = r.stdout.split("goal ", 1)[1].split()[0]
+    wait_log(r1, f"goal {gid} accepted", TIMEOUT)
