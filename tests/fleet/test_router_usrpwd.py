@@ -115,7 +115,9 @@ def test_usrpwd_over_tls(rig: tuple[str, Pki, dict, Proc]) -> None:
         assert not inbox.wait(lambda items: ("pioneer/r1/odom", "forged") in items, NEGATIVE_WAIT)
         sub.undeclare()
     assert "e-stop engaged" not in r1.text()
-    # a wrong password, or no TLS at all: no session
+    # no credentials, a wrong password, or no TLS at all: no session
+    with pytest.raises(zenoh.ZError):
+        zenoh.open(tool_config(ep, pki, None))
     with pytest.raises(zenoh.ZError):
         zenoh.open(_as(ep, pki, pw, "op", "wrong"))
     with pytest.raises(zenoh.ZError):
