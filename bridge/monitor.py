@@ -131,6 +131,8 @@ def render(
             f"{st.errors.junk_bytes}  link losses {st.errors.link_losses}  bad cmds "
             f"{st.errors.bad_commands}"[:WIDTH],
         ]
+        if st.state_error:  # the e-stop state file (bridge/estop_state.py)
+            lines.append(f"STATE    {st.state_error}"[:WIDTH])
     od: Odom | None = fresh("odom")
     if od is not None and link_up:
         lines.append(

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 from bridge.estop_state import MARKER, STATE_FILE, EstopStore, state_dir
@@ -78,6 +80,11 @@ def test_estop_survives_sigkill_and_restart(tmp_path: Path) -> None:
             st = w.status
             assert st.estop and st.state_error is not None and "corrupt" in st.state_error
             assert not w.goal(0.5, 0.0).accepted
+        mon = [sys.executable, "-m", "bridge.monitor", "--name", "t1", "--connect", ep]
+        r = subprocess.run(
+            [*mon, "--once", "--wait", "5"], capture_output=True, text=True, timeout=30
+        )
+        assert r.returncode == 0 and "STATE    e-stop state file" in r.stdout, r.stdout + r.stderr
         # a deleted file is the same kind of error: test_first_start_then_engaged_then_errors
     finally:
         d.stop()
