@@ -66,7 +66,7 @@ def start_router(tmp: Path, conf: Path) -> Proc:
     return Proc(p, log)
 
 
-def start_robot(tmp: Path, name: str, conf: Path, seed: int = 1) -> Proc:
+def start_robot(tmp: Path, name: str, conf: Path) -> Proc:
     log = tmp / f"daemon-{name}-{time.monotonic_ns()}.log"
     p = subprocess.Popen(
         [PY, "-m", "bridge", "run", "--config", str(conf)],

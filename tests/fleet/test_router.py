@@ -115,9 +115,9 @@ def mtls(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
         wait_telemetry(fleet)
         yield fleet
     finally:
-        for p in robots.values():
-            p.stop()
-        router.stop()
+        codes = [p.stop() for p in robots.values()]
+        codes.append(router.stop())
+    assert codes == [0] * len(codes), codes  # SIGTERM: clean exits
     for p in (router, *robots.values()):
         assert "Traceback" not in p.text(), p.text()
 
