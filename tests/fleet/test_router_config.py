@@ -55,6 +55,20 @@ def test_example_is_valid_and_documented(tmp_path: Path) -> None:
     assert DOC.read_text() == generated(tmp_path), "regenerate docs/fleet-router.json5"
 
 
+def test_printed_config_opens_a_router(tmp_path: Path) -> None:
+    """The printed JSON5 (with comments) is a zenoh config the zenoh core accepts as it is: a
+    router opens from it (zenohd parses the same format; no zenohd binary on this machine)."""
+    import zenoh
+
+    from sim_firmware.launch import free_port
+
+    ep = f"tls/127.0.0.1:{free_port()}"
+    text = generated(tmp_path).replace(ETC, str(tmp_path / "etc")).replace("tls/0.0.0.0:7447", ep)
+    conf = zenoh.Config.from_json5(text)
+    with zenoh.open(conf) as router:
+        assert str(router.zid())
+
+
 def test_policy_shape() -> None:
     doc = json.loads(DOC.read_text().split("\n", 2)[2])
     acl = doc["access_control"]
