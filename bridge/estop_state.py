@@ -17,6 +17,11 @@ Start-up (``EstopStore.load``):
   directory cannot be made or written: an error (``status.state_error``) and the e-stop is
   **engaged**, never silently cleared. Clearing it (``pioneer-estop clear``) writes a fresh file
   and ends the error.
+
+While running, ``verify()`` (from the status the daemon publishes, at most once a second) checks
+that the file is still there and parses; a file deleted or damaged under a running daemon is
+reported in ``status.state_error`` at once (the e-stop state in memory is unchanged; the next
+engage or clear rewrites the file).
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import json
 import logging
 import os
 import tempfile
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -82,9 +88,12 @@ def write_atomic(path: Path, text: str) -> None:
 class EstopStore:
     """The state file of one daemon; ``error`` is what ``status.state_error`` reports."""
 
-    def __init__(self, directory: Path | None) -> None:
+    def __init__(self, directory: Path | None, verify_every: float = 1.0) -> None:
         self.directory = directory
         self.error: str | None = None
+        self.verify_every = verify_every  # s (monotonic) between checks while running
+        self._next_verify = 0.0
+        self._verify_error = False  # ``error`` was set by verify(), not by load() or save()
 
     @property
     def path(self) -> Path | None:
@@ -129,6 +138,29 @@ class EstopStore:
         log.warning("%s", text)
         return Restored(True, text)
 
+    def verify(self) -> None:
+        """While running, at most every ``verify_every`` s: the file must still be there and
+        parse; if not, ``error`` says so (the next engage or clear rewrites it)."""
+        now = time.monotonic()
+        path = self.path
+        if path is None or now < self._next_verify:
+            return
+        self._next_verify = now + self.verify_every
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            ok = isinstance(doc, dict) and isinstance(doc.get("engaged"), bool)
+            problem = "" if ok else "is corrupt"
+        except FileNotFoundError:
+            problem = "disappeared"
+        except (OSError, UnicodeDecodeError, ValueError):
+            problem = "is unreadable or corrupt"
+        if problem and self.error is None:
+            self.error = f"e-stop state file {path} {problem} while running"
+            self._verify_error = True
+            log.error("%s", self.error)
+        elif not problem and self._verify_error:
+            self.error, self._verify_error = None, False
+
     def _write(self, engaged: bool, reason: str) -> None:
         assert self.path is not None
         doc = {"version": VERSION, "engaged": engaged, "since": _now(), "reason": reason}
@@ -147,4 +179,4 @@ class EstopStore:
             self.error = f"cannot write e-stop state {self.path}: {e.strerror}"
             log.error("%s", self.error)
             return
-        self.error = None
+        self.error, self._verify_error = None, False

@@ -374,6 +374,7 @@ class Daemon:
             ),
             self.api.bad_commands if self.api else 0,
         )
+        self.estop_store.verify()
         err = self.estop_store.error
         return msg.model_copy(update={"state_error": err}) if err else msg
 

@@ -37,6 +37,17 @@ def test_first_start_then_engaged_then_errors(tmp_path: Path) -> None:
     assert r.engaged and bad.error is not None and "corrupt" in bad.error
     bad.save(False, "cleared on cmd/estop")  # clearing heals the file and the error
     assert bad.error is None and not EstopStore(d).load().engaged
+    running = EstopStore(d, verify_every=0.0)
+    assert not running.load().engaged
+    running.verify()
+    assert running.error is None
+    (d / STATE_FILE).unlink()  # deleted under a running daemon: reported at once
+    running.verify()
+    assert running.error is not None and "disappeared while running" in running.error
+    running.save(False, "cleared on cmd/estop")
+    assert running.error is None
+    running.verify()
+    assert running.error is None
     (d / STATE_FILE).unlink()  # it existed (marker), now gone: an error, not a first start
     gone = EstopStore(d)
     assert gone.load().engaged and gone.error is not None and "missing" in gone.error
