@@ -1,6 +1,7 @@
 """The latched e-stop across daemon restarts: the state file itself (in-process: first start,
 engaged, corrupt, deleted), then a real daemon process killed with SIGKILL and started again on
-the same state directory (engaged and refusing goals; cleared; a corrupt file reported)."""
+the same state directory (engaged and refusing goals; cleared; the file deleted while running,
+then missing at the next start: reported, engaged)."""
 
 from __future__ import annotations
 
@@ -83,20 +84,22 @@ def test_estop_survives_sigkill_and_restart(tmp_path: Path) -> None:
             w.put("cmd/estop", {"action": "clear"})
             w.wait_for(lambda w: not w.status.estop, 5, "e-stop cleared")
             assert w.goal(0.5, 0.0).accepted
-        d.stop(signal.SIGKILL)
-        (state / STATE_FILE).write_text("not json")
-        d = daemon()
-        with watcher(ep, "pioneer/t1") as w:
-            w.wait_for(lambda w: w.status.link == "connected", 20, "link, corrupt file")
-            st = w.status
-            assert st.estop and st.state_error is not None and "corrupt" in st.state_error
-            assert not w.goal(0.5, 0.0).accepted
+            # deleted under the running daemon: status reports it within ~1 s (checked once a
+            # second); a corrupt or missing file at start: test_first_start_then_engaged_...
+            (state / STATE_FILE).unlink()
+            w.wait_for(lambda w: "disappeared" in (w.status.state_error or ""), 5, "state_error")
         mon = [sys.executable, "-m", "bridge.monitor", "--name", "t1", "--connect", ep]
         r = subprocess.run(
             [*mon, "--once", "--wait", "5"], capture_output=True, text=True, timeout=30
         )
         assert r.returncode == 0 and "STATE    e-stop state file" in r.stdout, r.stdout + r.stderr
-        # a deleted file is the same kind of error: test_first_start_then_engaged_then_errors
+        d.stop(signal.SIGKILL)
+        d = daemon()  # the file existed and is gone: engaged, and the error in status
+        with watcher(ep, "pioneer/t1") as w:
+            w.wait_for(lambda w: w.status.link == "connected", 20, "link, file gone")
+            st = w.status
+            assert st.estop and "missing" in (st.state_error or "")
+            assert not w.goal(0.5, 0.0).accepted
     finally:
         d.stop()
     assert "Traceback" not in d.text()
