@@ -20,12 +20,21 @@ from pydantic import BaseModel, ValidationError
 
 from .access import AccessConfig, access_json5
 from .config import ZenohSection
-from .messages import SCHEMA_VERSION, EstopCmd, GoalCmd, GoalReply, StopCmd, VelCmd
+from .messages import (
+    SCHEMA_VERSION,
+    EstopCmd,
+    GoalCmd,
+    GoalReply,
+    InitialPoseCmd,
+    InitialPoseReply,
+    StopCmd,
+    VelCmd,
+)
 from .zconf import session_config
 
 log = logging.getLogger(__name__)
 
-TELEMETRY = ("odom", "sonar", "laser", "status", "nav")
+TELEMETRY = ("odom", "sonar", "laser", "status", "nav", "map", "path")
 LOG_EVERY = 1.0  # s (wall), rate limit for "rejected ..." log lines under a flood
 
 
@@ -50,7 +59,13 @@ class EstopRequest:
     engage: bool
 
 
-Request = GoalRequest | VelRequest | StopRequest | EstopRequest
+@dataclass
+class InitialPoseRequest:
+    cmd: InitialPoseCmd
+    query: zenoh.Query | None  # None for puts on cmd/initial_pose
+
+
+Request = GoalRequest | VelRequest | StopRequest | EstopRequest | InitialPoseRequest
 
 
 class PayloadTooLarge(ValueError):
@@ -69,7 +84,8 @@ def _parse(model: type[BaseModel], payload: bytes) -> Any:
 
 
 def _query_goal(query: zenoh.Query, limit: int) -> GoalCmd:
-    """Goal from the query payload (JSON), or from selector parameters x=..;y=..;tolerance=.."""
+    """Goal from the query payload (JSON), or from selector parameters x=..;y=..;tolerance=..
+    (or name=.. for a goal of the given map)."""
     _check_size(query.payload, limit)
     if query.payload is not None and query.payload.to_bytes().strip():
         return _parse(GoalCmd, query.payload.to_bytes())
@@ -143,9 +159,11 @@ class ZenohApi:
             s.declare_subscriber(f"{p}/cmd/vel", self._on_vel),
             s.declare_subscriber(f"{p}/cmd/stop", self._on_stop),
             s.declare_subscriber(f"{p}/cmd/estop", self._on_estop),
+            s.declare_subscriber(f"{p}/cmd/initial_pose", self._on_initial_pose_put),
         ]
         self._queryables = [
             s.declare_queryable(f"{p}/goal", self._on_goal_query),
+            s.declare_queryable(f"{p}/initial_pose", self._on_initial_pose_query),
             s.declare_queryable(f"{p}/info", self._on_info),
         ]
         self._token = s.liveliness().declare_token(f"{p}/alive")
@@ -204,6 +222,26 @@ class ZenohApi:
             return
         self.requests.put(GoalRequest(cmd, query))
 
+    def _on_initial_pose_put(self, sample: zenoh.Sample) -> None:
+        try:
+            cmd = _parse(InitialPoseCmd, self._payload(sample))
+        except (ValidationError, ValueError) as e:
+            self._bad("cmd/initial_pose", e)
+            return
+        self.requests.put(InitialPoseRequest(cmd, None))
+
+    def _on_initial_pose_query(self, query: zenoh.Query) -> None:
+        try:
+            _check_size(query.payload, self.max_payload)
+            raw = query.payload.to_bytes() if query.payload is not None else b""
+            cmd = _parse(InitialPoseCmd, raw)
+        except (ValidationError, ValueError) as e:
+            self._bad("initial_pose", e)
+            why = f"invalid initial pose: {_short(e)}"
+            self.reply_initial_pose(query, InitialPoseReply(accepted=False, reason=why))
+            return
+        self.requests.put(InitialPoseRequest(cmd, query))
+
     def _on_info(self, query: zenoh.Query) -> None:
         try:
             query.reply(
@@ -236,6 +274,18 @@ class ZenohApi:
         finally:
             query.drop()  # finalise now, not at the getter's timeout
 
+    def reply_initial_pose(self, query: zenoh.Query, reply: InitialPoseReply) -> None:
+        try:
+            query.reply(
+                f"{self.prefix}/initial_pose",
+                reply.model_dump_json(),
+                encoding=zenoh.Encoding.APPLICATION_JSON,
+            )
+        except zenoh.ZError as e:
+            log.warning("initial pose reply failed: %s", e)
+        finally:
+            query.drop()
+
     def publish(self, name: str, msg: BaseModel, attachment: str | None = None) -> None:
         self._pubs[name].put(msg.model_dump_json(), attachment=attachment)
 
@@ -245,6 +295,9 @@ class ZenohApi:
         for req in self.drain():
             if isinstance(req, GoalRequest) and req.query is not None:
                 self.reply_goal(req.query, GoalReply(accepted=False, reason="daemon stopping"))
+            elif isinstance(req, InitialPoseRequest) and req.query is not None:
+                stop = InitialPoseReply(accepted=False, reason="daemon stopping")
+                self.reply_initial_pose(req.query, stop)
         try:
             self._token.undeclare()
             for q in self._queryables:

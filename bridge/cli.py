@@ -38,6 +38,7 @@ def _cli_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     put("loop", "rate", args.rate)
     put("loop", "time_scale", args.time_scale)
     put("log", "level", args.log_level)
+    put("nav", "map", args.map)
     return over
 
 
@@ -52,6 +53,12 @@ def _add_run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, metavar="HZ", help="control loop rate (1..50 Hz)")
     p.add_argument("--time-scale", type=float, metavar="K", help="simulated seconds per second")
     p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    p.add_argument(
+        "--map",
+        metavar="FILE",
+        help="a given map (MobileRobots .map or world .json; = nav.map): planned navigation "
+        "and localisation on it, start at its home, goals by name",
+    )
 
 
 def check_access(cfg: BridgeConfig) -> str | None:
@@ -146,7 +153,12 @@ def cmd_check_config(args: argparse.Namespace) -> int:
         return 0
     cfg = load_config(args.file)
     warning = check_access(cfg)
-    print(f"{args.file}: OK (key prefix {cfg.key_prefix})")
+    where = ""
+    if cfg.nav.map:
+        from .navmap import load_nav_map  # a malformed map: MapError (exit 2), file and line
+
+        where = f"; map {cfg.nav.map}: {load_nav_map(cfg.nav.map).describe()}"
+    print(f"{args.file}: OK (key prefix {cfg.key_prefix}{where})")
     if warning:
         print(f"warning: {warning}")
     if args.show:

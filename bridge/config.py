@@ -14,7 +14,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_origin
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from protocol import ROBOT_PARAMS
 
@@ -191,6 +198,12 @@ class NavSection(_Section):
         description="navigator (docs/planning.md): paper = the reactive fused controllers, "
         "planned = sonar occupancy grid + A* waypoints over them",
     )
+    map: str | None = Field(
+        default=None,
+        description="a given map (MobileRobots .map, or a project world .json): planning and "
+        "MCL on it, start pose at its home, goals by Cairn name (docs/mapfile.md); implies "
+        "mode = planned",
+    )
     # localisation corrections (control/localization.py, HeadingFixConfig); each can be turned
     # off, one line each
     heading_fix: bool = _loc("enabled", True, "localisation: heading fixed on sonar walls")
@@ -199,6 +212,20 @@ class NavSection(_Section):
     )
     drift_cal: bool = _loc("drift_cal", True, "localisation: heading drift per m estimated")
     scale_fix: bool = _loc("scale_fix", True, "localisation: wheel scale estimated on walls")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _map_implies_planned(cls, data: Any) -> Any:
+        """A map is used by the planned navigator: ``map`` without ``mode`` means planned."""
+        if isinstance(data, dict) and data.get("map") and "mode" not in data:
+            return {**data, "mode": "planned"}
+        return data
+
+    @model_validator(mode="after")
+    def _map_needs_planned(self) -> NavSection:
+        if self.map is not None and self.mode != "planned":
+            raise ValueError("nav.map needs mode = 'planned' (the paper's navigator has no map)")
+        return self
 
 
 def localization_fields(nav: NavSection) -> dict[str, Any]:

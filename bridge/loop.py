@@ -17,16 +17,25 @@ from typing import Any
 from control.clock import ScaledClock
 from control.navigator import NavigatorConfig
 from control.outcome import ArrivalConfig
-from control.planned import make_navigator
 from protocol import RobotState
 from protocol.session import LinkDown, LinkUp, Scanned, Sensed
 
-from .api import EstopRequest, GoalRequest, Request, StopRequest, VelRequest, ZenohApi
+from .api import (
+    EstopRequest,
+    GoalRequest,
+    InitialPoseRequest,
+    Request,
+    StopRequest,
+    VelRequest,
+    ZenohApi,
+)
 from .config import BridgeConfig, NavSection, localization_fields
 from .limits import VelocityLimiter
 from .link import LinkEvent, LinkSettings, RobotLink, StateChanged
+from .maptelemetry import MapTelemetry, fill_localisation
 from .messages import GoalReply, Info, LoopStats, Nav, Status
 from .modes import Decision, ModeMachine, Output
+from .navmap import MapContext, load_nav_map
 from .schedule import Schedule
 from .sdnotify import Notifier
 from .telemetry import info_msg, laser_msg, nav_msg, odom_msg, sonar_msg, status_msg
@@ -98,6 +107,10 @@ class Daemon:
             resume_within=cfg.nav.resume_within,
         )
         self.nav_config = navigator_config(cfg.nav)
+        # the given map (nav.map; a malformed one raises MapError here: no start), its goals and
+        # initial pose; map/path telemetry (bridge/maptelemetry.py)
+        self.mapctx = MapContext(load_nav_map(cfg.nav.map) if cfg.nav.map else None, cfg.nav.mode)
+        self.maptel = MapTelemetry(self.mapctx.frame)
         self.period = 1.0 / cfg.loop.rate
         # stop commanding motion once the newest SIP is this old (§2.4); loss at sip_timeout
         self._stale_after = min(0.5, cfg.link.sip_timeout / 2)
@@ -175,9 +188,7 @@ class Daemon:
     def _on_link_up(self, ev: LinkUp) -> None:
         params = ev.params
         if self._nav_geometry != params.name:
-            self.machine.navigator = make_navigator(
-                self.cfg.nav.mode, self.nav_config, sonar_poses=params.sonars
-            )
+            self.machine.navigator = self.mapctx.make(self.nav_config, params.sonars)
             self._nav_geometry = params.name
         self.limiter.reset()
         self.robot = None
@@ -238,25 +249,44 @@ class Daemon:
         m = self.machine
         if isinstance(req, GoalRequest):
             c = req.cmd
-            d = m.request_goal(
-                c.x, c.y, c.tolerance, now, self.link.connected and self.robot is not None
-            )
+            where = self.mapctx.goal_xy(c)  # a map goal's name -> (x, y), or why not
+            if isinstance(where, str):
+                log.info("goal rejected: %s", where)
+                d = Decision(False, reason=where)
+                gx = gy = math.nan
+            else:
+                gx, gy = where
+                d = m.request_goal(
+                    gx, gy, c.tolerance, now, self.link.connected and self.robot is not None
+                )
             a = m.arrival
             if d.accepted:
                 grow = f", growing by {a.grow_with_path:g} x path" if a.grow_with_path else ""
                 log.info(
-                    "goal %s accepted: (%.2f, %.2f), tolerance %.3f m, radius %.3f m%s",
+                    "goal %s accepted: %s(%.2f, %.2f), tolerance %.3f m, radius %.3f m%s",
                     d.id,
-                    c.x,
-                    c.y,
+                    f"{c.name!r} " if c.name else "",
+                    gx,
+                    gy,
                     d.tolerance,
                     d.radius,
                     grow,
                 )
-            else:
-                log.info("goal (%.2f, %.2f) rejected: %s", c.x, c.y, d.reason)
+            elif not isinstance(where, str):
+                log.info("goal (%.2f, %.2f) rejected: %s", gx, gy, d.reason)
             if req.query is not None and self.api is not None:
-                self.api.reply_goal(req.query, self.goal_reply(d))
+                reply = self.goal_reply(d)
+                if d.accepted:
+                    reply.x, reply.y, reply.name = gx, gy, c.name
+                self.api.reply_goal(req.query, reply)
+        elif isinstance(req, InitialPoseRequest):
+            r = self.mapctx.initial_pose(req.cmd, m.navigator)
+            if r.accepted:
+                log.info("initial pose %s (sd %s): localisation re-initialised", r.pose, r.sigma)
+            else:
+                log.warning("initial pose rejected: %s", r.reason)
+            if req.query is not None and self.api is not None:
+                self.api.reply_initial_pose(req.query, r)
         elif isinstance(req, VelRequest):
             d = m.request_vel(req.cmd.v, req.cmd.w, now, self.link.connected)
             if not d.accepted:
@@ -349,6 +379,8 @@ class Daemon:
                 api.publish("sonar", sonar_msg(ring, params, self._sip_t))
         api.publish("status", self.status(now))
         api.publish("nav", self.nav(now))
+        m = self.machine  # planned mode: <p>/path on change, <p>/map at most 1 Hz on change
+        self.maptel.publish(api, now, m.navigator, self._last_out.nav_diag, m.goal)
 
     def status(self, now: float) -> Status:
         return status_msg(
@@ -368,7 +400,7 @@ class Daemon:
         )
 
     def nav(self, now: float) -> Nav:
-        return nav_msg(now, self.machine, self._last_out)
+        return fill_localisation(nav_msg(now, self.machine, self._last_out), self.machine.navigator)
 
     def info(self) -> Info:
         return info_msg(self.cfg, self.prefix, self.link.identity, self.link.params)

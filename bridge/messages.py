@@ -9,13 +9,16 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 # 1.1: link "refused", mode/nav "paused", "odometry_reset"
 # 1.2: honest goal outcomes: "reached_uncertain"; GoalResult sigma/error_bound/radius; Nav
 #      pose_cov/pose_sigma (the estimate's uncertainty); GoalReply/GoalMsg state the acceptance
 #      rule (tolerance, radius, radius_growth, k_sigma)
-SCHEMA_VERSION = "1.2"
+# 1.3: a given map (nav.map): <p>/map (occupancy grid), <p>/path (planned path),
+#      cmd/initial_pose + initial_pose query; goals by a map goal's name (GoalCmd.name);
+#      GoalReply x/y/name; Nav localizer
+SCHEMA_VERSION = "1.3"
 
 LinkState = Literal["disconnected", "connecting", "connected", "refused"]
 Mode = Literal["idle", "navigating", "paused", "teleop", "stopped", "estop"]
@@ -183,17 +186,72 @@ class Nav(_Msg):
     phase_change: bool = False
     elapsed: float | None = None
     last_result: GoalResult | None = None
+    # planned mode: "mcl" (localised on the given map; pose/pose_cov also between goals) or
+    # "odometry" (the fused navigator's corrected odometry); None in paper mode
+    localizer: Literal["odometry", "mcl"] | None = None
+
+
+MAP_ENCODING: Literal["zlib+base64:uint8"] = "zlib+base64:uint8"
+
+
+class MapMsg(_Msg):
+    """The planned navigator's occupancy grid (the given map's walls merged with the sonar
+    grid), in the nav frame: cell (row i, column j) covers x in [origin_x + j resolution,
+    + resolution), y likewise from origin_y; rows run along +y. ``data`` = base64 of the zlib
+    stream of width x height uint8, row-major from row 0: 0..100 = occupancy probability in
+    percent, 255 = unknown (never observed). Published at most once a (simulated) second, and
+    only on change."""
+
+    t: float
+    frame: Literal["map", "odom"]  # map: the given map's frame; odom: corrected odometry
+    origin_x: float
+    origin_y: float
+    resolution: float  # m per cell
+    width: int  # cells along x
+    height: int  # cells along y
+    encoding: Literal["zlib+base64:uint8"] = MAP_ENCODING
+    data: str
+    source: Literal["sonar", "map+sonar"]  # sonar grid only, or with the given map's walls
+
+
+class PathMsg(_Msg):
+    """The planned path (nav frame, m) from near the robot to the goal, on change; ``points``
+    empty when there is none (no goal, or no path found yet: the robot seeks the goal)."""
+
+    t: float
+    frame: Literal["map", "odom"]
+    goal_id: str | None = None
+    goal: list[float] | None = None  # [x, y]
+    points: list[list[float]] = Field(default_factory=list)  # [[x, y], ...]
+    waypoint: list[float] | None = None  # [x, y] the point the controllers seek now
 
 
 # --- commands ------------------------------------------------------------------------------
 
 
+def _finite_opt(v: float | None) -> float | None:
+    return None if v is None else _finite(v)
+
+
 class GoalCmd(_Msg):
-    x: float
-    y: float
+    """A goal in the nav frame (x, y in m; the map's frame with nav.map), or by the name of a
+    goal of the given map (``name``, e.g. a MobileRobots Cairn Goal)."""
+
+    x: float | None = None
+    y: float | None = None
+    name: str | None = Field(default=None, min_length=1, max_length=200)
     tolerance: float | None = Field(default=None, gt=0.0, le=5.0)
 
-    _fin = field_validator("x", "y")(_finite)
+    _fin = field_validator("x", "y")(_finite_opt)
+
+    @model_validator(mode="after")
+    def _where(self) -> GoalCmd:
+        xy = (self.x is not None, self.y is not None)
+        if self.name is not None and any(xy):
+            raise ValueError("give either x and y, or name (a goal of the map), not both")
+        if self.name is None and not all(xy):
+            raise ValueError("give x and y (m), or name (a goal of the map)")
+        return self
 
 
 class GoalReply(_Msg):
@@ -206,6 +264,30 @@ class GoalReply(_Msg):
     radius: float | None = None
     radius_growth: float | None = None
     k_sigma: float | None = None
+    x: float | None = None  # accepted: the goal in the nav frame (m), also for a named goal
+    y: float | None = None
+    name: str | None = None  # the map goal's name, when given by name
+
+
+class InitialPoseCmd(_Msg):
+    """Re-initialise localisation on the given map (nav.map): particles around (x, y, theta)
+    (m, m, rad, map frame) with the standard deviations given (default: the MCL's)."""
+
+    x: float
+    y: float
+    theta: float
+    sigma_x: float | None = Field(default=None, gt=0.0, le=10.0)
+    sigma_y: float | None = Field(default=None, gt=0.0, le=10.0)
+    sigma_theta: float | None = Field(default=None, gt=0.0, le=math.pi)
+
+    _fin = field_validator("x", "y", "theta")(_finite)
+
+
+class InitialPoseReply(_Msg):
+    accepted: bool
+    reason: str | None = None
+    pose: list[float] | None = None  # [x, y, theta] applied
+    sigma: list[float] | None = None  # [sigma_x, sigma_y, sigma_theta] applied
 
 
 class VelCmd(_Msg):
@@ -248,8 +330,12 @@ KEYS: dict[str, tuple[type[BaseModel], str]] = {
     "laser": (Laser, "pub (when the robot has a laser, one per scan)"),
     "status": (Status, "pub"),
     "nav": (Nav, "pub"),
+    "map": (MapMsg, "pub (planned mode: at most once a second, on change)"),
+    "path": (PathMsg, "pub (planned mode: on change)"),
     "cmd/goal": (GoalCmd, "put"),
     "goal": (GoalCmd, "query -> GoalReply"),
+    "cmd/initial_pose": (InitialPoseCmd, "put (needs nav.map)"),
+    "initial_pose": (InitialPoseCmd, "query -> InitialPoseReply (needs nav.map)"),
     "cmd/vel": (VelCmd, "put"),
     "cmd/stop": (StopCmd, "put"),
     "cmd/estop": (EstopCmd, "put"),
@@ -264,8 +350,12 @@ def all_schemas() -> dict[str, object]:
         Laser,
         Status,
         Nav,
+        MapMsg,
+        PathMsg,
         GoalCmd,
         GoalReply,
+        InitialPoseCmd,
+        InitialPoseReply,
         VelCmd,
         StopCmd,
         EstopCmd,

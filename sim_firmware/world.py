@@ -429,6 +429,37 @@ def world_from_map(m: MapData, *, points: bool = True) -> World:
     )
 
 
+def map_text(world: World, goals: dict[str, tuple[float, float, float]] | None = None) -> str:
+    """The world as a MobileRobots `.map` text (the inverse of `world_from_map`): its walls as
+    LINES, its start as the RobotHome, its goals (``goals``, else `World.goals`, else the world's
+    goal as "Goal1") as Goal Cairns; mm and degrees, as the format has them."""
+
+    def mm(v: float) -> str:
+        return f"{round(v * 1000.0):d}"
+
+    if goals is None:
+        goals = dict(world.goals)
+        if not goals and world.goal is not None:
+            goals = {"Goal1": (world.goal[0], world.goal[1], 0.0)}
+    x0, y0, x1, y1 = world.bounds
+    sx, sy, sth = world.start
+    lines = [
+        "2D-Map",
+        f"MinPos: {mm(x0)} {mm(y0)}",
+        f"MaxPos: {mm(x1)} {mm(y1)}",
+        "NumPoints: 0",
+        f"LineMinPos: {mm(x0)} {mm(y0)}",
+        f"LineMaxPos: {mm(x1)} {mm(y1)}",
+        f"NumLines: {world.n_segments}",
+        f'Cairn: RobotHome {mm(sx)} {mm(sy)} {math.degrees(sth):.1f} "" ICON "home"',
+    ]
+    for name, (gx, gy, _th) in goals.items():
+        lines.append(f'Cairn: Goal {mm(gx)} {mm(gy)} 0 "" ICON "{name}"')
+    lines.append("LINES")
+    lines += [" ".join(mm(v) for v in row) for row in world.segments]
+    return "\n".join(lines) + "\n"
+
+
 def _load_text(text: str, source: str) -> World:
     try:
         data = json.loads(text)

@@ -109,7 +109,7 @@ def test_schema_command_lists_every_message() -> None:
     )
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
-    assert doc["schema_version"] == "1.2"
+    assert doc["schema_version"] == "1.3"
     models = set(doc["models"])
     assert {
         "Odom",
