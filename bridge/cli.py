@@ -181,6 +181,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             seed=args.seed,
             rate=args.rate,
             timeout=args.timeout,
+            nav=args.nav,
         )
     )
 
@@ -234,6 +235,13 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=1)
     demo.add_argument("--rate", type=float, default=10.0, metavar="HZ")
     demo.add_argument("--timeout", type=float, default=150.0, help="simulated seconds")
+    demo.add_argument(
+        "--nav",
+        choices=["planned", "paper"],
+        default="planned",
+        help="planned: the office world given as a map (--map), goal by name, grid and path in "
+        "Fig. 10; paper: the paper's reactive navigator",
+    )
     demo.set_defaults(func=cmd_demo)
     plot = sub.add_parser("plot", help="Table I and Figs. 8-10 from an MCAP recording")
     plot.add_argument("recording", metavar="RUN.mcap")

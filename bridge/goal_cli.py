@@ -42,9 +42,11 @@ def submit_goal(
     y: float,
     tolerance: float | None,
     timeout: float = 5.0,
+    name: str | None = None,
 ) -> GoalReply | None:
-    """Ask ``<prefix>/goal``; None when no daemon answered within ``timeout``."""
-    body: dict[str, float] = {"x": x, "y": y}
+    """Ask ``<prefix>/goal`` (by ``name``, a goal of the daemon's map, instead of x, y when
+    given); None when no daemon answered within ``timeout``."""
+    body: dict[str, float | str] = {"name": name} if name is not None else {"x": x, "y": y}
     if tolerance is not None:
         body["tolerance"] = tolerance
     for r in session.get(f"{prefix}/goal", payload=json.dumps(body), timeout=timeout):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .messages import Nav, Odom, Sonar, Status
+from .messages import MapMsg, Nav, Odom, PathMsg, Sonar, Status
 
 PLOT_HINT = "pip install 'pioneer-bridge[plot]' (matplotlib) for Figs. 8-10"
 
@@ -37,6 +37,8 @@ class Recording:
     nav: list[Nav] = field(default_factory=list)
     status: Status | None = None
     truth: list[tuple[float, float, float, float]] = field(default_factory=list)  # t x y theta
+    paths: list[PathMsg] = field(default_factory=list)  # planned mode: <p>/path, on change
+    grid: MapMsg | None = None  # planned mode: the newest <p>/map
 
     def add(self, key: str, raw: bytes) -> None:
         if key == "odom":
@@ -48,6 +50,16 @@ class Recording:
             self.nav.append(Nav.model_validate_json(raw))
         elif key == "status":
             self.status = Status.model_validate_json(raw)
+        elif key == "path":
+            self.paths.append(PathMsg.model_validate_json(raw))
+        elif key == "map":
+            self.grid = MapMsg.model_validate_json(raw)
+
+    def plans(self, goal_id: str | None) -> list[list[list[float]]]:
+        """The planned paths sent for ``goal_id`` (any goal if None), in order."""
+        return [
+            p.points for p in self.paths if p.points and (goal_id is None or p.goal_id == goal_id)
+        ]
 
     def clear_telemetry(self) -> None:
         self.odom.clear()

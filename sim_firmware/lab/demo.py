@@ -3,6 +3,13 @@
 emulator subprocess (office world, pty, time-scaled) <- pty -> daemon subprocess <- Zenoh ->
 this process (a separate session): send the goal (5 m, 5.5 m), show progress, record telemetry,
 then print Table I beside the paper's and write Figs. 8-10 (sim_firmware.lab.plots) to ``out_dir``.
+
+``nav="planned"`` (the default): the office world is written as a MobileRobots ``.map``
+(``sim_firmware.world.map_text``: its walls as LINES, the start as RobotHome, the paper's goal as
+the Cairn ``Goal1``); the emulator drives in that map and the daemon gets it (``--map``: the
+planned navigator plans and localises on it); the goal is sent by its name, and Fig. 10 draws the
+daemon's occupancy grid (``<p>/map``) and planned path (``<p>/path``). ``nav="paper"``: the
+paper's reactive navigator on the bundled office world, goal by coordinates.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import zenoh
 
@@ -26,11 +34,14 @@ from bridge.record import MCAP_HINT, McapRecorder, Tap
 from bridge.runreport import Recording
 from bridge.zconf import client_config
 from sim_firmware.launch import free_port
+from sim_firmware.world import load_world, map_text
 
 from .runreport import report
 
 GOAL = (5.0, 5.5)  # paper Sec. V
 PREFIX = "pioneer/demo"
+GOAL_NAME = "Goal1"  # the paper's goal as a Cairn of the demo's map
+MAP_KEYS = ("path", "map")  # planned mode: recorded beside the Tap's keys
 
 
 def _ready_line(p: subprocess.Popen[bytes], timeout: float) -> str:
@@ -75,20 +86,29 @@ def run_demo(
     seed: int = 1,
     rate: float = 10.0,
     timeout: float = 150.0,
+    nav: str = "planned",
 ) -> int:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     logdir = Path(tempfile.mkdtemp(prefix="pioneer-demo-"))
     sim_log, daemon_log = logdir / "emulator.log", logdir / "daemon.log"
     py = sys.executable
-    print(f"pioneer-bridge demo: office world, time x{time_scale:g}, logs in {logdir}")
+    world_arg, map_args = "office", []
+    if nav == "planned":
+        mp = logdir / "office.map"
+        mp.write_text(map_text(load_world("office"), {GOAL_NAME: (*GOAL, 0.0)}))
+        world_arg, map_args = str(mp), ["--map", str(mp)]
+        what = f"planned navigation on the office world given as a map ({mp.name})"
+    else:
+        what = "the paper's reactive navigator, office world"
+    print(f"pioneer-bridge demo: {what}, time x{time_scale:g}, logs in {logdir}")
     sim = subprocess.Popen(
         [
             py,
             "-m",
             "sim_firmware",
             "--world",
-            "office",
+            world_arg,
             "--pty",
             "--time-scale",
             str(time_scale),
@@ -126,6 +146,7 @@ def run_demo(
                 str(time_scale),
                 "--rate",
                 str(rate),
+                *map_args,
             ],
             stdout=subprocess.DEVNULL,
             stderr=daemon_log.open("wb"),
@@ -134,7 +155,7 @@ def run_demo(
         procs.append(daemon)
         print(f"emulator on {pty}; daemon (pid {daemon.pid}) on Zenoh {ep}, keys {PREFIX}/*")
         mcap = _open_mcap(out / "demo.mcap")
-        rec, code, _ = _drive(ep, time_scale, timeout, mcap)
+        rec, code, _ = _drive(ep, time_scale, timeout, mcap, GOAL_NAME if map_args else None)
         if code != 0:
             print(f"demo failed; daemon log: {daemon_log}", file=sys.stderr)
             return code
@@ -147,7 +168,8 @@ def run_demo(
     if mcap is not None:
         mcap.add_truth(rec.truth, sim_t0_ns, time_scale)
         mcap.close()
-    outcome, files = report(rec, out, world_name="office", seed=seed)
+    map_name = "office.map" if map_args else None
+    outcome, files = report(rec, out, world_name="office", seed=seed, map_name=map_name)
     if mcap is not None:
         files.append(mcap.path.name)
     print(f"outcome: {outcome}; wrote {', '.join(files)} to {out}/")
@@ -158,12 +180,17 @@ def run_demo(
 
 
 def _drive(
-    ep: str, scale: float, timeout: float, mcap: McapRecorder | None
+    ep: str, scale: float, timeout: float, mcap: McapRecorder | None, goal_name: str | None
 ) -> tuple[Recording, int, str]:
     rec = Recording()
     with zenoh.open(client_config([ep])) as session:
         tap = Tap(session, PREFIX)
         inbox = tap.inbox
+
+        def enqueue(key: str) -> Any:
+            return lambda s: inbox.put((key, s.payload.to_bytes(), time.time_ns()))
+
+        extra = [session.declare_subscriber(f"{PREFIX}/{k}", enqueue(k)) for k in MAP_KEYS]
 
         def take(key: str, raw: bytes, ns: int) -> None:
             rec.add(key, raw)
@@ -180,12 +207,13 @@ def _drive(
                     take(*inbox.get(timeout=0.2))
             st = rec.status
             robot = st.robot.subclass if st.robot else "?"
+            named = f"{goal_name!r} = " if goal_name else ""
             print(
                 f"robot {robot} connected, battery {st.battery_v or 0:.1f} V; "
-                f"sending goal ({GOAL[0]:g}, {GOAL[1]:g}) over Zenoh"
+                f"sending goal {named}({GOAL[0]:g}, {GOAL[1]:g}) over Zenoh"
             )
             rec.clear_telemetry()
-            reply = submit_goal(session, PREFIX, *GOAL, None)
+            reply = submit_goal(session, PREFIX, *GOAL, None, name=goal_name)
             if reply is None or not reply.accepted or reply.id is None:
                 print(f"goal not accepted: {reply}", file=sys.stderr)
                 return rec, 1, ""
@@ -208,4 +236,6 @@ def _drive(
             print("\ndemo timed out", file=sys.stderr)
             return rec, 1, ""
         finally:
+            for sub in extra:
+                sub.undeclare()
             tap.close()

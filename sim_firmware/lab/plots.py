@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from .harness import Episode
@@ -43,22 +43,53 @@ def plot_path(
     goal: tuple[float, float] | None = None,
     goal_radius: float = 0.25,
     robot_radius: float = 0.25,
+    grid: tuple[Any, float, float, float] | None = None,
+    plans: Sequence[Sequence[Sequence[float]]] = (),
+    map_name: str | None = None,
 ) -> None:
     """Fig. 10: walls (if a world is given), the path, a robot disc every ``mark_every`` s, start
-    and goal. The true path is drawn when the trace has one, else the odometry alone."""
+    and goal. The true path is drawn when the trace has one, else the odometry alone. Planned
+    mode adds the navigator's occupancy grid (``grid`` = (uint8 cells as in ``<p>/map``,
+    origin x, origin y, resolution)) under the walls and its planned paths (``plans``: the
+    first dashed, later replans dotted)."""
     plt = _plt()
     from matplotlib.lines import Line2D
 
     fig, ax = plt.subplots(figsize=(8, 6))
+    handles = []
+    if grid is not None:
+        import numpy as np
+
+        cells, gx, gy, res = grid
+        h, w = cells.shape
+        occ = np.ma.masked_equal(np.asarray(cells), 255)  # 255: never observed
+        ax.imshow(
+            occ, origin="lower", cmap="Greys", vmin=0, vmax=100, alpha=0.55,
+            extent=(gx, gx + w * res, gy, gy + h * res), interpolation="nearest",
+        )  # fmt: skip
+        handles.append(
+            Line2D([], [], marker="s", color="grey", ls="", ms=8, label="occupancy grid (<p>/map)")
+        )
     if world is not None:
         for x1, y1, x2, y2 in world.segments:
             ax.plot([x1, x2], [y1, y2], "k-", lw=1.5)
+        if map_name:
+            handles.append(Line2D([], [], color="k", lw=1.5, label=f"map {map_name} (LINES)"))
+    for k, pts in enumerate(plans):
+        if len(pts) >= 2:
+            style = "--" if k == 0 else ":"
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], style, color="tab:orange", lw=1.2)
+    if plans:
+        handles.append(
+            Line2D(
+                [], [], color="tab:orange", ls="--", label="planned path (<p>/path; replans dotted)"
+            )
+        )
     tr = episode.trace
     odo = tr.odom_pose
     poses = tr.true_pose or odo
     xs = [p[0] for p in poses]
     ys = [p[1] for p in poses]
-    handles = []
     if tr.true_pose:
         (h,) = ax.plot(xs, ys, "b-", lw=1, label="true path (emulator)")
         handles.append(h)

@@ -5,6 +5,7 @@ recorder fills). Imports the lab (harness, metrics, plots, worlds) and, when pre
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ def report(
     seed: int = 0,
     sonars: tuple[int, ...] | None = None,
     say: Any = print,
+    map_name: str | None = None,
 ) -> tuple[str, list[str]]:
     """Print Table I (ground truth if recorded, else odometry) and write the files into ``out``.
     Returns (outcome, files written)."""
@@ -92,6 +94,21 @@ def report(
             f"{st.loop.overruns} overruns, {st.loop.late_sips} late SIPs, "
             f"{st.errors.link_losses} link losses"
         )
+    gid = next((n.goal.id for n in reversed(rec.nav) if n.goal is not None), None)
+    plans = rec.plans(gid)
+    grid = None
+    if rec.grid is not None:
+        from bridge.maptelemetry import decode_grid
+
+        g = rec.grid
+        grid = (decode_grid(g), g.origin_x, g.origin_y, g.resolution)
+    if plans:
+        first = plans[0]
+        length = sum(math.dist(a, b) for a, b in itertools.pairwise(first))
+        say(f"planned navigation: {len(plans)} path(s) for the goal, the first {length:.2f} m")
+    if rec.grid is not None:
+        g = rec.grid
+        say(f"occupancy grid ({g.source}): {g.width} x {g.height} cells of {g.resolution:g} m")
     (out / "table_i.txt").write_text(f"{table}\n{odo_line}\noutcome: {outcome or '-'}\n")
     files = ["table_i.txt"]
     if not have_matplotlib():
@@ -126,7 +143,15 @@ def report(
             odom_pose=[(o.x, o.y, o.theta) for o in odo],
         )
     name = world_name or "recording"
-    plot_path(world, Episode(metrics, path_tr, name, seed), str(out / "fig10_path.png"), goal=goal)
+    plot_path(
+        world,
+        Episode(metrics, path_tr, name, seed),
+        str(out / "fig10_path.png"),
+        goal=goal,
+        grid=grid,
+        plans=plans,
+        map_name=map_name,
+    )
     files.append("fig10_path.png")
     if diag:
         diag_tr = Trace(t=[n.t - t0 for n in nav], diag=list(diag))

@@ -348,6 +348,11 @@ def test_demo_reaches_goal_and_writes_table(tmp_path: Path) -> None:
     # arrived (reached, or reached_uncertain with the estimated error: see test_outcomes)
     assert re.search(r"goal g1: reached(_uncertain)? \(estimate ", r.stdout), r.stdout[-2000:]
     assert "Traveled Distance" in r.stdout
+    # planned mode with the office world given as a map: goal by its Cairn name, and the
+    # daemon's planned path and occupancy grid reached the report (and Fig. 10)
+    assert "sending goal 'Goal1' = (5, 5.5)" in r.stdout
+    assert re.search(r"planned navigation: \d+ path\(s\) for the goal", r.stdout), r.stdout
+    assert "occupancy grid (map+sonar)" in r.stdout
     for name in ("fig8_energy.png", "fig9_states.png", "fig10_path.png", "table_i.txt"):
         assert (out / name).stat().st_size > 0, name
     from bridge.record import read_mcap  # the demo's recording beside the PNGs, read back
