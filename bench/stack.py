@@ -43,6 +43,7 @@ def start_stack(
     sim_extra: Sequence[str] = (),
     connect: Sequence[str] = (),
     relay: str = "pty",
+    daemon_env: dict[str, str] | None = None,
 ) -> Stack:
     """Emulator on a pty, optionally behind linetap (offering the daemon a pty, or with
     ``relay="tcp"`` a loopback TCP port), and a daemon listening on a free port."""
@@ -56,7 +57,9 @@ def start_stack(
             f"tap-{name}", pty, fleet.dir / f"robot-{name}", log, tcp=relay == "tcp"
         )
     ep = endpoint(free_port())
-    d = fleet.daemon(name, port, listen=[ep], connect=connect, rate=rate, baud=baud or 9600)
+    d = fleet.daemon(
+        name, port, listen=[ep], connect=connect, rate=rate, baud=baud or 9600, env=daemon_env
+    )
     return Stack(name, sim, d, ep, tap_proc, log)
 
 

@@ -1,4 +1,5 @@
 """`pioneer-goal X Y`: submit a goal to the daemon's queryable and follow it to the end.
+`pioneer-goal --goal NAME`: the same for a goal of the daemon's map (``nav.map``) by its name.
 `pioneer-goal --cancel`: end the goal that is running (a stop on ``<p>/cmd/stop``).
 
 Ctrl-C while following cancels the goal this command sent, waits (up to 1 s) for the daemon to
@@ -105,6 +106,7 @@ def follow(
     tolerance: float | None,
     wait: float | None,
     out: TextIO,
+    goal_name: str | None = None,
 ) -> int:
     navq: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     gone: queue.SimpleQueue[bool] = queue.SimpleQueue()
@@ -113,7 +115,7 @@ def follow(
         f"{prefix}/alive", lambda s: gone.put(True) if s.kind == zenoh.SampleKind.DELETE else None
     )
     try:
-        reply = submit_goal(session, prefix, x, y, tolerance)
+        reply = submit_goal(session, prefix, x, y, tolerance, name=goal_name)
         if reply is None:
             print(f"no daemon answered on {prefix}/goal", file=sys.stderr)
             return EXIT_NO_DAEMON
@@ -121,7 +123,12 @@ def follow(
             print(f"goal rejected: {reply.reason}", file=sys.stderr)
             return EXIT_REJECTED
         rule = f"tolerance {reply.tolerance:g} m" if reply.tolerance is not None else ""
-        print(f"goal {reply.id} accepted: ({x:g}, {y:g}) {rule}".rstrip(), file=out, flush=True)
+        if reply.x is not None and reply.y is not None:
+            x, y = reply.x, reply.y  # a named goal: where the map has it
+        named = f"{goal_name!r} " if goal_name else ""
+        print(
+            f"goal {reply.id} accepted: {named}({x:g}, {y:g}) {rule}".rstrip(), file=out, flush=True
+        )
         f = Follower(reply.id, out)
         deadline = None if wait is None else time.monotonic() + wait
         try:
@@ -214,20 +221,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ap.add_argument("x", type=float, nargs="?", help="goal x (m, odometry frame)")
     ap.add_argument("y", type=float, nargs="?", help="goal y (m)")
+    ap.add_argument("--goal", metavar="NAME", help="a goal of the daemon's map, by name")
     ap.add_argument("--cancel", action="store_true", help="cancel the goal that is running")
     ap.add_argument("--tolerance", type=float, help="goal radius (m); daemon default if absent")
     ap.add_argument("--wait", type=float, help="give up after this many seconds")
     add_client_flags(ap)
     add_version_flag(ap)
     args = ap.parse_args(argv)
-    if args.cancel != (args.x is None):
-        ap.error("give X Y, or --cancel alone")
-    if args.y is None and not args.cancel:
+    if args.goal is not None:
+        if args.x is not None or args.cancel:
+            ap.error("give X Y, or --goal NAME, or --cancel alone")
+    elif args.cancel != (args.x is None):
+        ap.error("give X Y, or --goal NAME, or --cancel alone")
+    elif args.y is None and not args.cancel:
         ap.error("give both X and Y")
     prefix, conf = client_setup(ap, args)
     with zenoh.open(conf) as session:
         if args.cancel:
             return cancel(session, prefix, sys.stdout)
+        if args.goal is not None:
+            return follow(
+                session, prefix, 0.0, 0.0, args.tolerance, args.wait, sys.stdout, args.goal
+            )
         return follow(session, prefix, args.x, args.y, args.tolerance, args.wait, sys.stdout)
 
 

@@ -11,6 +11,7 @@ import itertools
 import json
 import math
 import queue
+import statistics
 import subprocess
 import sys
 import threading
@@ -43,7 +44,8 @@ from sim_firmware.world import load_world, map_text
 from .procs import Watcher, watcher
 
 K = 5.0  # simulated seconds per wall second (in-process: emulator and daemon share the GIL)
-GOALS = {"Goal1": (5.0, 5.5, 0.0), "Corridor": (2.0, 0.0, 0.0)}  # the paper's goal, and one more
+# the paper's goal, and one in the corridor short of the obstacle box ([2, 3.5] x [-0.45, -0.05])
+GOALS = {"Goal1": (5.0, 5.5, 0.0), "Corridor": (1.5, 0.3, 0.0)}
 
 
 def office_map(tmp: Path) -> Path:
@@ -83,6 +85,9 @@ def mapd(tmp_path: Path) -> Iterator[MapDaemon]:
             "robot": {"port": f"sim://{mp}?seed=1&time_scale={K:g}", "name": "t1"},
             "zenoh": {"listen": [ep]},
             "loop": {"time_scale": K},
+            # in-process the emulator's thread shares the GIL (and 2 busy cores) with the
+            # daemon: a 0.2 s wall stall at K = 5 must not count as a link loss here
+            "link": {"sip_timeout": 5.0},
             "nav": {"map": str(mp)},  # implies nav.mode = planned
         },
     )
@@ -149,7 +154,10 @@ def test_goal_by_cairn_name_is_reached_on_the_true_pose_with_map_and_path(
     assert nav.pose_sigma is not None and 0.0 < nav.pose_sigma < 0.2
 
     # <p>/path: the planned path towards the goal (map frame), then an empty one at the end
-    paths = [PathMsg.model_validate_json(b) for b in _drain(mapd.paths)]
+    paths: list[PathMsg] = []
+    # the cleared path is published after nav, in the same cycle: wait for it
+    while not (any(p.goal_id == rep.id for p in paths) and paths[-1].goal_id is None):
+        paths.append(PathMsg.model_validate_json(mapd.paths.get(timeout=5.0)))
     planned = [p for p in paths if p.goal_id == rep.id and p.points]
     assert planned, paths
     first = planned[0]
@@ -176,7 +184,9 @@ def test_goal_by_cairn_name_is_reached_on_the_true_pose_with_map_and_path(
         )
 
     assert cell(2.0, 0.7 + 0.01) >= 90  # the corridor's north wall (a LINES segment)
-    assert cell(2.0, 0.0) < 50  # the corridor, seen free by the sonars
+    # the corridor ahead of the start, seen free by the sonars (a phantom arc may mark a cell)
+    corridor = [cell(0.3 + 0.05 * k, 0.0) for k in range(24)]
+    assert statistics.median(corridor) < 30, corridor
     assert (cells == 255).any()  # parts of the map's box the sonars never saw
 
 
@@ -187,14 +197,25 @@ def test_unknown_goal_names_and_bad_goals_are_refused_clearly(mapd: MapDaemon) -
     assert "'Goal1'" in rep.reason and "'Corridor'" in rep.reason  # the names it knows
     both = GoalReply.model_validate_json(mapd.query("goal", {"name": "Goal1", "x": 1, "y": 2}))
     assert not both.accepted and both.reason is not None and "not both" in both.reason
+    # pioneer-goal --goal NAME, from home: follows the named goal to the end (exit 0: reached;
+    # 0.4 m: with 0.25 m the planned navigator sometimes passes the goal at 0.2 m and comes
+    # back only after a long detour, a navigation matter reported to its owner)
+    ep = mapd.daemon.cfg.zenoh.listen[0]
+    cli = subprocess.run(
+        [sys.executable, "-m", "bridge.goal_cli", "--goal", "Corridor", "--name", "t1",
+         "--connect", ep, "--wait", str(60 / K + 10), "--tolerance", "0.4"],
+        capture_output=True, text=True, timeout=60 / K + 30,
+    )  # fmt: skip
+    assert cli.returncode == 0, cli.stdout + cli.stderr
+    assert "accepted: 'Corridor' (1.5, 0.3) tolerance 0.4 m" in cli.stdout
     # a goal in map coordinates still works beside the names
-    ok = GoalReply.model_validate_json(mapd.query("goal", {"x": 2.0, "y": 0.0}))
-    assert ok.accepted and (ok.x, ok.y) == (2.0, 0.0) and ok.name is None
+    ok = GoalReply.model_validate_json(mapd.query("goal", {"x": 1.0, "y": 0.0}))
+    assert ok.accepted and (ok.x, ok.y) == (1.0, 0.0) and ok.name is None
     # selector form: pioneer/t1/goal?name=Corridor
     for r in mapd.w.session.get("pioneer/t1/goal?name=Corridor", timeout=5.0):
         assert r.ok is not None
         sel = GoalReply.model_validate_json(r.ok.payload.to_bytes())
-        assert sel.accepted and (sel.x, sel.y) == (2.0, 0.0) and sel.name == "Corridor"
+        assert sel.accepted and (sel.x, sel.y) == (1.5, 0.3) and sel.name == "Corridor"
 
 
 def test_initial_pose_reinitialises_the_estimate(mapd: MapDaemon) -> None:
