@@ -181,6 +181,7 @@ def inproc(map_file: str, duration: float) -> None:
     busy_cpu: list[float] = []
     nav_cost: list[float] = []
     pub_cost: list[float] = []
+    pub_cpu: list[float] = []
     cycle, publish = d.cycle, d.maptel.publish
 
     def timed_cycle(now: float, dt: float) -> None:
@@ -197,9 +198,10 @@ def inproc(map_file: str, duration: float) -> None:
             nav_cost.append(diag.cost)
 
     def timed_publish(*args: Any) -> None:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         publish(*args)
         pub_cost.append(time.perf_counter() - t)
+        pub_cpu.append(time.thread_time() - c)
 
     d.cycle = timed_cycle  # type: ignore[method-assign]
     d.maptel.publish = timed_publish  # type: ignore[method-assign]
@@ -216,6 +218,7 @@ def inproc(map_file: str, duration: float) -> None:
             busy_cpu.clear()
             nav_cost.clear()
             pub_cost.clear()
+            pub_cpu.clear()
             over0 = d.schedule.overruns
             t_end = time.monotonic() + duration
             while time.monotonic() < t_end:
@@ -263,14 +266,16 @@ def inproc(map_file: str, duration: float) -> None:
     )
     pc = Stats.of(pub_cost).scaled(1e3)
     heavy = sorted(pub_cost)[-max(1, maps) :] if pub_cost else []
+    cpu = Stats.of(pub_cpu).scaled(1e3)
     emit(
         Figure(
             "loop.planned.inproc.maptel",
-            "<p>/map + <p>/path publication per cycle (bridge/maptelemetry.py)",
+            "<p>/map + <p>/path publication per cycle, wall (bridge/maptelemetry.py)",
             "ms",
             pc,
             note=f"the {len(heavy)} costliest (map cycles): median "
-            f"{1e3 * statistics.median(heavy) if heavy else float('nan'):.2f} ms",
+            f"{1e3 * statistics.median(heavy) if heavy else float('nan'):.2f} ms; thread CPU "
+            f"p99 {cpu.p99:.2f} / max {cpu.max:.2f} ms",
         )
     )
 
