@@ -55,10 +55,18 @@ from foxglove.messages import (
 )
 from pydantic import BaseModel
 
-from .messages import Nav, Odom, Sonar, Status
+from .messages import MapMsg, Nav, Odom, PathMsg, Sonar, Status
 
-KEYS = ("odom", "sonar", "status", "nav")
-MODELS: dict[str, type[BaseModel]] = {"odom": Odom, "sonar": Sonar, "status": Status, "nav": Nav}
+# map, path: planned mode only (raw JSON channels; `pioneer-bridge plot` draws them in Fig. 10)
+KEYS = ("odom", "sonar", "status", "nav", "map", "path")
+MODELS: dict[str, type[BaseModel]] = {
+    "odom": Odom,
+    "sonar": Sonar,
+    "status": Status,
+    "nav": Nav,
+    "map": MapMsg,
+    "path": PathMsg,
+}
 ODOM, BASE = "odom", "base_link"
 CONE_HALF_ANGLE = math.radians(7.5)  # drawn beam half-width (the emulator's cone model: 15 deg)
 CONE_ARC = 4  # triangles per wedge

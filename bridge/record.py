@@ -28,14 +28,15 @@ from .client_auth import add_client_flags, client_setup, stop_on_signals
 from .runreport import Recording
 from .version import add_version_flag
 
-KEYS = ("odom", "sonar", "status", "nav")
+KEYS = ("odom", "sonar", "status", "nav", "map", "path")  # map, path: planned mode only
 EXIT_OK, EXIT_NO_DATA, EXIT_GONE = 0, 3, 4
 MCAP_HINT = "pip install 'pioneer-bridge[viz]' (foxglove-sdk) to record MCAP files"
 TRUTH_TOPIC = "/truth/pose"  # the emulator's ground truth, when a demo writes the recording
 
 
 class Tap:
-    """Zenoh subscribers on ``<prefix>/{odom,sonar,status,nav}`` and the liveliness token.
+    """Zenoh subscribers on ``<prefix>/{odom,sonar,status,nav,map,path}`` and the liveliness
+    token.
 
     Callbacks only enqueue ``(key, raw, wall ns)``; the caller drains ``inbox``. ``alive`` is
     set while the daemon's ``<prefix>/alive`` token exists, ``gone`` once it went away."""

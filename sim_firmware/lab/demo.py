@@ -25,7 +25,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
 import zenoh
 
@@ -41,7 +40,6 @@ from .runreport import report
 GOAL = (5.0, 5.5)  # paper Sec. V
 PREFIX = "pioneer/demo"
 GOAL_NAME = "Goal1"  # the paper's goal as a Cairn of the demo's map
-MAP_KEYS = ("path", "map")  # planned mode: recorded beside the Tap's keys
 
 
 def _ready_line(p: subprocess.Popen[bytes], timeout: float) -> str:
@@ -185,12 +183,7 @@ def _drive(
     rec = Recording()
     with zenoh.open(client_config([ep])) as session:
         tap = Tap(session, PREFIX)
-        inbox = tap.inbox
-
-        def enqueue(key: str) -> Any:
-            return lambda s: inbox.put((key, s.payload.to_bytes(), time.time_ns()))
-
-        extra = [session.declare_subscriber(f"{PREFIX}/{k}", enqueue(k)) for k in MAP_KEYS]
+        inbox = tap.inbox  # odom, sonar, status, nav, and in planned mode map, path
 
         def take(key: str, raw: bytes, ns: int) -> None:
             rec.add(key, raw)
@@ -236,6 +229,4 @@ def _drive(
             print("\ndemo timed out", file=sys.stderr)
             return rec, 1, ""
         finally:
-            for sub in extra:
-                sub.undeclare()
             tap.close()

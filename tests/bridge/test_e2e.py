@@ -359,6 +359,8 @@ def test_demo_reaches_goal_and_writes_table(tmp_path: Path) -> None:
 
     rec, counts = read_mcap(out / "demo.mcap")
     assert counts["/tf"] == counts["/raw/odom"] > 100 and len(rec.truth) > 100
+    # planned mode: the grid and the paths are in the recording too (`pioneer-bridge plot`)
+    assert rec.grid is not None and rec.grid.source == "map+sonar" and rec.plans(None)
 
 
 def test_loop_at_50_hz(rig_factory) -> None:  # type: ignore[no-untyped-def]

@@ -51,6 +51,9 @@ def test_record_writes_every_channel_with_its_schema(recording: tuple[Path, str]
             for cid, n in summary.statistics.channel_message_counts.items()
         }
         for topic, (schema_name, encoding) in TOPICS.items():
+            if topic in ("/raw/map", "/raw/path"):
+                assert topic not in channels  # planned mode only; this daemon runs paper
+                continue
             ch = channels[topic]
             assert ch.message_encoding == encoding, topic
             assert summary.schemas[ch.schema_id].name == schema_name, topic
