@@ -38,6 +38,7 @@ def _cli_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     put("loop", "rate", args.rate)
     put("loop", "time_scale", args.time_scale)
     put("log", "level", args.log_level)
+    put("nav", "map", args.map)
     return over
 
 
@@ -52,6 +53,12 @@ def _add_run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, metavar="HZ", help="control loop rate (1..50 Hz)")
     p.add_argument("--time-scale", type=float, metavar="K", help="simulated seconds per second")
     p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    p.add_argument(
+        "--map",
+        metavar="FILE",
+        help="a given map (MobileRobots .map or world .json; = nav.map): planned navigation "
+        "and localisation on it, start at its home, goals by name",
+    )
 
 
 def check_access(cfg: BridgeConfig) -> str | None:
@@ -147,7 +154,12 @@ def cmd_check_config(args: argparse.Namespace) -> int:
         return 0
     cfg = load_config(args.file)
     warning = check_access(cfg)
-    print(f"{args.file}: OK (key prefix {cfg.key_prefix})")
+    where = ""
+    if cfg.nav.map:
+        from .navmap import load_nav_map  # a malformed map: MapError (exit 2), file and line
+
+        where = f"; map {cfg.nav.map}: {load_nav_map(cfg.nav.map).describe()}"
+    print(f"{args.file}: OK (key prefix {cfg.key_prefix}{where})")
     if warning:
         print(f"warning: {warning}")
     if args.show:
@@ -170,6 +182,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             seed=args.seed,
             rate=args.rate,
             timeout=args.timeout,
+            nav=args.nav,
         )
     )
 
@@ -223,6 +236,13 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=1)
     demo.add_argument("--rate", type=float, default=10.0, metavar="HZ")
     demo.add_argument("--timeout", type=float, default=150.0, help="simulated seconds")
+    demo.add_argument(
+        "--nav",
+        choices=["planned", "paper"],
+        default="planned",
+        help="planned: the office world given as a map (--map), goal by name, grid and path in "
+        "Fig. 10; paper: the paper's reactive navigator",
+    )
     demo.set_defaults(func=cmd_demo)
     plot = sub.add_parser("plot", help="Table I and Figs. 8-10 from an MCAP recording")
     plot.add_argument("recording", metavar="RUN.mcap")

@@ -130,7 +130,7 @@ def test_telemetry_rate_info_and_sd_notify(rig_factory, tmp_path: Path) -> None:
 
     replies = list(w.session.get("pioneer/t1/info", timeout=5.0))
     info = Info.model_validate_json(replies[0].ok.payload.to_bytes())
-    assert info.schema_version == "1.2" and info.robot_params == "p3dx-sh"
+    assert info.schema_version == "1.3" and info.robot_params == "p3dx-sh"
     assert info.keys["goal"] == "pioneer/t1/goal"
     alive = [r.ok for r in w.session.liveliness().get("pioneer/t1/alive", timeout=2.0) if r.ok]
     assert len(alive) == 1
@@ -348,12 +348,19 @@ def test_demo_reaches_goal_and_writes_table(tmp_path: Path) -> None:
     # arrived (reached, or reached_uncertain with the estimated error: see test_outcomes)
     assert re.search(r"goal g1: reached(_uncertain)? \(estimate ", r.stdout), r.stdout[-2000:]
     assert "Traveled Distance" in r.stdout
+    # planned mode with the office world given as a map: goal by its Cairn name, and the
+    # daemon's planned path and occupancy grid reached the report (and Fig. 10)
+    assert "sending goal 'Goal1' = (5, 5.5)" in r.stdout
+    assert re.search(r"planned navigation: \d+ path\(s\) for the goal", r.stdout), r.stdout
+    assert "occupancy grid (map+sonar)" in r.stdout
     for name in ("fig8_energy.png", "fig9_states.png", "fig10_path.png", "table_i.txt"):
         assert (out / name).stat().st_size > 0, name
     from bridge.record import read_mcap  # the demo's recording beside the PNGs, read back
 
     rec, counts = read_mcap(out / "demo.mcap")
     assert counts["/tf"] == counts["/raw/odom"] > 100 and len(rec.truth) > 100
+    # planned mode: the grid and the paths are in the recording too (`pioneer-bridge plot`)
+    assert rec.grid is not None and rec.grid.source == "map+sonar" and rec.plans(None)
 
 
 def test_loop_at_50_hz(rig_factory) -> None:  # type: ignore[no-untyped-def]
