@@ -61,6 +61,11 @@ class NavigatorConfig:
     goal_open: tuple[float, float] = (1.5, 0.9)  # m (open, closed); open <= 0: off
     goal_keep: float = 1.5  # m: GS is not deactivated while the goal side is this clear
     goal_tolerance: float = 0.03  # m, stop (0, 0) inside this radius; 0 = never stop (README)
+    # final approach (extension, docs/control-design.md): inside this radius, with the goal in
+    # sight (free range toward it beyond it), GS alone steers; its speed falls with the
+    # distance (Sec. III-C), so a robot passing the goal a few cm off turns in instead of
+    # being carried on down the corridor by CN/WF. 0 = off (the paper)
+    final_approach: float = 0.6  # m
     # stuck escape (extension, README): no progress for stuck_time (a gap narrower than the
     # robot straight ahead: the lateral forces cancel and the speed caps hold u at 0) -> the
     # spot ahead is remembered as a dead end and the robot turns toward the side with more
@@ -90,6 +95,7 @@ class NavigatorConfig:
             goal_keep=0.0,
             stuck_time=0.0,
             dead_end_gs_off=False,
+            final_approach=0.0,
         )
 
 
@@ -269,6 +275,8 @@ class FusedNavigator:
         act = [active[n] for n in names]
         covs = [cov[n] for n in names]
         u, w = self._combine(outs, covs, act, f)
+        if 0.0 < rho < cfg.final_approach and dg >= rho and "GS" in outs:
+            u, w = outs["GS"].u, outs["GS"].w
         u = min(max(u, 0.0), cfg.u_max)
         w = sat(w, cfg.w_max)
         if cfg.stuck_time > 0.0:

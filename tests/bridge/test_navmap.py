@@ -197,17 +197,17 @@ def test_unknown_goal_names_and_bad_goals_are_refused_clearly(mapd: MapDaemon) -
     assert "'Goal1'" in rep.reason and "'Corridor'" in rep.reason  # the names it knows
     both = GoalReply.model_validate_json(mapd.query("goal", {"name": "Goal1", "x": 1, "y": 2}))
     assert not both.accepted and both.reason is not None and "not both" in both.reason
-    # pioneer-goal --goal NAME, from home: follows the named goal to the end (exit 0: reached;
-    # 0.4 m: with 0.25 m the planned navigator sometimes passes the goal at 0.2 m and comes
-    # back only after a long detour, a navigation matter reported to its owner)
+    # pioneer-goal --goal NAME, from home, at the default 0.25 m tolerance: follows the named
+    # goal to the end (exit 0: reached). The goal is passed at an angle a few cm outside the
+    # arrival radius; the final approach turns the robot into it (control/README.md, round 6)
     ep = mapd.daemon.cfg.zenoh.listen[0]
     cli = subprocess.run(
         [sys.executable, "-m", "bridge.goal_cli", "--goal", "Corridor", "--name", "t1",
-         "--connect", ep, "--wait", str(60 / K + 10), "--tolerance", "0.4"],
+         "--connect", ep, "--wait", str(60 / K + 10)],
         capture_output=True, text=True, timeout=60 / K + 30,
     )  # fmt: skip
     assert cli.returncode == 0, cli.stdout + cli.stderr
-    assert "accepted: 'Corridor' (1.5, 0.3) tolerance 0.4 m" in cli.stdout
+    assert "accepted: 'Corridor' (1.5, 0.3) tolerance 0.25 m" in cli.stdout
     # a goal in map coordinates still works beside the names
     ok = GoalReply.model_validate_json(mapd.query("goal", {"x": 1.0, "y": 0.0}))
     assert ok.accepted and (ok.x, ok.y) == (1.0, 0.0) and ok.name is None

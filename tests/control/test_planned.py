@@ -95,3 +95,21 @@ def test_between_goals_the_planned_navigator_keeps_its_map_and_estimate() -> Non
     _, _, d = nav.step(list(sim.sonar_ranges()), sim.odom_pose, world.goal, 0.1)
     assert math.dist(d.pose[:2], sim.odom_pose[:2]) < 0.05
     assert int((nav.grid.log_odds != 0).sum()) >= filled
+
+
+@pytest.mark.parametrize("mode", ["paper", "planned"])
+def test_a_short_goal_passed_a_few_cm_off_is_turned_into_not_overshot(mode: str) -> None:
+    """A goal 1.5 m down the office corridor and 0.3 m to the side: the planned path reaches it
+    at an angle and passes 0.13-0.16 m off, outside the arrival radius; without the final
+    approach CN carried the robot 7 m on down the corridor (4 of 4 seeds). Judged by truth."""
+    from sim_firmware.lab.harness import run_episode
+    from sim_firmware.world import load_world
+
+    world = load_world("office")
+    poses = params_for("p2dx").sonars
+    for seed in (0, 1):
+        nav = make_navigator(mode, sonar_poses=poses)
+        ep = run_episode(world, nav, seed=seed, noise=True, max_time=30.0, goal=(1.5, 0.3))
+        assert ep.outcome in ("reached", "reached_uncertain"), (mode, seed, ep.outcome)
+        assert ep.metrics.success, (mode, seed, ep.metrics.final_goal_distance)
+        assert ep.trace.t[-1] < 10.0  # about 6 s: no detour down the corridor
