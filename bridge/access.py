@@ -226,6 +226,31 @@ def _check_prefix(prefix: str) -> None:
         raise ValueError(f"key prefix {prefix!r} must be a key without wildcards or edge '/'")
 
 
+def role_policies(
+    field: str, operators: Sequence[str], readers: Sequence[str], reader_rules: Sequence[str]
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """ACL subjects and policies of the two roles: operators get the rules
+    ``operator-cmd`` and ``operator-goal``; readers (viewers and operators) ``reader_rules``.
+    ``field``: how a subject is named (``usernames`` or ``cert_common_names``)."""
+    subjects: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+    ops = sorted(set(operators))
+    rds = sorted(set(readers) | set(operators))
+    if ops:
+        subjects.append({"id": "operators", field: ops})
+        policies.append(
+            {
+                "id": "operators",
+                "rules": ["operator-cmd", "operator-goal"],
+                "subjects": ["operators"],
+            }
+        )
+    if rds:
+        subjects.append({"id": "readers", field: rds})
+        policies.append({"id": "readers", "rules": list(reader_rules), "subjects": ["readers"]})
+    return subjects, policies
+
+
 def acl_json5(prefix: str, operators: Sequence[str], readers: Sequence[str], field: str) -> dict:
     """The ``access_control`` object (``field``: "usernames" or "cert_common_names").
 
@@ -270,28 +295,9 @@ def acl_json5(prefix: str, operators: Sequence[str], readers: Sequence[str], fie
             "key_exprs": [f"{p}/**"],
         },
     ]
-    subjects: list[dict[str, Any]] = []
-    policies: list[dict[str, Any]] = []
-    ops = sorted(set(operators))
-    rds = sorted(set(readers) | set(operators))
-    if ops:
-        subjects.append({"id": "operators", field: ops})
-        policies.append(
-            {
-                "id": "operators",
-                "rules": ["operator-cmd", "operator-goal"],
-                "subjects": ["operators"],
-            }
-        )
-    if rds:
-        subjects.append({"id": "readers", field: rds})
-        policies.append(
-            {
-                "id": "readers",
-                "rules": ["reader-subscribe", "reader-info", "daemon-out"],
-                "subjects": ["readers"],
-            }
-        )
+    subjects, policies = role_policies(
+        field, operators, readers, ["reader-subscribe", "reader-info", "daemon-out"]
+    )
     return {
         "enabled": True,
         "default_permission": "deny",

@@ -262,28 +262,22 @@ class ZenohApi:
                 return out
 
     def reply_goal(self, query: zenoh.Query, reply: GoalReply) -> None:
-        try:
-            query.reply(
-                f"{self.prefix}/goal",
-                reply.model_dump_json(),
-                encoding=zenoh.Encoding.APPLICATION_JSON,
-            )
-        except zenoh.ZError as e:
-            log.warning("goal reply failed: %s", e)
-        finally:
-            query.drop()  # finalise now, not at the getter's timeout
+        self._reply(query, "goal", reply)
 
     def reply_initial_pose(self, query: zenoh.Query, reply: InitialPoseReply) -> None:
+        self._reply(query, "initial_pose", reply)
+
+    def _reply(self, query: zenoh.Query, key: str, reply: BaseModel) -> None:
         try:
             query.reply(
-                f"{self.prefix}/initial_pose",
+                f"{self.prefix}/{key}",
                 reply.model_dump_json(),
                 encoding=zenoh.Encoding.APPLICATION_JSON,
             )
         except zenoh.ZError as e:
-            log.warning("initial pose reply failed: %s", e)
+            log.warning("%s reply failed: %s", key, e)
         finally:
-            query.drop()
+            query.drop()  # finalise now, not at the getter's timeout
 
     def publish(self, name: str, msg: BaseModel, attachment: str | None = None) -> None:
         self._pubs[name].put(msg.model_dump_json(), attachment=attachment)

@@ -53,6 +53,7 @@ from .access import (
     AccessConfig,
     _check_prefix,
     read_users,
+    role_policies,
     tls_json5,
 )
 from .config import ConfigError, LogSection, _format_errors, read_toml
@@ -178,28 +179,9 @@ def router_acl_json5(
             [f"{root}/**"],
         ),
     ]
-    subjects: list[dict[str, Any]] = []
-    policies: list[dict[str, Any]] = []
-    ops = sorted(set(operators))
-    rds = sorted(set(operators) | set(viewers))
-    if ops:
-        subjects.append({"id": "operators", field: ops})
-        policies.append(
-            {
-                "id": "operators",
-                "rules": ["operator-cmd", "operator-goal"],
-                "subjects": ["operators"],
-            }
-        )
-    if rds:
-        subjects.append({"id": "readers", field: rds})
-        policies.append(
-            {
-                "id": "readers",
-                "rules": ["reader-subscribe", "reader-info", "reader-out"],
-                "subjects": ["readers"],
-            }
-        )
+    subjects, policies = role_policies(
+        field, operators, viewers, ["reader-subscribe", "reader-info", "reader-out"]
+    )
     for n in robots:
         p = f"{root}/{n}"
         rules += [
