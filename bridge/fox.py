@@ -14,10 +14,13 @@ Topics (well-known Foxglove schemas, https://docs.foxglove.dev/docs/sdk/schemas)
 | ``/nav/goal`` | ``foxglove.SceneUpdate``: the goal disc (radius in force) in odom | nav |
 | ``/nav/pose`` | ``foxglove.PoseInFrame``: the navigator's pose estimate in odom | nav |
 | ``/nav/controllers`` | JSON: u, w, system energy, per controller active (1/0) and energy | nav |
+| ``/nav/map`` | ``foxglove.Grid``: uint8 ``occupancy`` (0-100 %, 255 unknown) | map (planned) |
+| ``/nav/path`` | ``foxglove.SceneUpdate``: the path (line strip), the waypoint | path (planned) |
 | ``/raw/<key>`` | JSON, schema = the daemon's own JSON Schema of that message | every key |
 
 Message timestamps and log times are the wall clock at reception (ns); the daemon's own ``t``
-stays in the raw JSON.
+stays in the raw JSON. The map and the path are in the message's own frame (``map`` with a given
+map, else ``odom``).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from typing import Any
 import foxglove
 from foxglove.channels import (
     FrameTransformsChannel,
+    GridChannel,
     PointCloudChannel,
     PoseInFrameChannel,
     SceneUpdateChannel,
@@ -39,6 +43,9 @@ from foxglove.messages import (
     CylinderPrimitive,
     FrameTransform,
     FrameTransforms,
+    Grid,
+    LinePrimitive,
+    LinePrimitiveLineType,
     PackedElementField,
     PackedElementFieldNumericType,
     Point3,
@@ -51,13 +58,14 @@ from foxglove.messages import (
     SceneUpdate,
     Timestamp,
     TriangleListPrimitive,
+    Vector2,
     Vector3,
 )
 from pydantic import BaseModel
 
 from .messages import MapMsg, Nav, Odom, PathMsg, Sonar, Status
 
-# map, path: planned mode only (raw JSON channels; `pioneer-bridge plot` draws them in Fig. 10)
+# map, path: planned mode only (`pioneer-bridge plot` draws them in Fig. 10 too)
 KEYS = ("odom", "sonar", "status", "nav", "map", "path")
 MODELS: dict[str, type[BaseModel]] = {
     "odom": Odom,
@@ -106,8 +114,11 @@ TOPICS: dict[str, tuple[str, str]] = {
     "/nav/goal": ("foxglove.SceneUpdate", "protobuf"),
     "/nav/pose": ("foxglove.PoseInFrame", "protobuf"),
     "/nav/controllers": ("pioneer.nav_controllers", "json"),
+    "/nav/map": ("foxglove.Grid", "protobuf"),
+    "/nav/path": ("foxglove.SceneUpdate", "protobuf"),
     **{f"/raw/{k}": (f"pioneer.{k}", "json") for k in KEYS},
 }
+PLANNED_ONLY = frozenset({"/nav/map", "/nav/path", "/raw/map", "/raw/path"})
 
 
 def _stamp(ns: int) -> Timestamp:
@@ -164,6 +175,8 @@ class FoxgloveOut:
         self.goal = SceneUpdateChannel("/nav/goal", context=c)
         self.pose = PoseInFrameChannel("/nav/pose", context=c)
         self.ctrl = foxglove.Channel("/nav/controllers", schema=CONTROLLERS_SCHEMA, context=c)
+        self.map = GridChannel("/nav/map", context=c)
+        self.path = SceneUpdateChannel("/nav/path", context=c)
         self.raw = {
             k: foxglove.Channel(
                 f"/raw/{k}",
@@ -198,6 +211,60 @@ class FoxgloveOut:
             self._sonar(msg, ns)
         elif isinstance(msg, Nav):
             self._nav(msg, ns)
+        elif isinstance(msg, MapMsg):
+            self._map(msg, ns)
+        elif isinstance(msg, PathMsg):
+            self._path(msg, ns)
+
+    def _map(self, m: MapMsg, ns: int) -> None:
+        from .maptelemetry import decode_grid  # numpy: the viz extra has it
+
+        cells = decode_grid(m)
+        field = PackedElementField(
+            name="occupancy", offset=0, type=PackedElementFieldNumericType.Uint8
+        )
+        grid = Grid(
+            timestamp=_stamp(ns),
+            frame_id=m.frame,
+            pose=_pose(m.origin_x, m.origin_y),
+            column_count=m.width,
+            cell_size=Vector2(x=m.resolution, y=m.resolution),
+            row_stride=m.width,
+            cell_stride=1,
+            fields=[field],
+            data=cells.tobytes(),
+        )
+        self.map.log(grid, log_time=ns)
+
+    def _path(self, p: PathMsg, ns: int) -> None:
+        ts = _stamp(ns)
+        if not p.points:
+            self.path.log(
+                SceneUpdate(deletions=[SceneEntityDeletion(timestamp=ts, id="path")]), log_time=ns
+            )
+            return
+        line = LinePrimitive(
+            type=LinePrimitiveLineType.LineStrip,
+            pose=_pose(0.0, 0.0, z=0.01),
+            thickness=0.04,
+            scale_invariant=False,
+            points=[Point3(x=x, y=y, z=0.0) for x, y in p.points],
+            color=Color(r=0.1, g=0.4, b=0.9, a=0.9),
+        )
+        discs = []
+        if p.waypoint is not None:
+            wx, wy = p.waypoint
+            discs.append(
+                CylinderPrimitive(
+                    pose=_pose(wx, wy, z=0.01),
+                    size=Vector3(x=0.1, y=0.1, z=0.02),
+                    bottom_scale=1.0,
+                    top_scale=1.0,
+                    color=Color(r=0.1, g=0.4, b=0.9, a=0.9),
+                )
+            )
+        ent = SceneEntity(timestamp=ts, frame_id=p.frame, id="path", lines=[line], cylinders=discs)
+        self.path.log(SceneUpdate(entities=[ent]), log_time=ns)
 
     def _odom(self, o: Odom, ns: int) -> None:
         tf = FrameTransform(

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from bridge.fox import TOPICS
+from bridge.fox import PLANNED_ONLY, TOPICS
 from tests.bridge.procs import PY
 
 from .conftest import Robot
@@ -51,7 +51,7 @@ def test_record_writes_every_channel_with_its_schema(recording: tuple[Path, str]
             for cid, n in summary.statistics.channel_message_counts.items()
         }
         for topic, (schema_name, encoding) in TOPICS.items():
-            if topic in ("/raw/map", "/raw/path"):
+            if topic in PLANNED_ONLY:
                 assert topic not in channels  # planned mode only; this daemon runs paper
                 continue
             ch = channels[topic]
@@ -145,3 +145,53 @@ def test_converter_skips_samples_not_in_the_daemon_schema(tmp_path: Path) -> Non
     with (tmp_path / "x.mcap").open("rb") as fh:
         msgs = [(c.topic, m.log_time) for _, c, m in make_reader(fh).iter_messages()]
     assert sorted(msgs) == [("/raw/odom", 2_000), ("/tf", 2_000)]
+
+
+def test_map_and_path_become_a_foxglove_grid_and_a_line_strip(tmp_path: Path) -> None:
+    """In process: a planned-mode map and path (the daemon's JSON) are written as the raw JSON
+    and as foxglove.Grid / foxglove.SceneUpdate (decoded here from the schema in the file), cell
+    bytes and path points intact; an empty path deletes the drawn one."""
+    import base64
+    import zlib
+
+    import numpy as np
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    from bridge.messages import MapMsg, PathMsg
+    from bridge.record import McapRecorder
+
+    cells = np.full((3, 4), 255, dtype=np.uint8)
+    cells[1, 2] = 100
+    m = MapMsg(
+        t=1.0, frame="map", origin_x=-1.0, origin_y=2.0, resolution=0.05, width=4, height=3,
+        data=base64.b64encode(zlib.compress(cells.tobytes())).decode(), source="map+sonar",
+    )  # fmt: skip
+    p = PathMsg(t=1.0, frame="map", goal=[1.0, 1.0], points=[[0.0, 0.0], [1.0, 1.0]],
+                waypoint=[0.5, 0.5])  # fmt: skip
+    rec = McapRecorder(tmp_path / "m.mcap")
+    rec.feed("map", m.model_dump_json().encode(), 1_000)
+    rec.feed("path", p.model_dump_json().encode(), 2_000)
+    rec.feed("path", PathMsg(t=2.0, frame="map").model_dump_json().encode(), 3_000)
+    rec.close()
+    got, classes = {}, {}
+    with (tmp_path / "m.mcap").open("rb") as fh:
+        for schema, c, msg in make_reader(fh).iter_messages():
+            got[(c.topic, msg.log_time)] = msg.data
+            if c.message_encoding == "protobuf":
+                pool = descriptor_pool.DescriptorPool()
+                for f in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+                    pool.Add(f)
+                desc = pool.FindMessageTypeByName(schema.name)
+                classes[c.topic] = message_factory.GetMessageClass(desc)
+    assert set(got) == {
+        ("/raw/map", 1_000), ("/nav/map", 1_000),
+        ("/raw/path", 2_000), ("/nav/path", 2_000), ("/raw/path", 3_000), ("/nav/path", 3_000),
+    }  # fmt: skip
+    grid = classes["/nav/map"].FromString(got[("/nav/map", 1_000)])
+    assert (grid.column_count, grid.row_stride, grid.frame_id) == (4, 4, "map")
+    assert grid.pose.position.x == -1.0 and grid.cell_size.x == 0.05
+    assert grid.data == cells.tobytes()
+    drawn = classes["/nav/path"].FromString(got[("/nav/path", 2_000)])
+    pts = [(q.x, q.y) for q in drawn.entities[0].lines[0].points]
+    assert pts == [(0.0, 0.0), (1.0, 1.0)] and drawn.entities[0].frame_id == "map"
+    assert classes["/nav/path"].FromString(got[("/nav/path", 3_000)]).deletions[0].id == "path"
