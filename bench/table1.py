@@ -4,7 +4,8 @@ arrived, ``control.outcome.judge_arrival``, or at the time limit).
 
 python -m bench.table1 [--seeds 20] [--office-models cone,polaroid]
                        [--suite 20] [--families classic,rotated,office,diagonal,trap,clutter]
-                       [--models cone,ray,polaroid] [--navs fused,paper] [--no-baselines]
+                       [--models cone,ray,polaroid] [--navs fused,paper,planned,planned-map]
+                       [--no-baselines]
                        [--dev 17] [--held 59] [--held-out] [--jobs 2] [--max-time 120]
                        [--json FILE] [--plots DIR]
 
@@ -46,23 +47,28 @@ from sim_firmware.world import load_world
 KEYS = ("safety", "avg_speed", "smoothness", "distance", "time")
 TOL = 0.25  # m, goal tolerance: the arrival rule's and the true-success radius
 BASELINES = ("priority", "schema", "lowest-cov")
-Factory = Callable[[], Any]
+Factory = Callable[[Any], Any]  # world -> navigator (only planned-map reads the world)
 Record = dict[str, Any]
 
 
 def navigators(sonar_model: str = "cone") -> dict[str, Factory]:
     """The navigators, each told the ring's physics as a user tells the daemon
-    (``nav.sonar_model``): the sonar model of the run is a property of the robot."""
+    (``nav.sonar_model``): the sonar model of the run is a property of the robot.
+    ``planned-map`` is given the world as its map and its start as the initial pose, as
+    ``pioneer-bridge run --map`` gives them (MCL against the map; issue 11)."""
     poses = params_for("p2dx").sonars
     cfg = NavigatorConfig(sonar_model=sonar_model)
     paper = replace(NavigatorConfig.paper(), sonar_model=sonar_model)
     return {
-        "fused": lambda: FusedNavigator(cfg, sonar_poses=poses),
-        "paper": lambda: FusedNavigator(paper, sonar_poses=poses),
-        "planned": lambda: PlannedNavigator(cfg, sonar_poses=poses),
-        "priority": lambda: PriorityNavigator(cfg, sonar_poses=poses),
-        "schema": lambda: SchemaNavigator(sonar_poses=poses),
-        "lowest-cov": lambda: LowestCovarianceNavigator(cfg, sonar_poses=poses),
+        "fused": lambda w: FusedNavigator(cfg, sonar_poses=poses),
+        "paper": lambda w: FusedNavigator(paper, sonar_poses=poses),
+        "planned": lambda w: PlannedNavigator(cfg, sonar_poses=poses),
+        "planned-map": lambda w: PlannedNavigator(
+            cfg, sonar_poses=poses, map_data=w, initial_pose=w.start
+        ),
+        "priority": lambda w: PriorityNavigator(cfg, sonar_poses=poses),
+        "schema": lambda w: SchemaNavigator(sonar_poses=poses),
+        "lowest-cov": lambda w: LowestCovarianceNavigator(cfg, sonar_poses=poses),
     }
 
 
@@ -116,6 +122,7 @@ def summary(rows: Sequence[Record]) -> dict[str, Any]:
         "timeout": sum(r["outcome"] == "timeout" for r in rows),
         "est_error_p50": _pct(est, 0.5),
         "est_error_p90": _pct(est, 0.9),
+        "est_error_p95": _pct(est, 0.95),
         "odom_error_p50": _pct(odo, 0.5),
         "odom_error_p90": _pct(odo, 0.9),
         "est_heading_p90_deg": math.degrees(_pct([r["est_heading_error"] for r in rows], 0.9)),
@@ -161,7 +168,7 @@ def office(
     all_met = True
     out["office"] = {}
     for model in models:
-        nav = navigators(model)["fused"]()
+        nav = navigators(model)["fused"](world)
         eps: list[Episode] = []
         t0 = time.perf_counter()
         for s in range(seeds):
@@ -249,7 +256,7 @@ def _suite_run(job: Job) -> Record:
     world = _world(family, suite * 1000 + i)
     ep = run_episode(
         world,
-        navigators(model)[nav](),
+        navigators(model)[nav](world),
         seed=i,
         noise=True,
         max_time=max_time,
