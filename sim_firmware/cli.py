@@ -278,9 +278,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ProtocolError as e:
         parser.error(str(e))
 
-    import numpy as np  # here: numpy-heavy, not needed for --help
-
-    from .laser import LaserNoise, SimLaser
+    from .laser import seeded_laser  # here: numpy-heavy, not needed for --help
     from .robot import SimRobot
 
     tcp = args.tcp is not None
@@ -302,11 +300,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         if obstacles is not None:
             obstacles.add(i, robot, params.radius)
-        laser = None
-        if laser_on:
-            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))
-            noise = LaserNoise.realistic() if args.noise == "on" else LaserNoise()
-            laser = SimLaser(noise=noise, rng=rng)
+        laser = seeded_laser(seed, args.noise == "on") if laser_on else None
         fw = Firmware(
             robot,
             params,

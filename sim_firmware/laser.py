@@ -147,5 +147,12 @@ class SimLaser:
         )
 
 
+def seeded_laser(seed: int, noise: bool) -> SimLaser:
+    """The emulator's laser for the robot seeded ``seed`` (its own stream of that seed, so the
+    robot's odometry/sonar noise does not depend on whether the laser is on)."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))
+    return SimLaser(noise=LaserNoise.realistic() if noise else LaserNoise(), rng=rng)
+
+
 def _s16(v: float) -> int:
     return max(-32768, min(32767, round(v)))

@@ -3,8 +3,9 @@
 Query parameters (all optional): ``seed`` (1), ``time_scale`` (1), ``robot`` (p3dx-sh),
 ``noise`` (on), ``sonar_model`` (cone), ``sip_period`` (0.1), ``watchdog`` (2),
 ``identity`` (pioneer-sim; ``MobileSim`` gives the MobileSim layout), ``tcp`` (0; 1 = behave like
-MobileSim's TCP port: closing the port ends the session). ``<world>`` is a bundled world name or
-a JSON file path.
+MobileSim's TCP port: closing the port ends the session), ``laser`` (0; 1 = a simulated LMS200
+driven by MobileSim's laser commands, as ``pioneer-sim --laser``). ``<world>`` is a bundled
+world name, a JSON file path or a MobileSim ``.map`` file.
 
 A thread runs the firmware on its own ``ScaledClock`` (simulated seconds, ``time_scale`` times wall
 time, like the emulator process) and writes its output into a pipe, so the port has a real
@@ -41,24 +42,30 @@ def parse_sim_url(url: str) -> tuple[str, dict[str, str]]:
     world = (parts.netloc + parts.path) or "office"
     opts = {k: v[-1] for k, v in urllib.parse.parse_qs(parts.query).items()}
     known = {"seed", "time_scale", "robot", "noise", "sonar_model", "sip_period", "watchdog"}
-    known |= {"identity", "tcp"}
+    known |= {"identity", "tcp", "laser"}
     unknown = set(opts) - known
     if unknown:
         raise SerialException(f"sim://: unknown option(s) {', '.join(sorted(unknown))}")
     return world, opts
 
 
+def _flag(opts: dict[str, str], key: str) -> bool:
+    return opts.get(key, "0") not in ("0", "false", "")
+
+
 def build_firmware(world_name: str, opts: dict[str, str], clock: ScaledClock) -> Firmware:
+    from ..laser import seeded_laser
     from ..robot import SimRobot  # numpy-heavy
 
     world = load_world(world_name)
     params = params_for(opts.get("robot", "p3dx-sh"))
-    tcp = opts.get("tcp", "0") not in ("0", "false", "")
+    tcp = _flag(opts, "tcp")
+    seed, noise = int(opts.get("seed", "1")), opts.get("noise", "on") == "on"
     robot = SimRobot(
         world,
         params,
-        seed=int(opts.get("seed", "1")),
-        noise=opts.get("noise", "on") == "on",
+        seed=seed,
+        noise=noise,
         sonar_model=opts.get("sonar_model", "cone"),
     )
     name = opts.get("identity", "MobileSim" if tcp else "pioneer-sim")
@@ -72,6 +79,7 @@ def build_firmware(world_name: str, opts: dict[str, str], clock: ScaledClock) ->
         autobaud=2,
         pose_log_period=0.0,
         start_time=clock.now(),
+        laser=seeded_laser(seed, noise) if _flag(opts, "laser") else None,
     )
 
 

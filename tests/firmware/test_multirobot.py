@@ -6,12 +6,12 @@ from __future__ import annotations
 import socket
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import pytest
 
 from protocol import Sip
 from protocol.laser import LASER_EXT_ID, LaserPacket, LaserScanAssembler
+from tests.conftest import MapWriter
 
 from .conftest import Link, SimProcess
 from .test_laser import HANDSHAKE, LASER_CONNECT
@@ -54,10 +54,9 @@ def connect(where: str) -> Link:
 
 
 def test_two_robots_on_consecutive_ports_see_each_other(
-    sim_factory: Callable[..., SimProcess], tmp_path: Path
+    sim_factory: Callable[..., SimProcess], map_file: MapWriter
 ) -> None:
-    mp = tmp_path / "corridor.map"
-    mp.write_text(CORRIDOR)
+    mp = map_file(CORRIDOR)
     port = consecutive_free_ports(2)
     sim = sim_factory(
         "-m", str(mp), "-r", "p3dx-sh:robot1", "-r", "p3dx-sh:robot2", "-p", str(port),

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from protocol import params_for
 from sim_firmware.laser import SimLaser
 from sim_firmware.robot import SimRobot
 from sim_firmware.world import HIT_ROBOT, RobotObstacles, World, load_world
+from tests.conftest import MapWriter
 
 MAP = """2D-Map
 MinPos: 0 0
@@ -32,14 +32,8 @@ DATA
 P = params_for("p3dx-sh")
 
 
-def write_map(tmp_path: Path, text: str = MAP) -> Path:
-    p = tmp_path / "corridor.map"
-    p.write_text(text)
-    return p
-
-
-def test_map_world_walls_points_start_goal(tmp_path: Path) -> None:
-    w = load_world(write_map(tmp_path))
+def test_map_world_walls_points_start_goal(map_file: MapWriter) -> None:
+    w = load_world(map_file(MAP))
     assert w.name == "corridor" and w.start == (0.0, 0.0, 0.0) and w.goal == (3.0, 0.0)
     assert w.goals == {"goal1": (3.0, 0.0, 0.0)}
     assert w.n_segments == 2 + 2  # two LINES + the DATA point as a "+" of Resolution size
@@ -47,10 +41,10 @@ def test_map_world_walls_points_start_goal(tmp_path: Path) -> None:
     assert d == pytest.approx([1.5, 1.5, 6.0])  # the vertical arm of the point's "+"
 
 
-def test_malformed_map_refused_with_line_number(tmp_path: Path) -> None:
+def test_malformed_map_refused_with_line_number(map_file: MapWriter) -> None:
     bad = MAP.replace("-2000 -1500 8000 -1500", "-2000 -1500 8000")
     with pytest.raises(MapFormatError, match=r"corridor\.map:11: expected a line"):
-        load_world(write_map(tmp_path, bad))
+        load_world(map_file(bad))
 
 
 def two_robots(gap: float) -> tuple[SimRobot, SimRobot]:
