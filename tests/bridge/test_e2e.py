@@ -7,6 +7,7 @@ converted, with generous margins; never fixed sleeps for synchronisation.
 from __future__ import annotations
 
 import itertools
+import logging
 import math
 import os
 import re
@@ -23,6 +24,7 @@ import pytest
 
 from sim_firmware.launch import free_port
 
+from .inproc import run_inproc
 from .procs import Proc, Watcher, start_daemon, start_sim, true_poses, watcher
 
 K = 5.0  # time scale for most tests
@@ -369,12 +371,16 @@ def test_loop_at_50_hz(rig_factory) -> None:  # type: ignore[no-untyped-def]
     assert w.status.loop.target_hz == 50.0 and w.status.loop.overruns <= 1
 
 
-def test_time_scale_mismatch_is_reported(rig_factory) -> None:  # type: ignore[no-untyped-def]
-    rig: Rig = rig_factory("pty", scale=2.0, daemon_scale=4.0)
-    deadline = time.monotonic() + 15
-    while "does --time-scale" not in rig.daemon.text() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert "does --time-scale 4 match" in rig.daemon.text()
+def test_time_scale_mismatch_is_reported(caplog: pytest.LogCaptureFixture) -> None:
+    """Robot at time scale 2, daemon at 4 (in this process: the warning is daemon logic)."""
+    caplog.set_level(logging.WARNING, logger="bridge.loop")
+    with run_inproc("sim://office?seed=1&time_scale=2", scale=4.0) as ip:
+        ip.w.wait_for(
+            lambda _: any("does --time-scale" in r.getMessage() for r in caplog.records),
+            15,
+            "time-scale warning",
+        )
+    assert any("does --time-scale 4 match" in r.getMessage() for r in caplog.records)
 
 
 @pytest.mark.parametrize("rate", [10.0, 50.0])

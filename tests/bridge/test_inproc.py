@@ -6,61 +6,22 @@ whole daemon many times."""
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 
 import pytest
 
-from bridge.config import load_config
-from bridge.loop import Daemon
-from sim_firmware.launch import free_port
-
-from .procs import Watcher, watcher
+from .inproc import InProc, run_inproc
+from .procs import Watcher
 
 K = 5.0
-
-
-@dataclass
-class InProc:
-    daemon: Daemon
-    thread: threading.Thread
-    w: Watcher
-
-    def wall(self, sim_seconds: float) -> float:
-        return sim_seconds / K
-
-
 SIM = f"sim://office?seed=1&time_scale={K:g}"
 
 
 @pytest.fixture
 def inproc(request: pytest.FixtureRequest) -> Iterator[InProc]:
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    url = getattr(request, "param", SIM)
-    cfg = load_config(
-        environ={},
-        cli={
-            "robot": {"port": url, "name": "t1"},
-            "zenoh": {"listen": [ep]},
-            "loop": {"time_scale": K},
-        },
-    )
-    d = Daemon(cfg)
-    t = threading.Thread(target=d.run, name="daemon", daemon=True)
-    t.start()
-    try:
-        with watcher(ep, "pioneer/t1") as w:
-            w.wait_for(
-                lambda w: w.status.link == "connected" and "odom" in w.latest, 20, "connected"
-            )
-            yield InProc(d, t, w)
-    finally:
-        d.stop_event.set()
-        t.join(10)
-    assert not t.is_alive()
-    assert d.link.state == "disconnected" and d.link.detail == "shutdown"
+    with run_inproc(getattr(request, "param", SIM), scale=K) as ip:
+        yield ip
 
 
 def test_connects_over_sim_url_and_reports(inproc: InProc) -> None:
