@@ -2,6 +2,9 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
+# pytest-xdist workers: the suite mostly waits on time-scaled robots, so two workers halve it on
+# a 2-core box; tests are isolated (ports from free_port, files in tmp_path). JOBS=0: serial.
+JOBS    ?= 2
 STAMP   := $(VENV)/.installed
 
 .PHONY: demo test lint typecheck pytest bench clean
@@ -25,7 +28,7 @@ typecheck: $(STAMP)
 	$(BIN)/mypy
 
 pytest: $(STAMP)
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q $(if $(filter 0,$(JOBS)),,-n $(JOBS) --dist loadscope)
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.run_all

@@ -444,7 +444,9 @@ from bridge.zconf import session_config
 endpoint, key, payload, rate, count = sys.argv[1:6]
 s = zenoh.open(session_config(connect=[endpoint]))
 pub = s.declare_publisher(key)
-time.sleep(0.3)  # let the route to the daemon settle before the first put
+deadline = time.monotonic() + 10.0  # the first put only once the daemon's subscriber matches
+while not pub.matching_status.matching and time.monotonic() < deadline:
+    time.sleep(0.005)
 print("SENDING", flush=True)
 n, period = 0, 1.0 / float(rate)
 while int(count) < 0 or n < int(count):
