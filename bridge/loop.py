@@ -138,6 +138,8 @@ class Daemon:
         self.session = self.link.session
         self.api: ZenohApi | None = None
         self._last_out = Output(0.0, 0.0, motion=False)
+        self._scans: list[Scanned] = []  # laser scans of this cycle, telemetry (after the command)
+        self._new_gaps: list[tuple[float, float]] = []  # (SIP interval, period), checked after
 
     # --- link events ------------------------------------------------------------------------
 
@@ -149,8 +151,8 @@ class Daemon:
                 self._on_sip(ev.state, ev.t)
                 sensed = True
             elif isinstance(ev, Scanned):
-                if self.api is not None and ev.scan.ranges:  # only robots with a laser
-                    self.api.publish("laser", laser_msg(ev.scan, ev.t))
+                if ev.scan.ranges:  # only robots with a laser; published after the command
+                    self._scans.append(ev)
             elif isinstance(ev, LinkUp):
                 self._on_link_up(ev)
             elif isinstance(ev, LinkDown):
@@ -165,7 +167,7 @@ class Daemon:
             gap = t - self._sip_t
             if gap > 1.5 * period:
                 self.counters.late_sips += 1
-            self._check_time_scale(gap, period)
+            self._new_gaps.append((gap, period))  # time-scale check: after this cycle's command
         self._sip_t = t
         self.robot = state
         self._last_pose = (state.x, state.y, state.theta)
@@ -183,6 +185,7 @@ class Daemon:
         self.robot = None
         self._sip_t = -math.inf
         self._gaps.clear()
+        self._new_gaps.clear()
         self._await_restore = self._before_loss is not None
 
     def _on_link_down(self, ev: LinkDown) -> None:
@@ -333,12 +336,18 @@ class Daemon:
             session.drive(0.0, 0.0, False, now)
             self._last_out = Output(0.0, 0.0, motion=False)
         self.link.flush()  # the command goes out before any telemetry is built
+        for gap, period in self._new_gaps:
+            self._check_time_scale(gap, period)
+        self._new_gaps.clear()
         self._publish(now)
 
     def _publish(self, now: float) -> None:
-        api = self.api
+        api, scans = self.api, self._scans
+        self._scans = []
         if api is None:
             return
+        for sc in scans:
+            api.publish("laser", laser_msg(sc.scan, sc.t))
         st, ring, params = self.robot, self.session.ring, self.link.params
         if self.link.connected and st is not None:
             # CLOCK_MONOTONIC SIP arrival, for the subscriber's latency
