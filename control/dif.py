@@ -70,10 +70,3 @@ class InformationFilter:
     def variance(self) -> float:
         """Fused variance 1/Y (<= min R_i of the active sources)."""
         return 1.0 / self.Y if self.Y > 0.0 else math.inf
-
-
-def fuse(z: Sequence[float], cov: Sequence[float]) -> tuple[float, float]:
-    """Memoryless fusion: (inverse-covariance weighted mean, fused variance)."""
-    f = InformationFilter(len(z))
-    x = f.step(z, cov, [True] * len(z))
-    return x, f.variance

@@ -41,7 +41,6 @@ from .events import (
     SipReceived,
 )
 from .framing import Packet
-from .geometry import RobotParams, params_for
 from .packets import ENCODER_ID, RESET_IDS, SIMSTAT_ID, EncoderPacket, SimStat, SyncReply
 from .sip import SIP_IDS, Sip
 from .stream import StreamDecoder
@@ -92,7 +91,6 @@ class ClientConnection:
         self.config: ConfigPacket | None = None
         self.attempts = 0  # SYNC0s sent
         self.failure: str | None = None
-        self.last_packet_time: float | None = None  # for a host-side link timeout (§2.4)
         self.decoder = StreamDecoder(max_buffer=max_buffer)
         self._out = bytearray()
         self._deadline = 0.0
@@ -103,16 +101,6 @@ class ClientConnection:
         self._config_until = 0.0
 
     # -- public API ------------------------------------------------------------------------
-    @property
-    def params(self) -> RobotParams | None:
-        """Geometry for the identified subclass, None if unknown or not yet identified."""
-        if self.identity is None:
-            return None
-        try:
-            return params_for(self.identity.subclass)
-        except ProtocolError:
-            return None
-
     def start(self, now: float) -> None:
         if self.state is not ClientState.IDLE:
             raise ProtocolError(f"start() in state {self.state.name}")
@@ -152,7 +140,6 @@ class ClientConnection:
             return events
         self._timers(now, events)
         for p in self.decoder.feed(data, stop_after):
-            self.last_packet_time = now
             if self.state is ClientState.CONNECTED:
                 events.append(self._classify(p))
             elif self.state in _N_BY_STATE:

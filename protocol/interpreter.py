@@ -58,10 +58,6 @@ class SipInterpreter:
         self._ux = 0  # unwrapped position, robot units
         self._uy = 0
 
-    def reset(self) -> None:
-        """Forget the counter history (new connection or SETO)."""
-        self._last = None
-
     def _unwrap(self, x: int, y: int) -> tuple[int, int]:
         if self._last is None:
             self._ux, self._uy = _signed15(x), _signed15(y)

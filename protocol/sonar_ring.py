@@ -28,7 +28,3 @@ class SonarRing:
             if 0 <= i < self.count:
                 self.ranges[i] = min(float(r), self.max_range)
                 self.stamps[i] = t
-
-    @property
-    def complete(self) -> bool:
-        return bool(np.all(np.isfinite(self.stamps)))

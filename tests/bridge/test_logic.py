@@ -163,13 +163,13 @@ def test_schedule_drift_free_overruns_and_alignment() -> None:
 
 def test_sonar_ring_merges_partial_readings() -> None:
     ring = SonarRing(16, 5.0)
-    assert not ring.complete
+    assert not np.all(np.isfinite(ring.stamps))  # not every sonar read yet
     ring.update({0: 1.0, 1: 2.0}, 0.1)
     ring.update({1: 2.5, 15: 9.0}, 0.2)
     assert ring.ranges[0] == 1.0 and ring.ranges[1] == 2.5 and ring.ranges[15] == 5.0
     assert ring.stamps[0] == 0.1 and ring.stamps[1] == 0.2
     ring.update({i: 3.0 for i in range(16)}, 0.3)
-    assert ring.complete
+    assert np.all(np.isfinite(ring.stamps))  # every sonar read at least once
 
 
 def _bind(path: str) -> socket.socket:

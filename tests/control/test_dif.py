@@ -5,7 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from control.dif import InformationFilter, fuse
+from control.dif import InformationFilter
+
+
+def fuse(z: list[float], cov: list[float]) -> tuple[float, float]:
+    """One step of a fresh filter, every source active: (weighted mean, fused variance)."""
+    f = InformationFilter(len(z))
+    x = f.step(z, cov, [True] * len(z))
+    return x, f.variance
 
 
 def test_weighted_mean_and_fused_variance() -> None:

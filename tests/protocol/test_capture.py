@@ -22,6 +22,7 @@ from protocol import (
     encode_command,
     params_for,
 )
+from protocol.session import choose_params
 from protocol.sip import Sip
 
 from .conftest import CapturedPacket
@@ -143,7 +144,9 @@ def test_client_replayed_against_capture_connects(capture: list[CapturedPacket])
     assert sent[0] == capture[2].data and sent[1] == capture[4].data  # SYNC1, SYNC2
     assert isinstance(events[0], Connected)
     assert events[0].identity == SyncReply("AMRISim", "Pioneer", "p3dx-sh")
-    assert c.params is not None and c.params.name == "p3dx-sh"
+    assert c.identity is not None  # the geometry the session chooses for it (protocol/session.py)
+    params = choose_params(c.identity)
+    assert not isinstance(params, str) and params.name == "p3dx-sh"
     assert sum(isinstance(e, SipReceived) for e in events) == 40
     assert sum(isinstance(e, ConfigReceived) for e in events) == 1
     assert c.config is not None and c.config.serial_number == "SIM"

@@ -217,7 +217,6 @@ def test_connected_events_and_close() -> None:
     assert ev[1] == EncoderReceived(enc) and ev[2] == SimStatReceived(stat)
     assert ev[3] == OtherPacket(Packet(0xF0, b"\x01"))
     assert isinstance(ev[4], OtherPacket) and ev[4].error
-    assert c.last_packet_time == 1.0
     c.send(commands_si.vel(0.2))
     assert c.data_to_send() == commands_si.vel(0.2)
     c.close()

@@ -52,7 +52,7 @@ def test_15bit_long_drive_accumulates_beyond_counter_range() -> None:
         raw += 2000
     st = it.update(Sip(x=raw & 0x7FFF))
     assert st.x == pytest.approx(raw * 0.485 / 1000)
-    it.reset()  # backwards from the origin
+    it = SipInterpreter(p)  # a new connection gets a new interpreter: backwards from the origin
     raw = 0
     for _ in range(100):
         st = it.update(Sip(x=raw & 0x7FFF))
