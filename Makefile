@@ -28,7 +28,7 @@ typecheck: $(STAMP)
 	$(BIN)/mypy
 
 pytest: $(STAMP)
-	$(BIN)/pytest -q $(if $(filter 0,$(JOBS)),,-n $(JOBS) --dist loadscope)
+	$(BIN)/pytest -q $(if $(filter 0,$(JOBS)),,-n $(JOBS) --dist worksteal)
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.run_all

@@ -18,6 +18,8 @@ from sim_firmware.launch import free_port
 
 from .procs import Watcher, watcher
 
+SIP_TIMEOUT = 3.0  # simulated s (the daemon's default is 1 s)
+
 
 @dataclass
 class InProc:
@@ -68,6 +70,10 @@ def run_inproc(
         "robot": {"port": url, "name": name},
         "zenoh": {"listen": [ep]},
         "loop": {"time_scale": scale},
+        # the firmware thread, the daemon and the watcher share one GIL here: on a loaded box a
+        # stall of 1 simulated s (0.2 s wall at scale 5) must not read as a lost link. Link
+        # loss itself is tested with real processes (tests/faults, test_e2e.py)
+        "link": {"sip_timeout": SIP_TIMEOUT},
     }
     for sec, fields in (cli or {}).items():
         over[sec] = {**over.get(sec, {}), **fields}

@@ -241,6 +241,8 @@ def test_link_loss_reconnects(rig_factory) -> None:  # type: ignore[no-untyped-d
         20,
         "reconnected",
     )
+    n = w.counts["odom"]  # goals need a SIP of the new connection (odom is published from it)
+    w.wait_for(lambda w: w.counts["odom"] > n, 10, "odometry after the reconnect")
     assert rig.daemon.popen.poll() is None  # same process
     rep = w.goal(0.5, 0.0)
     assert rep.accepted
