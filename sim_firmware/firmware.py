@@ -20,7 +20,7 @@ import logging
 import math
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from protocol.commands import (
@@ -390,24 +390,26 @@ class Firmware:
         log.info("ESTOP at t=%.2f", now)
 
     def _cmd_setv(self, cmd: CommandPacket, iv: int, now: float) -> None:
-        self.motion.limits.max_vel = min(abs(iv) / 1000.0, self.params.max_vel)
+        m = self.motion
+        m.limits = replace(m.limits, max_vel=min(abs(iv) / 1000.0, self.params.max_vel))
 
     def _cmd_setrv(self, cmd: CommandPacket, iv: int, now: float) -> None:
-        self.motion.limits.max_rot_vel = min(math.radians(abs(iv)), self.params.max_rot_vel)
+        m, top = self.motion, self.params.max_rot_vel
+        m.limits = replace(m.limits, max_rot_vel=min(math.radians(abs(iv)), top))
 
     def _cmd_seta(self, cmd: CommandPacket, iv: int, now: float) -> None:
-        lim = self.motion.limits  # > 0 accel, < 0 decel (§3.1)
+        m = self.motion  # > 0 accel, < 0 decel (§3.1)
         if iv > 0:
-            lim.trans_accel = iv / 1000.0
+            m.limits = replace(m.limits, trans_accel=iv / 1000.0)
         elif iv < 0:
-            lim.trans_decel = -iv / 1000.0
+            m.limits = replace(m.limits, trans_decel=-iv / 1000.0)
 
     def _cmd_setra(self, cmd: CommandPacket, iv: int, now: float) -> None:
-        lim = self.motion.limits
+        m = self.motion
         if iv > 0:
-            lim.rot_accel = math.radians(iv)
+            m.limits = replace(m.limits, rot_accel=math.radians(iv))
         elif iv < 0:
-            lim.rot_decel = math.radians(-iv)
+            m.limits = replace(m.limits, rot_decel=math.radians(-iv))
 
     def _cmd_sonar(self, cmd: CommandPacket, iv: int, now: float) -> None:
         self.sonar_on = abs(iv) != 0

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from protocol.angles import wrap_angle
 from protocol.geometry import RobotParams
 
+from .physics import Limits
+
 _V_EPS = 0.001  # m/s: "stopped" for the ESTOP latch (§3.1 ESTOP, MS behaviour)
 _W_EPS = math.radians(0.5)
 _MOVE_DONE = 0.002  # m
@@ -30,30 +32,6 @@ class RotMode(enum.Enum):
     RVEL = "rvel"  # RVEL / ROTATE
     HEAD = "head"  # HEAD / DHEAD
     WHEELS = "wheels"
-
-
-@dataclass
-class MotionLimits:
-    """Current limits (SETV/SETRV/SETA/SETRA, §3.1); FLASH defaults restored on CLOSE (§2.1)."""
-
-    max_vel: float
-    max_rot_vel: float
-    trans_accel: float
-    trans_decel: float
-    rot_accel: float
-    rot_decel: float
-
-    @classmethod
-    def defaults(cls, params: RobotParams) -> MotionLimits:
-        # MS defaults: TransVelMax 3000 capped by the absolute max, RotVelMax 150 deg/s (§6.2).
-        return cls(
-            max_vel=min(params.max_vel, 3.0),
-            max_rot_vel=min(params.max_rot_vel, math.radians(150.0)),
-            trans_accel=params.trans_accel,
-            trans_decel=params.trans_decel,
-            rot_accel=params.rot_accel,
-            rot_decel=params.rot_decel,
-        )
 
 
 def _ramp(current: float, target: float, accel: float, decel: float, dt: float) -> float:
@@ -75,12 +53,12 @@ class MotionController:
     params: RobotParams
 
     def __post_init__(self) -> None:
-        self.limits = MotionLimits.defaults(self.params)
+        self.limits = Limits.flash_defaults(self.params)  # current (SETV/SETA ... replace it)
         self.reset()
 
     def reset(self) -> None:
         """Everything stopped, FLASH-default limits (CLOSE / new session)."""
-        self.limits = MotionLimits.defaults(self.params)
+        self.limits = Limits.flash_defaults(self.params)
         self.trans_mode = TransMode.VEL
         self.rot_mode = RotMode.RVEL
         self.v_target = 0.0

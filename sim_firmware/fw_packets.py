@@ -14,7 +14,7 @@ from protocol.geometry import RobotParams
 from protocol.packets import EncoderPacket, SimStat, SyncReply
 from protocol.sip import SIP_MOVING, SIP_STOPPED, Sip, SonarReading
 
-from .fw_motion import MotionLimits
+from .physics import Limits
 
 _ANGLE_UNIT = 2.0 * math.pi / 4096.0  # §9.2: the emulator encodes heading with 2π/4096
 _POS_MASK = 0x7FFF  # §9.1 #1: 15-bit wrapping position counter (works with ARIA and p2os)
@@ -98,7 +98,7 @@ def build_sip(params: RobotParams, s: SipInputs, *, mobilesim: bool) -> bytes:
 def build_config(
     params: RobotParams,
     identity: SyncReply,
-    limits: MotionLimits,
+    limits: Limits,
     *,
     sip_period: float,
     watchdog: float,

@@ -34,7 +34,9 @@ _BUMPER_SPAN = math.radians(135.0)  # segments spread over 135 degrees (§4.1)
 
 @dataclass(frozen=True, slots=True)
 class Limits:
-    """Speed (m/s, rad/s) and acceleration (m/s², rad/s²) limits, all positive."""
+    """Speed (m/s, rad/s) and acceleration (m/s², rad/s²) limits: accelerations positive,
+    speeds >= 0 (SETV 0 holds the robot). One type for the body model and the firmware's
+    current limits (SETV/SETRV/SETA/SETRA replace it, §3.1)."""
 
     max_vel: float
     max_rot_vel: float
@@ -46,7 +48,8 @@ class Limits:
     def __post_init__(self) -> None:
         for name in self.__slots__:
             value = getattr(self, name)
-            if not (value > 0.0 and math.isfinite(value)):
+            low_ok = value >= 0.0 if name in ("max_vel", "max_rot_vel") else value > 0.0
+            if not (low_ok and math.isfinite(value)):
                 raise ValueError(f"Limits.{name} must be positive and finite, got {value!r}")
 
     @classmethod
@@ -61,6 +64,16 @@ class Limits:
             rot_decel=params.rot_decel,
         )
         return replace(base, **overrides) if overrides else base
+
+    @classmethod
+    def flash_defaults(cls, params: RobotParams) -> Limits:
+        """The firmware's FLASH defaults, restored on CLOSE (§2.1). MobileSim: TransVelMax 3000
+        capped by the absolute max, RotVelMax 150 deg/s (§6.2)."""
+        return cls.from_params(
+            params,
+            max_vel=min(params.max_vel, 3.0),
+            max_rot_vel=min(params.max_rot_vel, math.radians(150.0)),
+        )
 
 
 @dataclass(slots=True)
