@@ -18,7 +18,6 @@ import time
 
 from protocol import Command, StreamDecoder, encode_command
 from protocol.laser import LASER_EXT_ID, LaserPacket, LaserScanAssembler
-from sim_firmware.launch import read_ready_line
 
 from .figures import Figure, Stats, emit
 from .machine import CpuWindow, base_parser, nice_note, print_header
@@ -41,8 +40,8 @@ LASER_ON = [  # ARIA's ArSimulatedLaser: 36, 37, 38, then 35 with 2 (SRISim lase
 def run(fleet: Fleet, laser: bool, duration: float) -> dict[str, object]:
     argv = [PY, "-m", "sim_firmware", "--world", "office", "--tcp", "127.0.0.1:0"]
     argv += ["--log-level", "WARNING", "--laser" if laser else "--no-laser"]
-    proc, popen = fleet.spawn(f"sim-laser-{'on' if laser else 'off'}", argv)
-    line = read_ready_line(popen, 30.0, prefix="TCP ")
+    proc = fleet.spawn(f"sim-laser-{'on' if laser else 'off'}", argv)
+    line = proc.ready(30.0, prefix="TCP ")
     if line is None:
         raise RuntimeError(f"emulator not ready:\n{proc.tail()}")
     host, port = line.split()[1].rsplit(":", 1)

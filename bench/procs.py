@@ -5,55 +5,21 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
-import signal
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
-from sim_firmware.launch import read_ready_line
+from sim_firmware.launch import PY, Launched, emulator_argv, launch
 
 ROOT = Path(__file__).resolve().parent.parent
-PY = sys.executable
 
 
 def endpoint(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
-@dataclass
-class Proc:
-    name: str
-    popen: subprocess.Popen[bytes]
-    log: Path
-
-    @property
-    def pid(self) -> int:
-        return self.popen.pid
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def tail(self, n: int = 20) -> str:
-        try:
-            return "\n".join(self.log.read_text(errors="replace").splitlines()[-n:])
-        except OSError:
-            return ""
-
-    def stop(self, timeout: float = 10.0) -> int | None:
-        """SIGTERM this process (only this pid), wait, SIGKILL if it hangs."""
-        if self.popen.poll() is None:
-            self.popen.send_signal(signal.SIGTERM)
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait(5)
-        return self.popen.returncode
+Proc = Launched  # the lab's one launcher (sim_firmware/launch.py)
 
 
 class Fleet:
@@ -78,26 +44,10 @@ class Fleet:
         self.procs.clear()
         self.tmp.cleanup()
 
-    def spawn(
-        self, name: str, argv: Sequence[str], env: dict[str, str] | None = None
-    ) -> tuple[Proc, subprocess.Popen[bytes]]:
-        log = self.dir / f"{name}.log"
-        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
-        full_env.pop("NOTIFY_SOCKET", None)
-        nice = self.nice
-        with open(log, "wb") as fh:
-            popen = subprocess.Popen(
-                list(argv),
-                cwd=ROOT,
-                env=full_env,
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.PIPE,
-                stderr=fh,
-                preexec_fn=(lambda: os.nice(nice) and None) if nice else None,
-            )
-        proc = Proc(name, popen, log)
+    def spawn(self, name: str, argv: Sequence[str], env: dict[str, str] | None = None) -> Proc:
+        proc = launch(name, argv, self.dir / f"{name}.log", env=env, cwd=ROOT, nice=self.nice)
         self.procs.append(proc)
-        return proc, popen
+        return proc
 
     def emulator(
         self,
@@ -112,15 +62,16 @@ class Fleet:
         timeout: float = 30.0,
     ) -> tuple[Proc, str]:
         """Start `python -m sim_firmware --pty`; return it and the pty path it printed."""
-        argv = [PY, "-m", "sim_firmware", "--world", world, "--pty", "--seed", str(seed)]
-        argv += ["--time-scale", str(time_scale), "--log-level", "WARNING"]
-        if link is not None:
-            argv += ["--link", str(link)]
-        if baud:
-            argv += ["--baud", str(baud)]
-        argv += list(extra)
-        proc, popen = self.spawn(name, argv)
-        line = read_ready_line(popen, timeout, prefix="PTY ")
+        argv = emulator_argv(
+            world=world,
+            link=link,
+            seed=seed,
+            time_scale=time_scale,
+            baud=baud,
+            extra=["--log-level", "WARNING", *extra],
+        )
+        proc = self.spawn(name, argv)
+        line = proc.ready(timeout, prefix="PTY ")
         if line is None:
             raise RuntimeError(f"{name} did not print 'PTY <path>':\n{proc.tail()}")
         return proc, line.split(None, 1)[1].strip()
@@ -158,8 +109,7 @@ class Fleet:
         cfg = self.dir / f"bridge-{name}.toml"
         cfg.write_text(toml)
         argv = [PY, "-m", "bridge", "run", "--config", str(cfg)]
-        proc, _ = self.spawn(f"bridge-{name}", argv, env=env)
-        return proc
+        return self.spawn(f"bridge-{name}", argv, env=env)
 
     def linetap(
         self,
@@ -186,8 +136,8 @@ class Fleet:
         self, name: str, module: str, args: Sequence[str], ready_prefix: str, timeout: float = 30.0
     ) -> tuple[Proc, str]:
         """Start `python -m <module> <args>`; wait for a stdout line starting with ready_prefix."""
-        proc, popen = self.spawn(name, [PY, "-m", module, *args])
-        line = read_ready_line(popen, timeout, prefix=ready_prefix)
+        proc = self.spawn(name, [PY, "-m", module, *args])
+        line = proc.ready(timeout, prefix=ready_prefix)
         if line is None:
             raise RuntimeError(f"{name} not ready ({ready_prefix!r}):\n{proc.tail()}")
         return proc, line

@@ -1,14 +1,131 @@
-"""Lab helpers shared by the tests, the benchmarks and the demo: free loopback ports and reading
-a child process's ready line (the emulator prints ``PTY <path>`` / ``TCP <host:port>``, the
-daemon and linetap similar lines). One copy, instead of one per test package."""
+"""The lab's one process launcher, shared by the tests, the benchmarks and the demo: start a
+child (``launch``) with its stderr in a log file and its stdout kept for the ready line (the
+emulator prints ``PTY <path>`` / ``TCP <host:port>``, linetap and the helpers similar lines),
+stop exactly that child (``Launched.stop``: the signal, a wait, SIGKILL if it hangs), the argv
+of the emulator and of the daemon, and free loopback ports. One copy, instead of one per test
+package and bench."""
 
 from __future__ import annotations
 
 import os
 import select
+import signal
 import socket
 import subprocess
+import sys
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+PY = sys.executable
+
+
+@dataclass
+class Launched:
+    """One child process and its log (stderr)."""
+
+    name: str
+    popen: subprocess.Popen[bytes]
+    log: Path
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def tail(self, n: int = 20) -> str:
+        try:
+            return "\n".join(self.text().splitlines()[-n:])
+        except OSError:
+            return ""
+
+    def ready(self, timeout: float, prefix: str = "") -> str | None:
+        """Its first stdout line starting with ``prefix`` (see ``read_ready_line``)."""
+        return read_ready_line(self.popen, timeout, prefix)
+
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = 10.0) -> int | None:
+        """Send ``sig`` to this pid only, wait, SIGKILL if it hangs; the exit code."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(5)
+        return self.popen.returncode
+
+
+def launch(
+    name: str,
+    argv: Sequence[str],
+    log: Path,
+    *,
+    env: dict[str, str] | None = None,
+    cwd: Path | None = None,
+    nice: int = 0,
+    stdout: bool = True,
+) -> Launched:
+    """Start ``argv`` (stdin closed, stdout piped for the ready line unless ``stdout`` is
+    False, stderr appended to ``log``); ``env`` adds to this process's environment, which is
+    passed on without NOTIFY_SOCKET (a lab child must not talk to our own systemd)."""
+    inherited = {k: v for k, v in os.environ.items() if k != "NOTIFY_SOCKET"}
+    full_env = {**inherited, "PYTHONUNBUFFERED": "1", **(env or {})}
+    with open(log, "ab") as fh:
+        popen = subprocess.Popen(
+            list(argv),
+            cwd=cwd,
+            env=full_env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE if stdout else subprocess.DEVNULL,
+            stderr=fh,
+            preexec_fn=(lambda: os.nice(nice) and None) if nice else None,
+        )
+    return Launched(name, popen, log)
+
+
+def emulator_argv(
+    *,
+    world: str = "office",
+    tcp: str | None = None,
+    link: str | Path | None = None,
+    seed: int = 1,
+    time_scale: float = 1.0,
+    baud: int | None = None,
+    extra: Sequence[str] = (),
+) -> list[str]:
+    """``python -m sim_firmware`` on a pty (``link``: a stable symlink to it) or, with ``tcp``
+    ("host:port", port 0 = any), a TCP server like MobileSim's."""
+    argv = [PY, "-m", "sim_firmware", "--world", world, "--seed", str(seed)]
+    argv += ["--time-scale", str(time_scale)]
+    argv += ["--tcp", tcp] if tcp is not None else ["--pty"]
+    if link is not None:
+        argv += ["--link", str(link)]
+    if baud:
+        argv += ["--baud", str(baud)]
+    return argv + list(extra)
+
+
+def daemon_argv(
+    port: str,
+    *,
+    name: str,
+    listen: str,
+    time_scale: float = 1.0,
+    rate: float | None = None,
+    extra: Sequence[str] = (),
+) -> list[str]:
+    """``python -m bridge run`` on ``port`` (any pyserial URL), Zenoh listening on ``listen``."""
+    argv = [PY, "-m", "bridge", "run", "--port", port, "--name", name, "--listen", listen]
+    argv += ["--time-scale", str(time_scale)]
+    if rate is not None:
+        argv += ["--rate", str(rate)]
+    return argv + list(extra)
 
 
 def free_port() -> int:

@@ -8,12 +8,8 @@ then print Table I beside the paper's and write Figs. 8-10 (sim_firmware.lab.plo
 from __future__ import annotations
 
 import contextlib
-import os
 import queue
 import re
-import select
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -25,34 +21,12 @@ from bridge.goal_cli import Follower, submit_goal
 from bridge.record import MCAP_HINT, McapRecorder, Tap
 from bridge.runreport import Recording
 from bridge.zconf import client_config
-from sim_firmware.launch import free_port
+from sim_firmware.launch import daemon_argv, emulator_argv, free_port, launch
 
 from .runreport import report
 
 GOAL = (5.0, 5.5)  # paper Sec. V
 PREFIX = "pioneer/demo"
-
-
-def _ready_line(p: subprocess.Popen[bytes], timeout: float) -> str:
-    assert p.stdout is not None
-    end, buf = time.monotonic() + timeout, b""
-    while time.monotonic() < end and b"\n" not in buf:
-        if select.select([p.stdout], [], [], 0.1)[0]:
-            chunk = os.read(p.stdout.fileno(), 256)
-            if not chunk:
-                break
-            buf += chunk
-    return buf.decode(errors="replace").strip()
-
-
-def _stop(p: subprocess.Popen[bytes]) -> None:
-    if p.poll() is None:
-        p.send_signal(signal.SIGTERM)
-        try:
-            p.wait(5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(5)
 
 
 def _true_path(sim_log: str) -> list[tuple[float, float, float, float]]:
@@ -80,57 +54,21 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     logdir = Path(tempfile.mkdtemp(prefix="pioneer-demo-"))
     sim_log, daemon_log = logdir / "emulator.log", logdir / "daemon.log"
-    py = sys.executable
     print(f"pioneer-bridge demo: office world, time x{time_scale:g}, logs in {logdir}")
-    sim = subprocess.Popen(
-        [
-            py,
-            "-m",
-            "sim_firmware",
-            "--world",
-            "office",
-            "--pty",
-            "--time-scale",
-            str(time_scale),
-            "--seed",
-            str(seed),
-            "--pose-log-period",
-            "0.1",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=sim_log.open("wb"),
-    )
+    argv = emulator_argv(seed=seed, time_scale=time_scale, extra=["--pose-log-period", "0.1"])
+    sim = launch("emulator", argv, sim_log)
     sim_t0_ns = time.time_ns()
     procs = [sim]
     try:
-        line = _ready_line(sim, 30.0)
+        line = sim.ready(30.0) or ""
         if not line.startswith("PTY "):
             print(f"emulator failed to start: {line!r}; see {sim_log}", file=sys.stderr)
             return 1
         pty = line.split(" ", 1)[1]
         ep = f"tcp/127.0.0.1:{free_port()}"
-        env = {**os.environ, "PIONEER_BRIDGE_GOAL_TIMEOUT": str(timeout)}
-        daemon = subprocess.Popen(
-            [
-                py,
-                "-m",
-                "bridge",
-                "run",
-                "--port",
-                pty,
-                "--name",
-                "demo",
-                "--listen",
-                ep,
-                "--time-scale",
-                str(time_scale),
-                "--rate",
-                str(rate),
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=daemon_log.open("wb"),
-            env=env,
-        )
+        env = {"PIONEER_BRIDGE_GOAL_TIMEOUT": str(timeout)}
+        argv = daemon_argv(pty, name="demo", listen=ep, time_scale=time_scale, rate=rate)
+        daemon = launch("daemon", argv, daemon_log, env=env, stdout=False)
         procs.append(daemon)
         print(f"emulator on {pty}; daemon (pid {daemon.pid}) on Zenoh {ep}, keys {PREFIX}/*")
         mcap = _open_mcap(out / "demo.mcap")
@@ -140,7 +78,7 @@ def run_demo(
             return code
     finally:
         for p in reversed(procs):
-            _stop(p)
+            p.stop(timeout=5.0)
 
     # --- Table I + figures (the same path as `pioneer-bridge plot RUN.mcap`) ----------------
     rec.truth = _true_path(sim_log.read_text(errors="replace"))

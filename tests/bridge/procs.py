@@ -4,12 +4,8 @@
 from __future__ import annotations
 
 import json
-import os
 import queue
 import re
-import signal
-import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -22,28 +18,9 @@ from pydantic import BaseModel
 
 from bridge.messages import GoalReply, Nav, Odom, Sonar, Status
 from bridge.zconf import client_config
-from sim_firmware.launch import read_ready_line
+from sim_firmware.launch import Launched, daemon_argv, emulator_argv, launch
 
-PY = sys.executable
-
-
-@dataclass
-class Proc:
-    popen: subprocess.Popen[bytes]
-    log: Path
-
-    def text(self) -> str:
-        return self.log.read_text(errors="replace")
-
-    def stop(self, sig: int = signal.SIGTERM, timeout: float = 5.0) -> int | None:
-        if self.popen.poll() is None:
-            self.popen.send_signal(sig)
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait(5)
-        return self.popen.returncode
+Proc = Launched  # the lab's one launcher (sim_firmware/launch.py)
 
 
 def start_sim(
@@ -57,28 +34,21 @@ def start_sim(
 ) -> tuple[Proc, str]:
     """Start the emulator; returns it and the port URL for the daemon."""
     log = tmp / f"sim-{mode}-{time.monotonic_ns()}.log"
-    where = ["--pty"] if mode == "pty" else ["--tcp", "127.0.0.1:0"]
-    cmd = [
-        PY,
-        "-m",
-        "sim_firmware",
-        "--world",
-        world,
-        *where,
-        "--time-scale",
-        str(scale),
-        "--seed",
-        str(seed),
-        *extra,
-    ]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log.open("wb"))
-    line = read_ready_line(p, 20.0) or ""
+    argv = emulator_argv(
+        world=world,
+        tcp="127.0.0.1:0" if mode != "pty" else None,
+        seed=seed,
+        time_scale=scale,
+        extra=extra,
+    )
+    p = launch("sim", argv, log)
+    line = p.ready(20.0) or ""
     m = re.fullmatch(r"(PTY|TCP) (\S+)", line)
     if m is None:
-        p.kill()
+        p.popen.kill()
         raise RuntimeError(f"emulator did not get ready: {line!r}\n{log.read_text()}")
     url = m.group(2) if m.group(1) == "PTY" else f"socket://{m.group(2)}"
-    return Proc(p, log), url
+    return p, url
 
 
 def start_daemon(
@@ -92,27 +62,8 @@ def start_daemon(
     env: dict[str, str] | None = None,
     extra: tuple[str, ...] = (),
 ) -> Proc:
-    log = tmp / f"daemon-{name}.log"
-    cmd = [
-        PY,
-        "-m",
-        "bridge",
-        "run",
-        "--port",
-        port,
-        "--name",
-        name,
-        "--listen",
-        endpoint,
-        "--time-scale",
-        str(scale),
-        "--rate",
-        str(rate),
-        *extra,
-    ]
-    full_env = {**os.environ, **(env or {})}
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log.open("wb"), env=full_env)
-    return Proc(p, log)
+    argv = daemon_argv(port, name=name, listen=endpoint, time_scale=scale, rate=rate, extra=extra)
+    return launch(f"daemon-{name}", argv, tmp / f"daemon-{name}.log", env=env, stdout=False)
 
 
 T = Any

@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import math
 import re
-import subprocess
-import sys
 from pathlib import Path
 
-from sim_firmware.launch import read_ready_line
+from sim_firmware.launch import PY, launch
+from tests.conftest import MapWriter
 from tests.firmware.test_multirobot import consecutive_free_ports
 
 from .conftest import free_port
@@ -25,17 +24,15 @@ LINES
 """
 
 
-def test_two_daemons_two_robots_both_reach_their_goals(tmp_path: Path) -> None:
-    mp = tmp_path / "hall.map"
-    mp.write_text(MAP)
+def test_two_daemons_two_robots_both_reach_their_goals(tmp_path: Path, map_file: MapWriter) -> None:
+    mp = map_file(MAP, "hall")
     port = consecutive_free_ports(2)
-    log = tmp_path / "sim.log"
-    cmd = [sys.executable, "-m", "sim_firmware", "-m", str(mp), "-p", str(port)]
+    cmd = [PY, "-m", "sim_firmware", "-m", str(mp), "-p", str(port)]
     cmd += ["-r", "p3dx-sh:r1", "-r", "p3dx-sh:r2", "--time-scale", str(K)]
-    sim = Proc(subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log.open("wb")), log)
+    sim = launch("sim", cmd, tmp_path / "sim.log")
     daemons: list[Proc] = []
     try:
-        ready = read_ready_line(sim.popen, 20.0) or ""
+        ready = sim.ready(20.0) or ""
         assert ready == f"TCP 127.0.0.1:{port} 127.0.0.1:{port + 1}", sim.text()
         eps = []
         for i in range(2):

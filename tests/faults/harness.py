@@ -11,17 +11,15 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from sim_firmware.launch import free_port
+from sim_firmware.launch import PY, daemon_argv, emulator_argv, free_port
 
 REPO = Path(__file__).resolve().parents[2]
-PY = sys.executable
 
 
 def wait_for(pred: Callable[[], Any], timeout: float, what: str, poll: float = 0.01) -> Any:
@@ -37,7 +35,8 @@ def wait_for(pred: Callable[[], Any], timeout: float, what: str, poll: float = 0
 
 
 class Proc:
-    """A subprocess whose stderr lines are collected (with monotonic arrival time) by a thread.
+    """A subprocess whose stderr lines are collected (with monotonic arrival time) by a thread,
+    for the fault tests' waits on log lines (sim_firmware.launch.Launched keeps a log file).
 
     `ready` is the first stdout line (the PTY/TCP announcement)."""
 
@@ -166,13 +165,15 @@ def start_emulator(
     log_dir: Path | None = None,
     name: str = "sim",
 ) -> Proc:
-    argv = [PY, "-m", "sim_firmware", "--world", world, "--seed", str(seed)]
-    argv += ["--time-scale", str(time_scale)]
-    if tcp:
-        argv += ["--tcp", "127.0.0.1:0"]
-    else:
-        argv += ["--pty"] + (["--link", str(link)] if link else [])
-    return Proc(name, argv + list(extra), log_dir=log_dir)
+    argv = emulator_argv(
+        world=world,
+        tcp="127.0.0.1:0" if tcp else None,
+        link=None if tcp else link,
+        seed=seed,
+        time_scale=time_scale,
+        extra=extra,
+    )
+    return Proc(name, argv, log_dir=log_dir)
 
 
 def start_tap(
@@ -320,8 +321,12 @@ class Rig:
         return cb
 
     def start_daemon(self, extra: Sequence[str] = (), env: dict[str, str] | None = None) -> Proc:
-        argv = [PY, "-m", "bridge", "run", "--port", self.port, "--name", "faults"]
-        argv += ["--listen", f"tcp/127.0.0.1:{self.zport}", "--time-scale", str(self.time_scale)]
+        argv = daemon_argv(
+            self.port,
+            name="faults",
+            listen=f"tcp/127.0.0.1:{self.zport}",
+            time_scale=self.time_scale,
+        )
         self.daemon = Proc(
             "daemon",
             argv + self.daemon_extra + list(extra),

@@ -11,7 +11,7 @@ import subprocess
 import time
 
 from bridge.teleop import Drive, keys
-from tests.bridge.procs import PY
+from sim_firmware.launch import PY
 
 from .conftest import Robot
 

@@ -14,8 +14,9 @@ from pathlib import Path
 import pytest
 
 from bridge.cli import main as bridge_main
+from sim_firmware.launch import PY
 from tests.bridge.conftest import free_port
-from tests.bridge.procs import PY, start_daemon, watcher
+from tests.bridge.procs import start_daemon, watcher
 
 ROOT = Path(__file__).resolve().parents[2]
 

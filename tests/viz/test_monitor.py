@@ -21,8 +21,8 @@ from bridge.messages import (
     Status,
 )
 from bridge.monitor import Latest, render
+from sim_firmware.launch import PY
 from tests.bridge.conftest import free_port
-from tests.bridge.procs import PY
 
 from .conftest import Robot
 

@@ -13,7 +13,7 @@ import pytest
 from mcap.reader import make_reader
 
 from bridge.fox import TOPICS
-from tests.bridge.procs import PY
+from sim_firmware.launch import PY
 
 from .conftest import Robot
 from .test_viz import _ready

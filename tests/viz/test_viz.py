@@ -10,7 +10,7 @@ from pathlib import Path
 
 from bridge.fox import TOPICS
 from bridge.messages import Odom
-from tests.bridge.procs import PY
+from sim_firmware.launch import PY
 
 from .conftest import Robot
 from .foxws import FoxClient
