@@ -48,6 +48,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal, TextIO
 
 from .linefaults import Chunk, DirStats, Faults, Framer, inject
+from .transport import listen_tcp, open_pty
 
 __all__ = ["Chunk", "DirStats", "Faults", "Framer", "LineTap", "TapConfig", "TapControl"]
 
@@ -168,27 +169,13 @@ class LineTap:
     def _plug_host(self) -> None:
         self._unplugged_until = None
         if self.cfg.host_tcp is not None:
-            ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-            ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             host, port = self.cfg.host_tcp
-            ls.bind((host, port if self._host_port is None else self._host_port))
+            ls = listen_tcp(host, port if self._host_port is None else self._host_port, 1)
             self._host_port = ls.getsockname()[1]
-            ls.listen(1)
-            ls.setblocking(False)
             self._host_listener = ls
             self.sel.register(ls, selectors.EVENT_READ, self._accept_host)
             return
-        master, slave = os.openpty()
-        tty.setraw(slave)
-        os.set_blocking(master, False)
-        self._host_slave = slave
-        self._host_path = os.ttyname(slave)
-        if self.cfg.link:
-            tmp = f"{self.cfg.link}.tmp{os.getpid()}"
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
-            os.symlink(self._host_path, tmp)
-            os.replace(tmp, self.cfg.link)  # atomic: the link never points nowhere
+        master, self._host_slave, self._host_path = open_pty(self.cfg.link)
         self.host.attach(master)
         self.counters["host_connections"] += 1
         self.sel.register(master, selectors.EVENT_READ, self._on_host_readable)

@@ -36,16 +36,45 @@ import time
 import tty
 from dataclasses import dataclass, field
 from types import FrameType
+from typing import TYPE_CHECKING
 
 from control.clock import ScaledClock
 
-from .firmware import Firmware
 from .pacing import UartPacer
+
+if TYPE_CHECKING:  # linetap uses the pty/TCP helpers without loading the firmware
+    from .firmware import Firmware
 
 log = logging.getLogger("sim_firmware.transport")
 
 _STALE_INPUT = 2048  # bytes unread in the pty: nobody is listening -> drop like a real line
 _MAX_WAIT = 0.5  # s real: upper bound on one select() so signals/timers are never starved
+
+
+def open_pty(link: str | None = None) -> tuple[int, int, str]:
+    """A raw pty pair (master non-blocking): (master, slave, slave path). With ``link``, a
+    symlink to the slave, swapped in atomically (it never dangles half-made)."""
+    m, s = os.openpty()
+    tty.setraw(s)
+    os.set_blocking(m, False)
+    path = os.ttyname(s)
+    if link:
+        tmp = f"{link}.tmp{os.getpid()}"
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        os.symlink(path, tmp)
+        os.replace(tmp, link)
+    return m, s, path
+
+
+def listen_tcp(host: str, port: int, backlog: int = 4) -> socket.socket:
+    """A non-blocking listening TCP socket (port 0: the kernel picks one)."""
+    ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    ls.bind((host, port))
+    ls.listen(backlog)
+    ls.setblocking(False)
+    return ls
 
 
 class PtyEndpoint:
@@ -58,16 +87,7 @@ class PtyEndpoint:
         self.path = ""
 
     def open(self) -> str:
-        m, s = os.openpty()
-        tty.setraw(s)
-        os.set_blocking(m, False)
-        self.master, self.slave, self.path = m, s, os.ttyname(s)
-        if self.link:
-            tmp = f"{self.link}.tmp{os.getpid()}"
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
-            os.symlink(self.path, tmp)
-            os.replace(tmp, self.link)  # atomic: the link never dangles half-made
+        self.master, self.slave, self.path = open_pty(self.link)
         log.info("pty %s%s", self.path, f" (link {self.link})" if self.link else "")
         return self.link or self.path
 
@@ -136,12 +156,7 @@ class TcpEndpoint:
         self.client: socket.socket | None = None
 
     def open(self) -> str:
-        ls = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        ls.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        ls.bind((self.host, self.port))
-        ls.listen(4)
-        ls.setblocking(False)
-        self.listener = ls
+        self.listener = ls = listen_tcp(self.host, self.port)
         self.port = ls.getsockname()[1]  # port 0 -> the one the kernel chose
         log.info("listening on %s:%d", self.host, self.port)
         return f"{self.host}:{self.port}"
