@@ -140,6 +140,7 @@ class Daemon:
         self._last_out = Output(0.0, 0.0, motion=False)
         self._scans: list[Scanned] = []  # laser scans of this cycle, telemetry (after the command)
         self._new_gaps: list[tuple[float, float]] = []  # (SIP interval, period), checked after
+        self._replies: list[tuple[Any, GoalReply]] = []  # goal queries, answered after it too
 
     # --- link events ------------------------------------------------------------------------
 
@@ -258,8 +259,8 @@ class Daemon:
                 )
             else:
                 log.info("goal (%.2f, %.2f) rejected: %s", c.x, c.y, d.reason)
-            if req.query is not None and self.api is not None:
-                self.api.reply_goal(req.query, self.goal_reply(d))
+            if req.query is not None:  # answered after this cycle's command (JSON, Zenoh)
+                self._replies.append((req.query, self.goal_reply(d)))
         elif isinstance(req, VelRequest):
             d = m.request_vel(req.cmd.v, req.cmd.w, now, self.link.connected)
             if not d.accepted:
@@ -342,20 +343,22 @@ class Daemon:
         self._publish(now)
 
     def _publish(self, now: float) -> None:
-        api, scans = self.api, self._scans
-        self._scans = []
+        api, scans, replies = self.api, self._scans, self._replies
+        self._scans, self._replies = [], []
         if api is None:
             return
-        for sc in scans:
-            api.publish("laser", laser_msg(sc.scan, sc.t))
         st, ring, params = self.robot, self.session.ring, self.link.params
-        if self.link.connected and st is not None:
+        if self.link.connected and st is not None:  # odometry first: the latency-critical one
             # CLOCK_MONOTONIC SIP arrival, for the subscriber's latency
             api.publish(
                 "odom", odom_msg(st, self._sip_t), attachment=f"t_sip={self.link.sip_wall:.6f}"
             )
-            if ring is not None and params is not None:
-                api.publish("sonar", sonar_msg(ring, params, self._sip_t))
+        for query, reply in replies:
+            api.reply_goal(query, reply)
+        if self.link.connected and st is not None and ring is not None and params is not None:
+            api.publish("sonar", sonar_msg(ring, params, self._sip_t))
+        for sc in scans:
+            api.publish("laser", laser_msg(sc.scan, sc.t))
         api.publish("status", self.status(now))
         api.publish("nav", self.nav(now))
 
