@@ -3,7 +3,8 @@ PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 # pytest-xdist workers: the suite mostly waits on time-scaled robots, so two workers halve it on
-# a 2-core box; tests are isolated (ports from free_port, files in tmp_path). JOBS=0: serial.
+# a 2-core box; tests are isolated (ports from free_port, files in tmp_path). Tests marked
+# `serial` (load tests) run afterwards on their own. JOBS=0: everything in one process.
 JOBS    ?= 2
 STAMP   := $(VENV)/.installed
 
@@ -28,7 +29,12 @@ typecheck: $(STAMP)
 	$(BIN)/mypy
 
 pytest: $(STAMP)
-	$(BIN)/pytest -q $(if $(filter 0,$(JOBS)),,-n $(JOBS) --dist worksteal)
+ifeq ($(JOBS),0)
+	$(BIN)/pytest -q
+else
+	$(BIN)/pytest -q -n $(JOBS) --dist worksteal -m "not serial"
+	$(BIN)/pytest -q -m serial
+endif
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.run_all

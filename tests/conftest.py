@@ -10,6 +10,14 @@ import pytest
 MapWriter = Callable[..., Path]
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers",
+        "serial: a load test whose figures need the machine to itself; `make test` runs these "
+        "after the parallel part, one at a time",
+    )
+
+
 @pytest.fixture
 def map_file(tmp_path: Path) -> MapWriter:
     """Write a MobileRobots ``.map`` world (text) into this test's directory; returns its path.

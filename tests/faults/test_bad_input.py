@@ -7,6 +7,8 @@ import statistics
 import time
 from typing import Any
 
+import pytest
+
 from sim_firmware.linetap import read_log
 
 from .harness import Rig, wait_for
@@ -163,6 +165,7 @@ def measure_flood(rig: Rig, rate: float, seconds: float) -> dict[str, Any]:
     }
 
 
+@pytest.mark.serial  # 1 kHz of puts + the daemon's p99: not beside another worker's robots
 def test_flood_keeps_loop_rate(rig: Rig) -> None:
     f = measure_flood(rig, 1000.0, 3.0)  # the soak bench runs the full 10 s
     print(
