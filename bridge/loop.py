@@ -157,6 +157,9 @@ class Daemon:
         restored = self.estop_store.load()
         if restored.engaged:
             self.machine.engage_estop(self.clock.now(), restored.detail)
+        self._scans: list[Scanned] = []  # laser scans of this cycle, telemetry (after the command)
+        self._new_gaps: list[tuple[float, float]] = []  # (SIP interval, period), checked after
+        self._replies: list[tuple[Any, GoalReply]] = []  # goal queries, answered after it too
 
     # --- link events ------------------------------------------------------------------------
 
@@ -168,8 +171,8 @@ class Daemon:
                 self._on_sip(ev.state, ev.t)
                 sensed = True
             elif isinstance(ev, Scanned):
-                if self.api is not None and ev.scan.ranges:  # only robots with a laser
-                    self.api.publish("laser", laser_msg(ev.scan, ev.t))
+                if ev.scan.ranges:  # only robots with a laser; published after the command
+                    self._scans.append(ev)
             elif isinstance(ev, LinkUp):
                 self._on_link_up(ev)
             elif isinstance(ev, LinkDown):
@@ -184,7 +187,7 @@ class Daemon:
             gap = t - self._sip_t
             if gap > 1.5 * period:
                 self.counters.late_sips += 1
-            self._check_time_scale(gap, period)
+            self._new_gaps.append((gap, period))  # time-scale check: after this cycle's command
         self._sip_t = t
         self.robot = state
         self._last_pose = (state.x, state.y, state.theta)
@@ -200,6 +203,7 @@ class Daemon:
         self.robot = None
         self._sip_t = -math.inf
         self._gaps.clear()
+        self._new_gaps.clear()
         self._await_restore = self._before_loss is not None
 
     def _on_link_down(self, ev: LinkDown) -> None:
@@ -280,11 +284,11 @@ class Daemon:
                 )
             elif not isinstance(where, str):
                 log.info("goal (%.2f, %.2f) rejected: %s", gx, gy, d.reason)
-            if req.query is not None and self.api is not None:
+            if req.query is not None:  # answered after this cycle's command (JSON, Zenoh)
                 reply = self.goal_reply(d)
                 if d.accepted:
                     reply.x, reply.y, reply.name = gx, gy, c.name
-                self.api.reply_goal(req.query, reply)
+                self._replies.append((req.query, reply))
         elif isinstance(req, InitialPoseRequest):
             r = self.mapctx.initial_pose(req.cmd, m.navigator)
             if r.accepted:
@@ -371,20 +375,28 @@ class Daemon:
             session.drive(0.0, 0.0, False, now)
             self._last_out = Output(0.0, 0.0, motion=False)
         self.link.flush()  # the command goes out before any telemetry is built
+        for gap, period in self._new_gaps:
+            self._check_time_scale(gap, period)
+        self._new_gaps.clear()
         self._publish(now)
 
     def _publish(self, now: float) -> None:
-        api = self.api
+        api, scans, replies = self.api, self._scans, self._replies
+        self._scans, self._replies = [], []
         if api is None:
             return
         st, ring, params = self.robot, self.session.ring, self.link.params
-        if self.link.connected and st is not None:
+        if self.link.connected and st is not None:  # odometry first: the latency-critical one
             # CLOCK_MONOTONIC SIP arrival, for the subscriber's latency
             api.publish(
                 "odom", odom_msg(st, self._sip_t), attachment=f"t_sip={self.link.sip_wall:.6f}"
             )
-            if ring is not None and params is not None:
-                api.publish("sonar", sonar_msg(ring, params, self._sip_t))
+        for query, reply in replies:
+            api.reply_goal(query, reply)
+        if self.link.connected and st is not None and ring is not None and params is not None:
+            api.publish("sonar", sonar_msg(ring, params, self._sip_t))
+        for sc in scans:
+            api.publish("laser", laser_msg(sc.scan, sc.t))
         api.publish("status", self.status(now))
         api.publish("nav", self.nav(now))
         m = self.machine  # planned mode: <p>/path on change, <p>/map at most 1 Hz on change

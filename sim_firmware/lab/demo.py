@@ -15,12 +15,8 @@ paper's reactive navigator on the bundled office world, goal by coordinates.
 from __future__ import annotations
 
 import contextlib
-import os
 import queue
 import re
-import select
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -32,7 +28,7 @@ from bridge.goal_cli import Follower, submit_goal
 from bridge.record import MCAP_HINT, McapRecorder, Tap
 from bridge.runreport import Recording
 from bridge.zconf import client_config
-from sim_firmware.launch import free_port
+from sim_firmware.launch import daemon_argv, emulator_argv, free_port, launch
 from sim_firmware.world import load_world, map_text
 
 from .runreport import report
@@ -40,28 +36,6 @@ from .runreport import report
 GOAL = (5.0, 5.5)  # paper Sec. V
 PREFIX = "pioneer/demo"
 GOAL_NAME = "Goal1"  # the paper's goal as a Cairn of the demo's map
-
-
-def _ready_line(p: subprocess.Popen[bytes], timeout: float) -> str:
-    assert p.stdout is not None
-    end, buf = time.monotonic() + timeout, b""
-    while time.monotonic() < end and b"\n" not in buf:
-        if select.select([p.stdout], [], [], 0.1)[0]:
-            chunk = os.read(p.stdout.fileno(), 256)
-            if not chunk:
-                break
-            buf += chunk
-    return buf.decode(errors="replace").strip()
-
-
-def _stop(p: subprocess.Popen[bytes]) -> None:
-    if p.poll() is None:
-        p.send_signal(signal.SIGTERM)
-        try:
-            p.wait(5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(5)
 
 
 def _true_path(sim_log: str) -> list[tuple[float, float, float, float]]:
@@ -90,7 +64,6 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     logdir = Path(tempfile.mkdtemp(prefix="pioneer-demo-"))
     sim_log, daemon_log = logdir / "emulator.log", logdir / "daemon.log"
-    py = sys.executable
     world_arg, map_args = "office", []
     if nav == "planned":
         mp = logdir / "office.map"
@@ -100,56 +73,24 @@ def run_demo(
     else:
         what = "the paper's reactive navigator, office world"
     print(f"pioneer-bridge demo: {what}, time x{time_scale:g}, logs in {logdir}")
-    sim = subprocess.Popen(
-        [
-            py,
-            "-m",
-            "sim_firmware",
-            "--world",
-            world_arg,
-            "--pty",
-            "--time-scale",
-            str(time_scale),
-            "--seed",
-            str(seed),
-            "--pose-log-period",
-            "0.1",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=sim_log.open("wb"),
+    argv = emulator_argv(
+        world=world_arg, seed=seed, time_scale=time_scale, extra=["--pose-log-period", "0.1"]
     )
+    sim = launch("emulator", argv, sim_log)
     sim_t0_ns = time.time_ns()
     procs = [sim]
     try:
-        line = _ready_line(sim, 30.0)
+        line = sim.ready(30.0) or ""
         if not line.startswith("PTY "):
             print(f"emulator failed to start: {line!r}; see {sim_log}", file=sys.stderr)
             return 1
         pty = line.split(" ", 1)[1]
         ep = f"tcp/127.0.0.1:{free_port()}"
-        env = {**os.environ, "PIONEER_BRIDGE_GOAL_TIMEOUT": str(timeout)}
-        daemon = subprocess.Popen(
-            [
-                py,
-                "-m",
-                "bridge",
-                "run",
-                "--port",
-                pty,
-                "--name",
-                "demo",
-                "--listen",
-                ep,
-                "--time-scale",
-                str(time_scale),
-                "--rate",
-                str(rate),
-                *map_args,
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=daemon_log.open("wb"),
-            env=env,
+        env = {"PIONEER_BRIDGE_GOAL_TIMEOUT": str(timeout)}
+        argv = daemon_argv(
+            pty, name="demo", listen=ep, time_scale=time_scale, rate=rate, extra=map_args
         )
+        daemon = launch("daemon", argv, daemon_log, env=env, stdout=False)
         procs.append(daemon)
         print(f"emulator on {pty}; daemon (pid {daemon.pid}) on Zenoh {ep}, keys {PREFIX}/*")
         mcap = _open_mcap(out / "demo.mcap")
@@ -159,7 +100,7 @@ def run_demo(
             return code
     finally:
         for p in reversed(procs):
-            _stop(p)
+            p.stop(timeout=5.0)
 
     # --- Table I + figures (the same path as `pioneer-bridge plot RUN.mcap`) ----------------
     rec.truth = _true_path(sim_log.read_text(errors="replace"))
