@@ -5,7 +5,6 @@ Certificates come from ``sim_firmware.lab.certs`` at test time; nothing is commi
 from __future__ import annotations
 
 import json
-import subprocess
 import threading
 import time
 from collections.abc import Callable
@@ -18,8 +17,8 @@ import zenoh
 from bridge.access import client_tls_json5, merge_json5
 from bridge.zconf import client_config
 from sim_firmware.lab.certs import Leaf, TestCA
-from sim_firmware.launch import free_port, read_ready_line
-from tests.bridge.procs import PY, Proc
+from sim_firmware.launch import PY, free_port, launch
+from tests.bridge.procs import Proc
 
 TIMEOUT = 10.0  # positive waits (return as soon as the event fires)
 NEGATIVE_WAIT = 1.0  # bounded wait for something that must NOT happen, after a live control
@@ -54,26 +53,16 @@ def write_toml(path: Path, sections: dict[str, dict[str, Any]]) -> Path:
 
 def start_router(tmp: Path, conf: Path) -> Proc:
     log = tmp / f"router-{time.monotonic_ns()}.log"
-    p = subprocess.Popen(
-        [PY, "-m", "bridge.router", "--config", str(conf)],
-        stdout=subprocess.PIPE,
-        stderr=log.open("wb"),
-    )
-    line = read_ready_line(p, 20.0, "ROUTER")
-    if line is None:
-        p.kill()
+    p = launch("router", [PY, "-m", "bridge.router", "--config", str(conf)], log)
+    if p.ready(20.0, "ROUTER") is None:
+        p.popen.kill()
         raise RuntimeError(f"router did not get ready:\n{log.read_text()}")
-    return Proc(p, log)
+    return p
 
 
 def start_robot(tmp: Path, name: str, conf: Path) -> Proc:
     log = tmp / f"daemon-{name}-{time.monotonic_ns()}.log"
-    p = subprocess.Popen(
-        [PY, "-m", "bridge", "run", "--config", str(conf)],
-        stdout=subprocess.DEVNULL,
-        stderr=log.open("wb"),
-    )
-    return Proc(p, log)
+    return launch(name, [PY, "-m", "bridge", "run", "--config", str(conf)], log, stdout=False)
 
 
 def sim_url(seed: int) -> str:
@@ -137,6 +126,12 @@ def status_of(inbox: Inbox, prefix: str) -> dict[str, Any] | None:
             if k == f"{prefix}/status":
                 return json.loads(v)  # type: ignore[no-any-return]
     return None
+
+
+def linked(inbox: Inbox, prefix: str) -> bool:
+    """The robot's latest status says its robot link is up (a goal before it is refused)."""
+    st = status_of(inbox, prefix)
+    return st is not None and st.get("link") == "connected"
 
 
 def goal(s: zenoh.Session, prefix: str, x: float, timeout: float = 3.0) -> list[dict[str, Any]]:

@@ -27,6 +27,7 @@ from tests.fleet.rig import (
     Inbox,
     Pki,
     goal,
+    linked,
     make_pki,
     sim_url,
     start_robot,
@@ -63,12 +64,13 @@ def robot_toml(tmp: Path, name: str, ep: str, seed: int, access: dict) -> Path:
 
 
 def wait_telemetry(fleet: Fleet) -> None:
-    """An operator sees every robot's status through the router (a wildcard subscription)."""
+    """An operator sees every robot's status through the router (a wildcard subscription),
+    each with its robot link up."""
     with zenoh.open(tool_config(fleet.endpoint, fleet.pki, "op")) as s:
         inbox = Inbox()
         sub = s.declare_subscriber("pioneer/*/status", inbox.add)
         want = {f"pioneer/{r}/status" for r in fleet.robots}
-        ok = inbox.wait(lambda _: want <= inbox.keys(), 30.0)
+        ok = inbox.wait(lambda _: all(linked(inbox, f"pioneer/{r}") for r in fleet.robots), 30.0)
         sub.undeclare()
     if not ok:
         logs = "\n".join(p.text()[-1500:] for p in (fleet.router, *fleet.robots.values()))

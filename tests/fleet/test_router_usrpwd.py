@@ -23,11 +23,11 @@ from tests.fleet.rig import (
     Inbox,
     Pki,
     goal,
+    linked,
     make_pki,
     sim_url,
     start_robot,
     start_router,
-    status_of,
     tls_endpoint,
     tool_config,
     wait_log,
@@ -97,7 +97,7 @@ def test_usrpwd_over_tls(rig: tuple[str, Pki, dict, Proc]) -> None:
     with zenoh.open(_as(ep, pki, pw, "op")) as op:
         inbox = Inbox()
         sub = op.declare_subscriber("pioneer/**", inbox.add)
-        assert inbox.wait(lambda _: status_of(inbox, "pioneer/r1") is not None, 20.0)
+        assert inbox.wait(lambda _: linked(inbox, "pioneer/r1"), 20.0)
         replies = goal(op, "pioneer/r1", 0.4)
         assert len(replies) == 1 and replies[0]["accepted"], replies
         wait_log(r1, f"goal {replies[0]['id']} accepted", TIMEOUT)
