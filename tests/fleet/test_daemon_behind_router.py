@@ -26,8 +26,9 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {"ca": ca.cert, "cert": leaf.cert, "key": leaf.key, "pw": pw}
 
 
-def test_mtls_daemon_admits_only_the_router(files: dict[str, Path]) -> None:
-    cfg = AccessConfig(
+def _mtls(files: dict[str, Path]) -> AccessConfig:
+    """A robot's mutual-TLS access section that admits only the router's certificate name."""
+    return AccessConfig(
         enabled=True,
         auth="mtls",
         router="router",
@@ -35,6 +36,10 @@ def test_mtls_daemon_admits_only_the_router(files: dict[str, Path]) -> None:
         tls_certificate=files["cert"],
         tls_private_key=files["key"],
     )
+
+
+def test_mtls_daemon_admits_only_the_router(files: dict[str, Path]) -> None:
+    cfg = _mtls(files)
     frag = access_json5(P, cfg)
     tls = frag["transport"]["link"]["tls"]
     assert tls["enable_mtls"] and tls["connect_certificate"] == str(files["cert"].resolve())
@@ -69,14 +74,7 @@ def test_warnings(files: dict[str, Path]) -> None:
     assert exposure_warning([], creds, ["tls/10.1.2.3:7447"], "client") is None
     assert "mode = 'client'" in (exposure_warning([], creds, ["tls/10.1.2.3:7447"], "peer") or "")
     assert exposure_warning([], creds, ["tcp/127.0.0.1:7447"], "client") is None  # loopback
-    mtls = AccessConfig(
-        enabled=True,
-        auth="mtls",
-        router="router",
-        tls_root_ca=files["ca"],
-        tls_certificate=files["cert"],
-        tls_private_key=files["key"],
-    )
+    mtls = _mtls(files)
     assert exposure_warning([], mtls, ["tls/router.lab:7447"], "client") is None
     usrpwd = AccessConfig(enabled=True, users_file=files["pw"], viewers=["v"])
     assert "without TLS" in (exposure_warning(["tcp/0.0.0.0:7447"], usrpwd) or "")
