@@ -103,6 +103,27 @@ class RobotObstacles:
         return (ax, ay, ex, ey, 1.0 / (ex * ex + ey * ey))
 
 
+def _ray_segment(
+    px: FloatArray,
+    py: FloatArray,
+    rdx: FloatArray,
+    rdy: FloatArray,
+    ex: FloatArray,
+    ey: FloatArray,
+    max_range: float,
+) -> FloatArray:
+    """Distance t along each ray o + t d to segment a + s e (p = a - o, s in [0, 1]), inf for
+    a miss or past ``max_range``; the arrays broadcast (pairs, or rays x segments):
+    t = (p x e) / (d x e), s = (p x d) / (d x e)."""
+    denom = rdx * ey - rdy * ex
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / denom
+        t = (px * ey - py * ex) * inv
+        s = (px * rdy - py * rdx) * inv
+    ok = (denom != 0.0) & (t >= 0.0) & (t <= max_range) & (s >= -_S_EPS) & (s <= 1.0 + _S_EPS)
+    return np.where(ok, t, np.inf)
+
+
 def _brute(
     arrays: SegmentArrays,
     ox: FloatArray,
@@ -113,19 +134,9 @@ def _brute(
 ) -> tuple[FloatArray, IntArray]:
     """Every ray against every segment, broadcast as (M, N) arrays."""
     sax, say, sex, sey, _ = arrays
-    ex = sex[None, :]
-    ey = sey[None, :]
     px = sax[None, :] - ox[:, None]
     py = say[None, :] - oy[:, None]
-    rdx = dx[:, None]
-    rdy = dy[:, None]
-    denom = rdx * ey - rdy * ex
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / denom
-        t = (px * ey - py * ex) * inv
-        s = (px * rdy - py * rdx) * inv
-    ok = (denom != 0.0) & (t >= 0.0) & (t <= max_range) & (s >= -_S_EPS) & (s <= 1.0 + _S_EPS)
-    t = np.where(ok, t, np.inf)
+    t = _ray_segment(px, py, dx[:, None], dy[:, None], sex[None, :], sey[None, :], max_range)
     hit = np.argmin(t, axis=1)
     dist = np.take_along_axis(t, hit[:, None], axis=1)[:, 0]
     return dist, np.where(np.isfinite(dist), hit, -1).astype(np.int64)
@@ -303,20 +314,10 @@ class World:
         hit = np.full(m, -1, dtype=np.int64)
         if ray_ids.size == 0:
             return dist, hit
-        rdx = dx[ray_ids]
-        rdy = dy[ray_ids]
-        ex = self._ex[seg_ids]
-        ey = self._ey[seg_ids]
         px = self._ax[seg_ids] - ox[ray_ids]
         py = self._ay[seg_ids] - oy[ray_ids]
-        # o + t d = a + s e  ->  t = (p x e) / (d x e), s = (p x d) / (d x e)
-        denom = rdx * ey - rdy * ex
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / denom
-            t = (px * ey - py * ex) * inv
-            s = (px * rdy - py * rdx) * inv
-        ok = (denom != 0.0) & (t >= 0.0) & (t <= max_range) & (s >= -_S_EPS) & (s <= 1.0 + _S_EPS)
-        t = np.where(ok, t, np.inf)
+        ex, ey = self._ex[seg_ids], self._ey[seg_ids]
+        t = _ray_segment(px, py, dx[ray_ids], dy[ray_ids], ex, ey, max_range)
         # ray_ids is sorted (grouped by ray): reduce each group to its minimum.
         starts = np.flatnonzero(np.r_[True, ray_ids[1:] != ray_ids[:-1]])
         rays = ray_ids[starts]
