@@ -226,6 +226,19 @@ def _check_prefix(prefix: str) -> None:
         raise ValueError(f"key prefix {prefix!r} must be a key without wildcards or edge '/'")
 
 
+def acl_section(
+    rules: list[dict[str, Any]], subjects: list[dict[str, Any]], policies: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """Zenoh's ``access_control`` section: default deny, then these rules for these subjects."""
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }
+
+
 def role_policies(
     field: str, operators: Sequence[str], readers: Sequence[str], reader_rules: Sequence[str]
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
@@ -298,13 +311,7 @@ def acl_json5(prefix: str, operators: Sequence[str], readers: Sequence[str], fie
     subjects, policies = role_policies(
         field, operators, readers, ["reader-subscribe", "reader-info", "daemon-out"]
     )
-    return {
-        "enabled": True,
-        "default_permission": "deny",
-        "rules": rules,
-        "subjects": subjects,
-        "policies": policies,
-    }
+    return acl_section(rules, subjects, policies)
 
 
 def tls_json5(cfg: AccessConfig, mtls: bool) -> dict:

@@ -52,6 +52,7 @@ from .access import (
     READER_IN,
     AccessConfig,
     _check_prefix,
+    acl_section,
     read_users,
     role_policies,
     tls_json5,
@@ -200,13 +201,7 @@ def router_acl_json5(
     if robots:
         subjects.append({"id": "robots", field: sorted(robots)})
         policies.append({"id": "robots", "rules": ["robot-declarations"], "subjects": ["robots"]})
-    return {
-        "enabled": True,
-        "default_permission": "deny",
-        "rules": rules,
-        "subjects": subjects,
-        "policies": policies,
-    }
+    return acl_section(rules, subjects, policies)
 
 
 def router_json5(cfg: RouterConfig) -> dict[str, Any]:
