@@ -14,7 +14,7 @@ import time
 from typing import Any
 
 from .figures import Figure, emit
-from .machine import CpuWindow, base_parser, nice_note, print_header, rss_mb
+from .machine import base_parser, cpu_over, nice_note, print_header, rss_mb
 from .procs import Fleet
 from .stack import OFFICE_GOAL, GoalPinger, start_stack, wait_connected
 from .ztap import TelemetryTap, zenoh_session
@@ -56,12 +56,8 @@ def main(argv: list[str] | None = None) -> int:
                 pids = {
                     f"{k}.{s.name}": getattr(s, k).pid for s in stacks for k in ("daemon", "sim")
                 }
-                win = CpuWindow(pids)
                 counts.clear()
-                win.start()
-                win_t0 = time.monotonic()
-                time.sleep(duration)
-                cpu = win.stop()
+                cpu, win_t0, _ = cpu_over(pids, duration)
                 got = dict(counts)
                 nav_share = {
                     s.name: navigating_share(t, win_t0) for s, t in zip(stacks, taps, strict=True)

@@ -18,7 +18,7 @@ from typing import Any
 
 from .figures import Figure, Stats, emit
 from .latency import telemetry_latency
-from .machine import CpuWindow, base_parser, nice_note, print_header
+from .machine import base_parser, cpu_over, nice_note, print_header
 from .procs import Fleet, wait_for
 from .stack import (
     OFFICE_GOAL,
@@ -73,12 +73,7 @@ def run_size(n: int, duration: float, nice: int = 0) -> dict[str, Any]:
                 pids = {
                     f"{k}.{s.name}": getattr(s, k).pid for s in stacks for k in ("daemon", "sim")
                 }
-                win = CpuWindow(pids)
-                win.start()
-                t0 = time.monotonic()
-                time.sleep(duration)
-                t1 = time.monotonic()
-                cpu = win.stop()
+                cpu, t0, t1 = cpu_over(pids, duration)
             odom0 = list(taps[0].odom)
             ns_ok, ns_detail = check_namespacing(z, taps)
             for t in taps:

@@ -111,3 +111,14 @@ class CpuWindow:
     def stop(self) -> dict[str, float]:
         wall = time.monotonic() - self._t0
         return {k: 100.0 * (cpu_seconds(p) - self._c0[k]) / wall for k, p in self.pids.items()}
+
+
+def cpu_over(pids: dict[str, int], duration: float) -> tuple[dict[str, float], float, float]:
+    """Sleep ``duration`` s and measure: (percent of a core per pid, window start, window end)
+    on the monotonic clock, for selecting the telemetry of that window."""
+    win = CpuWindow(pids)
+    win.start()
+    t0 = time.monotonic()
+    time.sleep(duration)
+    t1 = time.monotonic()
+    return win.stop(), t0, t1

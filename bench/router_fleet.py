@@ -29,7 +29,7 @@ from sim_firmware.launch import free_port
 
 from .figures import Figure, Stats, emit
 from .latency import stamped_latency
-from .machine import CpuWindow, base_parser, print_header
+from .machine import base_parser, cpu_over, print_header
 from .procs import PY, Fleet, Proc, wait_for
 from .ztap import TelemetryTap
 
@@ -60,8 +60,7 @@ def _daemon(
     if access:
         sections["access"] = access
     cfg.write_text(_toml(sections))
-    proc, _ = fleet.spawn(f"bridge-{name}", [PY, "-m", "bridge", "run", "--config", str(cfg)])
-    return proc
+    return fleet.spawn(f"bridge-{name}", [PY, "-m", "bridge", "run", "--config", str(cfg)])
 
 
 @contextlib.contextmanager
@@ -97,12 +96,7 @@ def _measure(
         pids["tools"] = os.getpid()
         if router is not None:
             pids["router"] = router.pid
-        win = CpuWindow(pids)
-        win.start()
-        t0 = time.monotonic()
-        time.sleep(duration)
-        t1 = time.monotonic()
-        cpu = win.stop()
+        cpu, t0, t1 = cpu_over(pids, duration)
         for t in every:
             t.detach()
     per_robot: list[float] = []
