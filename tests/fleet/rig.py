@@ -23,6 +23,9 @@ from tests.bridge.procs import Proc
 TIMEOUT = 10.0  # positive waits (return as soon as the event fires)
 NEGATIVE_WAIT = 1.0  # bounded wait for something that must NOT happen, after a live control
 SCALE = 5.0
+# simulated s without a SIP before a daemon calls its link lost: the default 1 s is 0.2 real s at
+# SCALE 5, which a loaded 2-core CI box can stall for (the link then drops and a goal is refused)
+SIP_TIMEOUT = 5.0
 
 
 @dataclass

@@ -14,7 +14,7 @@ from pathlib import Path
 from bridge.estop_state import MARKER, STATE_FILE, EstopStore, state_dir
 from sim_firmware.launch import free_port
 from tests.bridge.procs import start_daemon, watcher
-from tests.fleet.rig import SCALE, sim_url, write_toml
+from tests.fleet.rig import SCALE, SIP_TIMEOUT, sim_url, write_toml
 
 
 def test_state_dir_from_config_or_systemd() -> None:
@@ -56,7 +56,9 @@ def test_first_start_then_engaged_then_errors(tmp_path: Path) -> None:
 
 def test_estop_survives_sigkill_and_restart(tmp_path: Path) -> None:
     state = tmp_path / "state"
-    conf = write_toml(tmp_path / "bridge.toml", {"state": {"dir": state}})
+    conf = write_toml(
+        tmp_path / "bridge.toml", {"state": {"dir": state}, "link": {"sip_timeout": SIP_TIMEOUT}}
+    )
     ep = f"tcp/127.0.0.1:{free_port()}"
 
     def daemon():  # type: ignore[no-untyped-def]

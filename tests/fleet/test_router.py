@@ -23,6 +23,7 @@ from tests.bridge.procs import Proc
 from tests.fleet.rig import (
     NEGATIVE_WAIT,
     SCALE,
+    SIP_TIMEOUT,
     TIMEOUT,
     Inbox,
     Pki,
@@ -57,6 +58,7 @@ def robot_toml(tmp: Path, name: str, ep: str, seed: int, access: dict) -> Path:
         {
             "robot": {"name": name, "port": sim_url(seed)},
             "loop": {"time_scale": SCALE},
+            "link": {"sip_timeout": SIP_TIMEOUT},
             "zenoh": {"mode": "client", "listen": [], "connect": [ep]},
             "access": access,
         },

@@ -19,6 +19,7 @@ from tests.bridge.procs import Proc
 from tests.fleet.rig import (
     NEGATIVE_WAIT,
     SCALE,
+    SIP_TIMEOUT,
     TIMEOUT,
     Inbox,
     Pki,
@@ -74,6 +75,7 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, Pki, di
         {
             "robot": {"name": "r1", "port": sim_url(3)},
             "loop": {"time_scale": SCALE},
+            "link": {"sip_timeout": SIP_TIMEOUT},
             "zenoh": {"mode": "client", "listen": [], "connect": [ep]},
             "access": {"user": "r1", "password_file": pw["r1"], "tls_root_ca": pki.ca.cert},
         },
