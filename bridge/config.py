@@ -12,7 +12,7 @@ import os
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal, get_origin
+from typing import Annotated, Any, Literal, get_args, get_origin
 
 from pydantic import (
     BaseModel,
@@ -198,7 +198,7 @@ class NavSection(_Section):
         description="navigator (docs/planning.md): paper = the reactive fused controllers, "
         "planned = sonar occupancy grid + A* waypoints over them",
     )
-    map: str | None = Field(
+    map: Path | None = Field(
         default=None,
         description="a given map (MobileRobots .map, or a project world .json): planning and "
         "MCL on it, start pose at its home, goals by Cairn name (docs/mapfile.md); implies "
@@ -412,14 +412,40 @@ def _merge(base: dict[str, dict[str, Any]], over: Overrides) -> dict[str, dict[s
     return merged
 
 
-def read_toml(path: str | Path) -> dict[str, Any]:
+def read_toml(path: str | Path, model: type[BaseModel] | None = None) -> dict[str, Any]:
+    """The TOML file's tables. With ``model`` (the config's pydantic class), a relative path
+    in a file-path field is taken relative to the file's own directory, not the working
+    directory: the unit runs the daemon from /, the config names its map, certificates and
+    state beside itself (README, "Running on a robot")."""
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            data = tomllib.load(fh)
     except OSError as e:
         raise ConfigError(f"cannot read config file {path}: {e.strerror}") from e
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"invalid TOML in {path}: {e}") from e
+    if model is not None:
+        _resolve_paths(data, model, Path(path).parent)
+    return data
+
+
+def _is_path(annotation: Any) -> bool:
+    return annotation is Path or Path in get_args(annotation)
+
+
+def _resolve_paths(data: dict[str, Any], model: type[BaseModel], base: Path) -> None:
+    for sec, values in data.items():
+        field = model.model_fields.get(sec)
+        section = field.annotation if field is not None else None
+        if not isinstance(values, dict) or not (
+            isinstance(section, type) and issubclass(section, BaseModel)
+        ):
+            continue  # not a [table] of the model: validation reports it
+        for name, value in values.items():
+            f = section.model_fields.get(name)
+            if f is not None and _is_path(f.annotation) and isinstance(value, str) and value:
+                p = Path(value).expanduser()
+                values[name] = str(p if p.is_absolute() else base / p)
 
 
 def validate(data: Mapping[str, Any], source: str = "config") -> BridgeConfig:
@@ -436,7 +462,7 @@ def load_config(
     cli: Overrides | None = None,
 ) -> BridgeConfig:
     """Defaults < TOML file < environment < CLI overrides (each: section -> field -> value)."""
-    data: dict[str, Any] = read_toml(path) if path is not None else {}
+    data: dict[str, Any] = read_toml(path, BridgeConfig) if path is not None else {}
     source = str(path) if path is not None else "defaults"
     validate(data, source)  # report file errors against the file first
     for sec, v in data.items():

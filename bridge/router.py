@@ -140,7 +140,7 @@ class RouterConfig(BaseModel):
 
 
 def load_router_config(path: str | Path) -> RouterConfig:
-    data = read_toml(path)
+    data = read_toml(path, RouterConfig)
     try:
         return RouterConfig.model_validate(data)
     except ValidationError as e:

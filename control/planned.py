@@ -112,10 +112,18 @@ class PlannedNavigator:
                 lf, sonar_poses, self.nav_cfg.sonar_model, self.cfg.mcl, seed=self.cfg.mcl_seed
             )
         self.initial_pose = initial_pose
+        self._initial_sigma: tuple[float, float, float] | None = None
+        self._localised = False  # MCL has had sonar data since it was last seeded
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
     def reset(self) -> None:
+        """A new odometry frame (robot reset or replaced): the controllers, the plan and the
+        online grid (built in the old frame) start over. On a map, MCL's pose is in the map's
+        frame, which the reset does not move: once MCL has seen sonar data it is re-seeded
+        around its own estimate (the robot most likely stood still while the link was down;
+        ``MclConfig.init_sigma`` covers a push), not back at the initial pose."""
+        keep = self.mcl.estimate()[0] if self.mcl is not None and self._localised else None
         self.inner.reset()
         self.replanner.reset()
         self._inner_pose: Pose | None = None
@@ -123,8 +131,10 @@ class PlannedNavigator:
         self._grid_centre: tuple[float, float] | None = None
         self.grid: OccupancyGrid | None = None
         self.map_grid: OccupancyGrid | None = None
-        if self.mcl is not None and self.initial_pose is not None:
-            self.mcl.init(self.initial_pose)
+        if keep is not None:
+            self.set_initial_pose(keep)
+        elif self.mcl is not None and self.initial_pose is not None:
+            self.mcl.init(self.initial_pose, self._initial_sigma)
 
     def new_goal(self) -> None:
         """A new goal in the same frame: the plan and the controllers start over; the grid,
@@ -142,6 +152,7 @@ class PlannedNavigator:
             if self.mcl.n == 0:
                 self.mcl.init(self.initial_pose if self.initial_pose is not None else odom)
             self.mcl.update(odom, ranges)
+            self._localised = True
             est = self.mcl.estimate()[0]
         self._grids((est[0], est[1]))
         assert self.grid is not None
@@ -151,7 +162,8 @@ class PlannedNavigator:
 
     def set_initial_pose(self, pose: Pose, sigma: tuple[float, float, float] | None = None) -> None:
         """Re-seed MCL (map frame), e.g. from the map's home or a user's initial pose."""
-        self.initial_pose = pose
+        self.initial_pose, self._initial_sigma = pose, sigma
+        self._localised = False
         if self.mcl is not None:
             self.mcl.init(pose, sigma)
 
@@ -181,6 +193,7 @@ class PlannedNavigator:
             if self.mcl.n == 0:
                 self.mcl.init(self.initial_pose if self.initial_pose is not None else odom)
             self.mcl.update(odom, ranges)
+            self._localised = True
             est, cov = self.mcl.estimate()
             loc = "mcl"
         else:

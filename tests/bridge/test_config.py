@@ -207,3 +207,18 @@ def test_nav_keys_reach_the_navigator_and_the_arrival_rule(tmp_path: Path) -> No
     assert nav.goal is not None and nav.goal.radius == pytest.approx(0.4)
     assert nav.goal.radius_growth == 0.02 and nav.goal.k_sigma == 3.0
     assert d.goal_reply(d.machine.request_goal(1e9, 0, None, 1.0, True)).reason
+
+
+def test_relative_paths_in_a_file_are_relative_to_the_file(tmp_path: Path) -> None:
+    """The unit runs the daemon from /: a config's map, state directory and certificates
+    are found beside the config file, whatever the working directory; absolute paths and
+    paths from the environment or the command line stay as given."""
+    etc = tmp_path / "etc"
+    etc.mkdir()
+    f = etc / "bridge.toml"
+    f.write_text('[nav]\nmap = "maps/office.map"\n[state]\ndir = "/var/lib/pb"\n')
+    cfg = load_config(f)
+    assert cfg.nav.map == etc / "maps" / "office.map" and cfg.nav.mode == "planned"
+    assert cfg.state.dir == Path("/var/lib/pb")
+    cfg = load_config(f, environ={"PIONEER_BRIDGE_STATE_DIR": "st"}, cli={"nav": {"map": "m.map"}})
+    assert cfg.state.dir == Path("st") and cfg.nav.map == Path("m.map")

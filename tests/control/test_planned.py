@@ -97,6 +97,37 @@ def test_between_goals_the_planned_navigator_keeps_its_map_and_estimate() -> Non
     assert int((nav.grid.log_odds != 0).sum()) >= filled
 
 
+def test_on_a_map_an_odometry_reset_keeps_the_mcl_pose_not_the_initial_one() -> None:
+    """The robot drives 2 m on the map, then its odometry restarts at (0, 0, 0) (a power
+    cycle while the link was down): reset() starts the controllers, plan and grid over, but
+    MCL's map-frame pose stays where the robot is, and keeps tracking in the new frame."""
+    world = trap_world(0)
+    sim = SimRobot(world, params_for("p2dx"), seed=3, noise=True, sonar_model="cone")
+    nav = PlannedNavigator(
+        NavigatorConfig(sonar_model="cone"),
+        sonar_poses=params_for("p2dx").sonars,
+        map_data=world,
+        initial_pose=world.start,
+    )
+    sim.command(0.3, 0.0)
+    for _ in range(70):
+        nav.track(list(sim.sonar_ranges()), sim.odom_pose, 0.1)
+        sim.step(0.1)
+    moved = math.dist(sim.true_pose[:2], world.start[:2])
+    assert moved > 1.8
+    sim.command(0.0, 0.0)
+    sim.reset_odometry()
+    nav.reset()
+    assert nav.initial_pose is not None
+    assert math.dist(nav.initial_pose[:2], sim.true_pose[:2]) < 0.2
+    sim.command(0.2, 0.0)
+    for _ in range(30):
+        est = nav.track(list(sim.sonar_ranges()), sim.odom_pose, 0.1)
+        sim.step(0.1)
+    assert math.dist(est[:2], sim.true_pose[:2]) < 0.2
+    assert math.dist(est[:2], world.start[:2]) > moved
+
+
 @pytest.mark.parametrize("mode", ["paper", "planned"])
 def test_a_short_goal_passed_a_few_cm_off_is_turned_into_not_overshot(mode: str) -> None:
     """A goal 1.5 m down the office corridor and 0.3 m to the side: the planned path reaches it
