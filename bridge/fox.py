@@ -8,11 +8,11 @@ Topics (well-known Foxglove schemas, https://docs.foxglove.dev/docs/sdk/schemas)
 
 | topic | schema | from |
 |---|---|---|
-| ``/tf`` | ``foxglove.FrameTransforms`` odom -> base_link | odom |
+| ``/tf`` | ``foxglove.FrameTransforms`` odom -> base_link; map -> odom (MCL on a map) | odom, nav |
 | ``/sonar/cones`` | ``foxglove.SceneUpdate``: a flat 15 deg wedge per sonar, to its range | sonar |
 | ``/sonar/echoes`` | ``foxglove.PointCloud`` (x, y, z, range; float32) in base_link | sonar |
-| ``/nav/goal`` | ``foxglove.SceneUpdate``: the goal disc (radius in force) in odom | nav |
-| ``/nav/pose`` | ``foxglove.PoseInFrame``: the navigator's pose estimate in odom | nav |
+| ``/nav/goal`` | ``foxglove.SceneUpdate``: the goal disc (radius in force), nav frame | nav |
+| ``/nav/pose`` | ``foxglove.PoseInFrame``: the navigator's pose estimate, nav frame | nav |
 | ``/nav/controllers`` | JSON: u, w, system energy, per controller active (1/0) and energy | nav |
 | ``/nav/map`` | ``foxglove.Grid``: uint8 ``occupancy`` (0-100 %, 255 unknown) | map (planned) |
 | ``/nav/path`` | ``foxglove.SceneUpdate``: the path (line strip), the waypoint | path (planned) |
@@ -20,7 +20,10 @@ Topics (well-known Foxglove schemas, https://docs.foxglove.dev/docs/sdk/schemas)
 
 Message timestamps and log times are the wall clock at reception (ns); the daemon's own ``t``
 stays in the raw JSON. The map and the path are in the message's own frame (``map`` with a given
-map, else ``odom``).
+map, else ``odom``); so are the goal and the pose estimate (``map`` when ``nav.localizer`` is
+``mcl``). With MCL, ``/tf`` also carries map -> odom, the estimate composed with the inverse of
+the latest raw odometry (as ROS's AMCL publishes it), so the raw odometry, the sonar and the map
+line up in one 3D panel.
 """
 
 from __future__ import annotations
@@ -75,7 +78,7 @@ MODELS: dict[str, type[BaseModel]] = {
     "map": MapMsg,
     "path": PathMsg,
 }
-ODOM, BASE = "odom", "base_link"
+MAP, ODOM, BASE = "map", "odom", "base_link"
 CONE_HALF_ANGLE = math.radians(7.5)  # drawn beam half-width (the emulator's cone model: 15 deg)
 CONE_ARC = 4  # triangles per wedge
 
@@ -191,6 +194,7 @@ class FoxgloveOut:
             for k in KEYS
         }
         self._had_goal = False
+        self._last_odom: tuple[float, float, float] | None = None  # latest raw odometry (map -> odom)
         self.counts: dict[str, int] = dict.fromkeys(KEYS, 0)
         self.bad = 0
 
@@ -267,6 +271,7 @@ class FoxgloveOut:
         self.path.log(SceneUpdate(entities=[ent]), log_time=ns)
 
     def _odom(self, o: Odom, ns: int) -> None:
+        self._last_odom = (o.x, o.y, o.theta)
         tf = FrameTransform(
             timestamp=_stamp(ns),
             parent_frame_id=ODOM,
@@ -317,8 +322,26 @@ class FoxgloveOut:
         )
         self.echoes.log(cloud, log_time=ns)
 
+    def _map_to_odom(self, est: tuple[float, float, float], ns: int) -> None:
+        """map -> odom = (map -> base_link estimate) * (odom -> base_link raw)^-1."""
+        if self._last_odom is None:
+            return
+        ox, oy, oth = self._last_odom
+        x, y, th = est
+        a = th - oth
+        c, s = math.cos(a), math.sin(a)
+        tf = FrameTransform(
+            timestamp=_stamp(ns),
+            parent_frame_id=MAP,
+            child_frame_id=ODOM,
+            translation=Vector3(x=x - (c * ox - s * oy), y=y - (s * ox + c * oy), z=0.0),
+            rotation=_yaw(a),
+        )
+        self.tf.log(FrameTransforms(transforms=[tf]), log_time=ns)
+
     def _nav(self, n: Nav, ns: int) -> None:
         ts = _stamp(ns)
+        frame = MAP if n.localizer == "mcl" else ODOM
         if n.goal is not None:
             g = n.goal
             disc = CylinderPrimitive(
@@ -328,7 +351,7 @@ class FoxgloveOut:
                 top_scale=1.0,
                 color=Color(r=0.9, g=0.1, b=0.1, a=0.4),
             )
-            ent = SceneEntity(timestamp=ts, frame_id=ODOM, id="goal", cylinders=[disc])
+            ent = SceneEntity(timestamp=ts, frame_id=frame, id="goal", cylinders=[disc])
             self.goal.log(SceneUpdate(entities=[ent]), log_time=ns)
             self._had_goal = True
         elif self._had_goal:
@@ -339,6 +362,8 @@ class FoxgloveOut:
         if n.pose is not None:
             x, y, th = n.pose
             self.pose.log(
-                PoseInFrame(timestamp=ts, frame_id=ODOM, pose=_pose(x, y, th)), log_time=ns
+                PoseInFrame(timestamp=ts, frame_id=frame, pose=_pose(x, y, th)), log_time=ns
             )
+            if frame == MAP:
+                self._map_to_odom((x, y, th), ns)
         self.ctrl.log(controllers_json(n), log_time=ns)

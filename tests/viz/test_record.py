@@ -5,9 +5,11 @@ matplotlib."""
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mcap.reader import make_reader
@@ -195,3 +197,42 @@ def test_map_and_path_become_a_foxglove_grid_and_a_line_strip(tmp_path: Path) ->
     pts = [(q.x, q.y) for q in drawn.entities[0].lines[0].points]
     assert pts == [(0.0, 0.0), (1.0, 1.0)] and drawn.entities[0].frame_id == "map"
     assert classes["/nav/path"].FromString(got[("/nav/path", 3_000)]).deletions[0].id == "path"
+
+
+def test_on_a_map_the_estimate_is_drawn_in_map_with_a_map_to_odom_transform(
+    tmp_path: Path,
+) -> None:
+    """In process: with MCL (nav.localizer = mcl) the pose estimate is in ``map`` and /tf
+    gains map -> odom such that map -> odom -> base_link lands on the estimate; without a
+    map the estimate stays in ``odom`` and no map -> odom is sent."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    from bridge.messages import Nav, Odom
+    from bridge.record import McapRecorder
+
+    rec = McapRecorder(tmp_path / "t.mcap")
+    rec.feed("odom", Odom(t=1, x=1.0, y=0.5, theta=0.3, v=0, w=0).model_dump_json().encode(), 1)
+    nav = Nav(t=1, state="idle", pose=[2.0, 1.0, math.pi / 2], localizer="mcl")
+    rec.feed("nav", nav.model_dump_json().encode(), 2)
+    plain = Nav(t=2, state="idle", pose=[1.0, 0.5, 0.3], localizer="odometry")
+    rec.feed("nav", plain.model_dump_json().encode(), 3)
+    rec.close()
+    got: dict[tuple[str, int], Any] = {}
+    with (tmp_path / "t.mcap").open("rb") as fh:
+        for schema, c, msg in make_reader(fh).iter_messages():
+            if c.message_encoding != "protobuf":
+                continue
+            pool = descriptor_pool.DescriptorPool()
+            for f in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+                pool.Add(f)
+            cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+            got[(c.topic, msg.log_time)] = cls.FromString(msg.data)
+    assert got[("/nav/pose", 2)].frame_id == "map" and got[("/nav/pose", 3)].frame_id == "odom"
+    assert ("/tf", 3) not in got
+    (tf,) = got[("/tf", 2)].transforms
+    assert (tf.parent_frame_id, tf.child_frame_id) == ("map", "odom")
+    a = 2.0 * math.atan2(tf.rotation.z, tf.rotation.w)
+    x = tf.translation.x + math.cos(a) * 1.0 - math.sin(a) * 0.5  # odom (1, 0.5) into map
+    y = tf.translation.y + math.sin(a) * 1.0 + math.cos(a) * 0.5
+    assert math.isclose(x, 2.0, abs_tol=1e-9) and math.isclose(y, 1.0, abs_tol=1e-9)
+    assert math.isclose(math.remainder(a + 0.3 - math.pi / 2, math.tau), 0.0, abs_tol=1e-9)
