@@ -4,12 +4,13 @@ Bounds the speed u so that the robot can always stop before the first echo point
 touch while following the commanded arc (curvature w/u): with decel a and one control period
 of latency tau, the stop distance u tau + u^2 / 2a must not exceed the free arc length s,
 i.e. u <= a (sqrt(tau^2 + 2 s / a) - tau). w is left alone: the robot is a disc, so turning in
-place never makes contact. Echo points of the last ``keep`` s are remembered in the odometry
-frame, so a box corner that leaves the front discs and falls into the sonar gaps between the
-50 and 90 deg discs (or a surface lost to specular reflection) still bounds the speed. A
-surface seen only abeam is extrapolated into the 50-90 deg gap (its end is invisible there),
-and once the free arc is nearly used up the robot only turns until it opens up again (no
-creeping on echo points that lie a few cm off the real surface).
+place never makes contact. Echo points of the last ``keep`` s (a robot turning in place
+ages them slowly) are remembered in the odometry frame, so a box corner that leaves the
+front discs and falls into the sonar gaps between the 50 and 90 deg discs (or a surface
+lost to specular reflection) still bounds the speed. A surface seen only abeam is
+extrapolated into the 50-90 deg gap (its end is invisible there), and once the free arc is
+nearly used up the robot only turns until it opens up again (no creeping on echo points
+that lie a few cm off the real surface).
 """
 
 from __future__ import annotations
@@ -32,6 +33,12 @@ class GovernorConfig:
     decel: float = 0.3  # m/s^2, trans_decel (protocol geometry, MobileSim default)
     latency: float = 0.1  # s, one control period before the command takes effect
     keep: float = 1.5  # s, echo-point memory
+    # turning in place (below still_speed, turning faster than still_turn) the memory ages at
+    # still_rate only: a box corner turned slowly into the 57-83 deg gap is still there when
+    # the robot drives on; a passer-by is forgotten in keep / still_rate s of turning
+    still_speed: float = 0.05  # m/s
+    still_turn: float = 0.05  # rad/s
+    still_rate: float = 0.25  # (1 = plain time)
     reach: float = 0.9  # m, echoes stored (0.45 m travel in keep + stop horizon)
     # wall end in the 50-90 deg gap (PROPOSAL, README): while the 90 deg disc sees a surface
     # and the 50 deg ray passes it without an echo, the surface may still run on (its end is
@@ -78,11 +85,14 @@ class SafetyGovernor:
     def observe(self, r: list[float], pose: Pose, dt: float) -> None:
         """Store this sweep's echo points (used sonars, clipped ranges) in the odometry frame."""
         cfg, ring = self.cfg, self.ring
-        self.t += dt
         x, y, th = pose
+        turning = False
         if self._prev is not None and dt > 0.0:
             self.v = math.hypot(x - self._prev[0], y - self._prev[1]) / dt
+            turning = abs(math.remainder(th - self._prev[2], math.tau)) > cfg.still_turn * dt
         self._prev = pose
+        in_place = turning and self.v < cfg.still_speed
+        self.t += dt * cfg.still_rate if in_place else dt
         pt = self._pt
         n = 0
         while n < len(pt) and self.t - pt[n] > cfg.keep:

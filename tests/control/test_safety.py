@@ -117,3 +117,25 @@ def test_no_creeping_onto_an_obstacle(poses) -> None:  # type: ignore[no-untyped
     for _ in range(20):
         u = ahead(0.4)
     assert u > 0.0 and not g.held  # clear again
+
+
+def test_a_corner_left_in_the_sonar_gap_is_not_forgotten_while_turning(poses) -> None:  # type: ignore[no-untyped-def]
+    """A box corner seen once by the -50 deg disc, then turned (slowly, in place) into the
+    57-83 deg gap where no disc sees it: after keep (1.5 s) of turning in place it is still
+    remembered (the memory ages slowly then), so the arc towards it is bounded (clutter17-4,
+    cone: turned for 0.8 s, then drove into it); aged by plain time it is forgotten. Once
+    the robot has moved on it no longer bounds the way."""
+    p = Perception(poses, PerceptionConfig())
+    on, off = SafetyGovernor(p), SafetyGovernor(p, GovernorConfig(still_rate=1.0))
+    for g in (on, off):
+        r = [3.0] * 16
+        r[6] = 0.12  # corner at bearing -48 deg, 0.285 m from the centre
+        g.observe(p.features(r).r, (0.0, 0.0, 0.0), 0.1)
+        for k in range(1, 31):  # 3 s turning left to 15 deg: the corner at -63 deg, unseen
+            g.observe(p.features([3.0] * 16).r, (0.0, 0.0, math.radians(0.5 * k)), 0.1)
+    pose = (0.0, 0.0, math.radians(15.0))
+    assert on.free_arc(pose, 0.3, -0.6) < 0.2
+    assert off.free_arc(pose, 0.3, -0.6) == math.inf
+    for k in range(1, 11):  # drive 0.5 m on: out of blind_reach, dropped
+        on.observe(p.features([3.0] * 16).r, (0.05 * k, 0.0, 0.0), 0.1)
+    assert on.free_arc((0.5, 0.0, 0.0), 0.3, -0.6) == math.inf
