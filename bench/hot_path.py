@@ -131,7 +131,7 @@ def run(duration: float, seed: int = 1) -> Probe:
         if sim.ready(30) is None:
             raise RuntimeError(f"emulator did not start: {sim.log}")
         ep = f"tcp/127.0.0.1:{zport}"
-        cli = {
+        cli: dict[str, dict[str, Any]] = {
             "robot": {"port": f"socket://127.0.0.1:{port}", "name": "hot"},
             "zenoh": {"listen": [ep]},
             "state": {"dir": str(tmp)},
