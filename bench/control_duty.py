@@ -4,13 +4,17 @@
 
 `bench_control` times `FusedNavigator.step` back to back (caches and branch predictors warm).
 The daemon runs one step per cycle with other work (serial, Zenoh, JSON) in between, so each
-step starts cold. Here the same navigator and the same office sonar sweeps are timed three ways:
-back to back, one step every 20 ms (50 Hz) and one every 100 ms (10 Hz), sleeping in between.
+step starts cold. Here the same navigator and the same office sonar sweeps are timed four ways:
+back to back, one step every 20 ms (50 Hz) and one every 100 ms (10 Hz), sleeping in between, and
+one step after reading a 16 MB buffer (the process evicts its own caches: a cold step that does
+not depend on what the other processes on the machine do while this one sleeps, for A/B runs).
 """
 
 from __future__ import annotations
 
 import time
+
+import numpy as np
 
 from control.navigator import FusedNavigator, NavigatorConfig
 from protocol import params_for
@@ -22,6 +26,7 @@ from .machine import base_parser, print_header
 
 GOAL = (5.0, 5.5)
 TARGET_MEDIAN_US = 100.0
+EVICT_BYTES = 16 << 20  # more than the L2 and L3 share of this process on the bench machine
 
 
 def sweeps(n: int) -> list[tuple[list[float], tuple[float, float, float]]]:
@@ -40,11 +45,13 @@ def sweeps(n: int) -> list[tuple[list[float], tuple[float, float, float]]]:
 
 
 def timed(nav: FusedNavigator, data: list[tuple[list[float], tuple[float, float, float]]],
-          pause: float) -> list[float]:  # fmt: skip
+          pause: float, evict: np.ndarray | None = None) -> list[float]:  # fmt: skip
     nav.reset()
     out: list[float] = []
     pc = time.perf_counter_ns
     for ranges, pose in data:
+        if evict is not None:
+            evict.sum()  # reads every line of the buffer
         t0 = pc()
         nav.step(ranges, pose, GOAL, 0.1)
         out.append((pc() - t0) / 1e3)
@@ -65,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     res = {"hot": hot}
     for hz in (50, 10):
         res[f"{hz}hz"] = Stats.of(timed(nav, data, 1.0 / hz))
+    evicted = Stats.of(timed(nav, data, 0.0, np.zeros(EVICT_BYTES, dtype=np.uint8)))
     emit(
         Figure(
             "control.step.hot",
@@ -88,6 +96,15 @@ def main(argv: list[str] | None = None) -> int:
                 note=f"{st.median / hot.median:.1f}x the hot median",
             )
         )
+    emit(
+        Figure(
+            "control.step.evicted",
+            f"control step after the process read {EVICT_BYTES >> 20} MB (caches evicted)",
+            "us",
+            evicted,
+            note=f"{evicted.median / hot.median:.1f}x the hot median",
+        )
+    )
     return 0
 
 

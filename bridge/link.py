@@ -12,6 +12,7 @@ a loss the port is closed and re-opened with exponential backoff until the robot
 from __future__ import annotations
 
 import contextlib
+import importlib
 import io
 import logging
 import math
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import serial
+import serial.urlhandler.protocol_socket
 
 from control.clock import ScaledClock
 from protocol import ConfigPacket, RobotParams, SyncReply
@@ -46,6 +48,21 @@ READ_SLICE = 0.02  # wall seconds per blocking wait, so signals are noticed quic
 READ_CHUNK = 4096
 DEVICE_POLL = 0.2  # s between stat() calls while the device path is absent (unplugged)
 REFUSED_MAX = 1.0  # s, backoff cap while a socket:// robot refuses connections (cheap to retry)
+
+
+def _direct_port_types() -> tuple[type, ...]:
+    """pyserial port classes whose ``read``/``write`` are ``select`` + ``os.read``/``os.write``
+    on ``fileno()`` (a device or pty on POSIX, ``socket://``). For these the per-cycle read and
+    write go to the descriptor directly: pyserial's own layers (a second ``select``, ``Timeout``
+    objects) cost 15-50 us per call with the daemon's cold caches (bench/README.md, issue 13).
+    The lab's ``sim://`` and ``faulty://`` handlers are not among them."""
+    types: list[type] = [serial.urlhandler.protocol_socket.Serial]
+    with contextlib.suppress(ImportError):  # not on Windows
+        types.append(importlib.import_module("serial.serialposix").Serial)
+    return tuple(types)
+
+
+_DIRECT_TYPES = _direct_port_types()
 
 
 @dataclass
@@ -99,6 +116,7 @@ class RobotLink:
         self.sip_wall = 0.0  # time.monotonic() of the newest SIP's arrival
         self._port: serial.SerialBase | None = None
         self._fd: int | None = None  # for select(); None if the URL handler has none
+        self._direct = False  # read/write self._fd directly (see _direct_port_types)
         self._next_attempt = -math.inf
         self._backoff = settings.reconnect_min
         self._waiting_device = False  # polling an absent device path (see _schedule_retry)
@@ -181,11 +199,25 @@ class RobotLink:
         if not data:
             return True
         try:
-            self._port.write(data)
+            if self._direct and self._fd is not None:
+                self._write_direct(self._fd, data)
+            else:
+                self._port.write(data)
         except (serial.SerialException, OSError) as e:
             self._absorb(self.session.lost(f"write failed: {e}", self.clock.now()))
             return False
         return True
+
+    def _write_direct(self, fd: int, data: bytes) -> None:
+        """One ``os.write``; what the kernel did not take (a full buffer) goes through pyserial's
+        ``write``, which waits for the port up to its write timeout."""
+        assert self._port is not None
+        try:
+            n = os.write(fd, data)
+        except BlockingIOError:
+            n = 0
+        if n < len(data):
+            self._port.write(data[n:])
 
     def close(self, reason: str = "shutdown") -> None:
         """Orderly: zero velocity, STOP, CLOSE through the session, written before the port
@@ -243,6 +275,7 @@ class RobotLink:
             self._fd = port.fileno()
         except (AttributeError, NotImplementedError, io.UnsupportedOperation, OSError):
             self._fd = None
+        self._direct = self._fd is not None and type(port) in _DIRECT_TYPES
         with contextlib.suppress(serial.SerialException, OSError):
             port.reset_input_buffer()
         self.session.open(now, self.s.baud if self.s.is_serial else None)
@@ -313,7 +346,15 @@ class RobotLink:
             if self._fd is not None:
                 if not select.select([self._fd], [], [], max(wall_timeout, 0.0))[0]:
                     return
-                data = port.read(READ_CHUNK)  # timeout 0: what is there; b"" -> EOF raises
+                if self._direct:
+                    try:
+                        data = os.read(self._fd, READ_CHUNK)
+                    except BlockingIOError:
+                        return
+                    if not data:  # readable, nothing to read: the device or peer is gone
+                        raise serial.SerialException("end of file (device disconnected?)")
+                else:
+                    data = port.read(READ_CHUNK)  # timeout 0: what is there; b"" -> EOF raises
             else:  # URL handlers without a file descriptor (rfc2217://, loop://)
                 end = time.monotonic() + wall_timeout
                 data = b""
