@@ -6,10 +6,13 @@ JSON Schema of every model.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import Literal
+from typing import TYPE_CHECKING, Any, Literal, get_type_hints
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
+
+from control.navigator import ControllerDiag
 
 # 1.1: link "refused", mode/nav "paused", "odometry_reset"
 # 1.2: honest goal outcomes: "reached_uncertain"; GoalResult sigma/error_bound/radius; Nav
@@ -134,15 +137,23 @@ class Status(_Msg):
     baud: int | None = None
 
 
-class ControllerMsg(_Msg):
-    name: str
-    u: float
-    w: float
-    covariance_u: float
-    covariance_w: float
-    active: bool
-    in_context: bool
-    energy: float
+def _diag_fields() -> dict[str, Any]:
+    """The fields of ``control.navigator.ControllerDiag`` (the one definition), as pydantic
+    field definitions (type, required), in their order."""
+    hints = get_type_hints(ControllerDiag)
+    return {f.name: (hints[f.name], ...) for f in dataclasses.fields(ControllerDiag)}
+
+
+if TYPE_CHECKING:  # mypy's view: the dataclass's attributes plus the name
+
+    class ControllerMsg(_Msg, ControllerDiag):
+        name: str
+
+else:
+    # one controller's diagnostics on <p>/nav: its name and every field of ControllerDiag
+    ControllerMsg = create_model(
+        "ControllerMsg", __base__=_Msg, __module__=__name__, name=(str, ...), **_diag_fields()
+    )
 
 
 class GoalMsg(_Msg):

@@ -7,9 +7,11 @@ command, bridge/loop.py) runs before any of them. Navigator diagnostics are read
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import platform
 from importlib import metadata
+from typing import Any
 
 from control.navigator import ControllerDiag
 from control.outcome import position_sigma
@@ -145,17 +147,16 @@ def status_msg(
     )
 
 
+_DIAG_FIELDS = tuple(f.name for f in dataclasses.fields(ControllerDiag))
+
+
 def controller_msg(name: str, d: ControllerDiag) -> ControllerMsg:
-    return ControllerMsg(
-        name=name,
-        u=d.u,
-        w=d.w,
-        covariance_u=_fin(d.covariance_u),
-        covariance_w=_fin(d.covariance_w),
-        active=d.active,
-        in_context=d.in_context,
-        energy=_fin(d.energy),
-    )
+    """Every field of the dataclass (ControllerMsg is derived from it), floats made finite."""
+    values: dict[str, Any] = {}
+    for k in _DIAG_FIELDS:
+        v = getattr(d, k)
+        values[k] = _fin(v) if isinstance(v, float) else v
+    return ControllerMsg(name=name, **values)
 
 
 def nav_msg(now: float, m: ModeMachine, out: Output) -> Nav:

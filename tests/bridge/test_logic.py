@@ -397,3 +397,29 @@ def test_link_loss_resume_pauses_then_resumes_or_ends() -> None:
     m.link_restored(15.0, "odometry restarted at (0, 0, 0)")
     assert m.goal is None and m.last_result is not None
     assert m.last_result.outcome == "odometry_reset" and "restarted" in m.last_result.detail
+
+
+def test_controller_msg_is_the_diag_dataclass_on_the_wire() -> None:
+    """ControllerMsg's fields are derived from control's ControllerDiag (one definition): a
+    field added there appears on <p>/nav, in order, and inf/nan are made JSON-safe."""
+    import dataclasses
+
+    from bridge.messages import ControllerMsg
+    from bridge.telemetry import controller_msg
+    from control.navigator import ControllerDiag
+
+    names = [f.name for f in dataclasses.fields(ControllerDiag)]
+    assert list(ControllerMsg.model_fields) == ["name", *names]
+    d = ControllerDiag(0.2, -0.1, math.inf, 0.5, True, False, math.nan)
+    m = controller_msg("goal_seeking", d)
+    assert m.model_dump() == {
+        "name": "goal_seeking",
+        "u": 0.2,
+        "w": -0.1,
+        "covariance_u": 1e300,
+        "covariance_w": 0.5,
+        "active": True,
+        "in_context": False,
+        "energy": 0.0,
+    }
+    assert ControllerMsg.model_json_schema()["required"] == ["name", *names]
