@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import itertools
 import logging
-import math
 import os
 import re
 import signal
@@ -24,7 +23,7 @@ import pytest
 
 from sim_firmware.launch import free_port
 
-from .inproc import run_inproc
+from .inproc import InProc, run_inproc
 from .procs import Proc, Watcher, start_daemon, start_sim, true_poses, watcher
 
 K = 5.0  # time scale for most tests
@@ -173,39 +172,11 @@ def test_teleop_deadman_and_estop(rig_factory, mode: str) -> None:  # type: igno
     assert w.nav.last_result.outcome == "cancelled"  # type: ignore[union-attr]
 
 
-def test_goal_reached_in_office_tcp(rig_factory) -> None:  # type: ignore[no-untyped-def]
-    """The paper's goal over the emulator's TCP mode (the pty variant is the demo test)."""
-    rig: Rig = rig_factory("tcp", scale=K_GOAL)
-    w = rig.w
-    rep = w.goal(5.0, 5.5)
-    assert rep.accepted and rep.id
-    w.wait_for(lambda w: w.nav.state == "navigating" and w.nav.goal.id == rep.id, 5, "navigating")
-    w.wait_for(
-        lambda w: w.nav.last_result is not None and w.nav.last_result.id == rep.id,
-        rig.wall(180) + 10,
-        "goal ended",
-    )
-    res = w.nav.last_result
-    assert w.status.loop.overruns <= 2 and w.status.errors.link_losses == 0
-    # honest outcome (schema 1.2): "reached" exactly when the estimate's error bound (distance +
-    # k_sigma x sd) fits in the tolerance. ~7.4 m from the start the sd is ~9 cm (mostly the
-    # wheel-scale prior), which does not support 0.25 m: this run ends reached_uncertain
-    assert res is not None and res.outcome in ("reached", "reached_uncertain"), res
-    assert res.error_bound is not None and res.radius == 0.25
-    assert (res.outcome == "reached") == (res.error_bound <= res.radius), res
-    # ... and the stated error bound holds against the emulator's ground truth
-    w.wait_for(lambda w: abs(w.odom.v) < 0.005, 10, "robot stopped")
-    n = len(true_poses(rig.sim.text()))
-    w.wait_for(lambda _: len(true_poses(rig.sim.text())) >= n + 2, 10, "fresh true poses")
-    _, x, y = true_poses(rig.sim.text())[-1]
-    assert math.hypot(x - 5.0, y - 5.5) <= res.error_bound, (x, y, res)
-
-
-@pytest.mark.parametrize(
-    ("mode", "sig"), [("pty", signal.SIGTERM), ("tcp", signal.SIGTERM), ("pty", signal.SIGINT)]
-)
-def test_signal_stops_and_closes(rig_factory, mode: str, sig: int) -> None:  # type: ignore[no-untyped-def]
-    rig: Rig = rig_factory(mode)
+def test_signal_stops_and_closes(rig_factory) -> None:  # type: ignore[no-untyped-def]
+    """SIGTERM over the emulator's TCP mode. (SIGTERM and SIGINT over a pty, driving, syncing and
+    reconnecting, with CLOSE and the robot at rest: tests/faults/test_process_faults.py.)"""
+    sig = signal.SIGTERM
+    rig: Rig = rig_factory("tcp")
     w = rig.w
     _drive(rig, 3.0, 0.0, 2.0)  # asks far above limits.max_v = 0.5 m/s
     w.wait_for(lambda w: w.odom.v > 0.3, 5, "moving")
@@ -259,8 +230,14 @@ def test_run_rejects_bad_config(tmp_path: Path) -> None:
     assert "loop.rate" in r.stderr and "<= 50" in r.stderr
 
 
-def test_goal_and_monitor_cli(rig_factory) -> None:  # type: ignore[no-untyped-def]
-    rig: Rig = rig_factory("pty")
+def test_goal_and_monitor_cli() -> None:
+    """The CLIs' output and exit codes (real subprocesses) against the daemon in this process
+    (over sim://: the daemon's own process boundary is not what this tests)."""
+    with run_inproc(f"sim://office?seed=1&time_scale={K:g}", scale=K) as ip:
+        _goal_and_monitor_cli(ip)
+
+
+def _goal_and_monitor_cli(rig: InProc) -> None:
     ep = ["--connect", rig.endpoint, "--name", "t1"]
     r = subprocess.run(
         [sys.executable, "-m", "bridge.monitor", *ep, "--once"],
@@ -367,19 +344,6 @@ def test_demo_reaches_goal_and_writes_table(tmp_path: Path) -> None:
     assert rec.grid is not None and rec.grid.source == "map+sonar" and rec.plans(None)
 
 
-def test_loop_at_50_hz(rig_factory) -> None:  # type: ignore[no-untyped-def]
-    rig: Rig = rig_factory("pty", scale=1.0, rate=50.0)
-    w = rig.w
-    w.pump()
-    start = dict(w.counts)
-    t0 = w.status.t
-    w.wait_for(lambda w: w.status.t - t0 >= 2.0, 10, "2 s")
-    span = w.status.t - t0
-    rates = {k: (w.counts[k] - start[k]) / span for k in w.counts}
-    assert all(44.0 <= r <= 56.0 for r in rates.values()), rates
-    assert w.status.loop.target_hz == 50.0 and w.status.loop.overruns <= 1
-
-
 def test_time_scale_mismatch_is_reported(caplog: pytest.LogCaptureFixture) -> None:
     """Robot at time scale 2, daemon at 4 (in this process: the warning is daemon logic)."""
     caplog.set_level(logging.WARNING, logger="bridge.loop")
@@ -394,17 +358,24 @@ def test_time_scale_mismatch_is_reported(caplog: pytest.LogCaptureFixture) -> No
 
 @pytest.mark.parametrize("rate", [10.0, 50.0])
 def test_status_loop_rate_matches_target(rig_factory, rate: float) -> None:  # type: ignore[no-untyped-def]
-    """status.loop.rate_hz (the daemon's own measurement) within +-10 % of loop.rate, every
-    sample over 3 s, and it agrees with the rate status samples really arrive at."""
+    """In real seconds (time scale 1): status.loop.rate_hz (the daemon's own measurement) within
+    +-10 % of loop.rate, every sample over 3 s, and it agrees with the rate status samples really
+    arrive at; every telemetry key comes at loop.rate (counted on the daemon's clock), and the
+    50 Hz loop keeps up (overruns)."""
     rig: Rig = rig_factory("pty", scale=1.0, rate=rate)
     w = rig.w
     w.wait_for(lambda w: w.status.loop.cycles > 2 * rate, 10, "1 s of cycles")
     w.pump()
     n0, t0 = len(w.history["status"]), w.status.t
+    start = dict(w.counts)
     w.wait_for(lambda w: w.status.t - t0 >= 3.0, 10, "3 s")
     window = w.history["status"][n0:]
     readings = [s.loop.rate_hz for s in window]
     arrived = len(window) / (window[-1].t - t0)
+    span = w.status.t - t0
+    rates = {k: (w.counts[k] - start[k]) / span for k in w.counts}
     print(f"\n{rate:g} Hz: rate_hz {min(readings):.2f}..{max(readings):.2f}, arrived {arrived:.2f}")
     assert all(0.9 * rate <= r <= 1.1 * rate for r in readings), (min(readings), max(readings))
     assert 0.9 * rate <= arrived <= 1.1 * rate
+    assert all(0.88 * rate <= r <= 1.12 * rate for r in rates.values()), rates
+    assert w.status.loop.target_hz == rate and w.status.loop.overruns <= 1

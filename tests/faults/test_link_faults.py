@@ -90,24 +90,18 @@ def _check(fig: dict[str, float], label: str) -> None:
     assert fig["reconnect_after_replug"] < 2.0, fig
 
 
-def test_unplug_mid_goal_pty(rig: Rig) -> None:
-    _check(_unplug_mid_goal(rig, 3.0), "pty unplug 3 s")
-
-
 @pytest.mark.soak
 def test_long_unplug_pty(rig: Rig) -> None:
     """Backoff must not push the reconnect past 2 s even after a long outage."""
     _check(_unplug_mid_goal(rig, 12.0), "pty unplug 12 s")
 
 
-def test_long_unplug_default_backoff(tmp_path: Path) -> None:
-    """8 s unplug with the daemon's default backoff: the absent device path is polled (stat
-    every 0.2 s), so the reconnect follows the replug within 2 s whatever the outage length."""
-    rig = Rig(tmp_path)
-    try:
-        _check(_unplug_mid_goal(rig, 8.0), "pty unplug 8 s, default backoff cap")
-    finally:
-        rig.close()
+def test_long_unplug_default_backoff(rig: Rig) -> None:
+    """The pty unplug mid-goal, in real seconds (time scale 1): the firmware's 2 s watchdog
+    stops the robot, the goal is paused and resumed. 8 s with the daemon's default backoff: the
+    absent device path is polled (stat every 0.2 s), so the reconnect follows the replug within
+    2 s whatever the outage length (a 3 s unplug, once a test of its own, takes the same path)."""
+    _check(_unplug_mid_goal(rig, 8.0), "pty unplug 8 s, default backoff cap")
 
 
 def test_unplug_mid_goal_tcp(tmp_path: Path) -> None:
@@ -119,12 +113,27 @@ def test_unplug_mid_goal_tcp(tmp_path: Path) -> None:
 
 
 def test_unplug_mid_goal_end_mode(tmp_path: Path) -> None:
-    """nav.on_link_loss = "end": the goal ends at once with reason link_lost."""
+    """nav.on_link_loss = "end": the goal ends at once with reason link_lost. (The unplug's
+    figures, link down, watchdog, pose frozen, reconnect, do not depend on nav.on_link_loss:
+    test_long_unplug_default_backoff and test_unplug_mid_goal_tcp assert them.)"""
     rig = Rig(tmp_path, daemon_env={"PIONEER_BRIDGE_NAV_ON_LINK_LOSS": "end"})
     try:
-        _check(_unplug_mid_goal(rig, 3.0, expect="link_lost"), "pty unplug 3 s, on_link_loss end")
-        res = rig.nav[-1][1]["last_result"]
-        assert "robot link lost" in res["detail"], res
+        rig.wait_connected()
+        gid = rig.goal(5.0, 5.5)["id"]
+        rig.wait_nav(lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving")
+        rig.ctl.unplug(30.0)  # plugged back below, once the goal has ended
+        rig.wait_status(lambda m: m["link"] != "connected", 5, "link down")
+        _, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 5, "goal result")
+        res = nav["last_result"]
+        print(f"\npty unplug, on_link_loss end: {res['outcome']}: {res['detail']!r}")
+        assert res["id"] == gid and res["outcome"] == "link_lost", res
+        assert res["detail"] and "robot link lost" in res["detail"], res  # with its reason
+        assert rig.daemon is not None
+        assert f"goal {gid} link_lost: " in rig.daemon.text()
+        rig.ctl.plug()
+        rig.wait_connected(10)
+        assert rig.nav[-1][1]["state"] == "idle"  # ended, not resumed after the replug
+        _no_traceback(rig)
     finally:
         rig.close()
 
@@ -136,7 +145,7 @@ def test_unplug_longer_than_resume_within(tmp_path: Path) -> None:
         rig.wait_connected()
         gid = rig.goal(5.0, 5.5)["id"]
         rig.wait_nav(lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving")
-        rig.ctl.unplug(6.0)
+        rig.ctl.unplug(30.0)  # plugged back below, once the goal has ended
         t_down, _ = rig.wait_status(lambda m: m["mode"] == "paused", 5, "goal paused")
         t_end, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 8, "goal ended")
         res = nav["last_result"]
@@ -145,6 +154,7 @@ def test_unplug_longer_than_resume_within(tmp_path: Path) -> None:
         assert "not back within 3 s" in res["detail"] and 2.5 < t_end - t_down < 4.5
         assert rig.daemon is not None
         assert f"goal {gid} link_lost: link not back within 3 s" in rig.daemon.text()
+        rig.ctl.plug()
         rig.wait_connected(15)
         assert rig.nav[-1][1]["state"] == "idle"  # not resumed after the replug
         _no_traceback(rig)
@@ -345,19 +355,23 @@ class _OddRobot:
 
 
 @pytest.mark.parametrize(
-    ("identity", "reason"),
+    ("identity", "reason", "backoff"),
     [
-        (("Zorg", "Hovercraft", "zx-81"), r"unknown robot class 'Hovercraft'"),
+        (("Zorg", "Hovercraft", "zx-81"), r"unknown robot class 'Hovercraft'", True),
         (
             ("Zorg", "Pioneer", "zx-81"),
             r"unknown robot subclass 'zx-81' \(known: .*p3dx-sh.*\); "
             r"set robot.model to override",
+            False,
         ),
     ],
 )
-def test_unknown_identity(tmp_path: Path, identity: tuple[str, str, str], reason: str) -> None:
+def test_unknown_identity(
+    tmp_path: Path, identity: tuple[str, str, str], reason: str, backoff: bool
+) -> None:
     """A robot that answers SYNC2 with an unknown class/subclass is refused (CLOSE, status
-    link "refused" with the reason), retried with backoff, no busy loop."""
+    link "refused" with the reason), retried with backoff, no busy loop. (The retry path is the
+    same whatever the reason: its 5 s backoff and CPU window is watched for the first case.)"""
     rig = Rig(tmp_path, start_daemon=False, tap=False)
     robot = _OddRobot(tmp_path, SyncReply(*identity))
     try:
@@ -371,12 +385,13 @@ def test_unknown_identity(tmp_path: Path, identity: tuple[str, str, str], reason
         assert st["robot"]["subclass"] == "zx-81" and st["mode"] == "idle"
         t0, c0, n0 = time.monotonic(), _cpu_seconds(d.pid), robot.closes
         assert n0 >= 1  # refused with CLOSE
-        wait_for(lambda: time.monotonic() - t0 > 5.0, 8, "5 s of refusals")
-        cpu = (_cpu_seconds(d.pid) - c0) / (time.monotonic() - t0)
-        attempts = robot.closes - n0
-        print(f"refusals in 5 s: {attempts}, CPU {cpu * 100:.1f} %")
-        assert 1 <= attempts <= 6, attempts  # exponential backoff 0.4, 0.8, 1.6, 3.2 s ...
-        assert cpu < 0.15
+        if backoff:
+            wait_for(lambda: time.monotonic() - t0 > 5.0, 8, "5 s of refusals")
+            cpu = (_cpu_seconds(d.pid) - c0) / (time.monotonic() - t0)
+            attempts = robot.closes - n0
+            print(f"refusals in 5 s: {attempts}, CPU {cpu * 100:.1f} %")
+            assert 1 <= attempts <= 6, attempts  # exponential backoff 0.4, 0.8, 1.6, 3.2 s ...
+            assert cpu < 0.15
         assert rig.get("goal", json.dumps({"x": 1, "y": 0}))["accepted"] is False
         _no_traceback(rig)
     finally:
