@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import json
+import math
 import signal
 import time
+from collections.abc import Callable
+
+from tests.bridge.inproc import run_inproc
 
 from .harness import Rig, last_put, start_sender, wait_for
 
 DEADMAN = 0.5  # teleop.deadman default (s)
+K = 5.0  # time scale of the in-process test
 
 
 def test_teleop_sender_dies(rig: Rig) -> None:
@@ -69,29 +74,45 @@ def test_estop_latched_across_reconnect_and_sender_restart(rig: Rig) -> None:
     s2.stop()
 
 
-def test_bumper_contact_stops_and_reports(rig: Rig) -> None:
-    """Back into the wall 1 m behind the office start (§4 stall/bumper flags)."""
-    rig.wait_connected()
-    sender = start_sender(rig, "cmd/vel", json.dumps({"v": -0.3, "w": 0.0}), 10.0)
-    try:
-        t_hit, _ = rig.wait_status(
-            lambda m: (
-                m["stall_left"] or m["stall_right"] or m["bumpers_rear"] or m["bumpers_front"]
-            ),
-            20,
-            "stall/bumper reported",
-        )
-        t_rest = wait_for(lambda: rig.robot_stopped_after(t_hit), 8, "robot at rest")
-        wait_for(lambda: time.monotonic() - t_hit > 1.0, 3, "1 s of contact")
-        st = rig.last_status()
-        assert st is not None
+def test_bumper_contact_stops_and_reports() -> None:
+    """Back into the wall 1 m behind the office start (§4 stall/bumper flags), teleop still
+    coming: the daemon stops commanding into the wall and says why. Daemon logic: the daemon
+    and the firmware run in this process over sim:// (the ground truth is the firmware's)."""
+    with run_inproc(f"sim://office?seed=1&time_scale={K:g}", scale=K) as ip:
+        w = ip.w
+
+        def teleop_until(pred: Callable[[], bool], sim_seconds: float, what: str) -> None:
+            end = time.monotonic() + ip.wall(sim_seconds) + 10  # generous on a loaded box
+            while not pred():
+                assert time.monotonic() < end, f"timed out waiting for {what}"
+                w.put("cmd/vel", {"v": -0.3, "w": 0.0})  # the operator keeps asking
+                w.pump()
+                time.sleep(ip.wall(0.1))  # teleop at 10 Hz (simulated), inside the dead-man
+
+        def contact() -> bool:
+            st = w.status
+            return bool(st.stall_left or st.stall_right or st.bumpers_rear or st.bumpers_front)
+
+        teleop_until(contact, 20, "stall/bumper reported")
+        t_hit = w.status.t
+        poses: list[tuple[float, float, float]] = []
+
+        def at_rest() -> bool:  # the true pose put for the last 5 teleop periods (0.5 s)
+            poses.append(ip.true_pose())
+            last = poses[-6:]
+            return len(last) == 6 and max(math.dist(p[:2], last[-1][:2]) for p in last) < 1e-4
+
+        teleop_until(at_rest, 8, "robot at rest")
+        t_rest = w.status.t
+        teleop_until(lambda: w.status.t - t_hit > 1.0, 3, "1 s of contact")
+        st = w.status
+        moved = math.dist(ip.true_pose()[:2], poses[-1][:2])
         print(
-            f"\ncontact: status stall {st['stall_left']}/{st['stall_right']} bumpers rear "
-            f"{st['bumpers_rear']:#x}, robot at rest {t_rest - t_hit:.2f} s after the report, "
-            f"daemon mode {st['mode']} ({st.get('mode_detail')!r})"
+            f"\ncontact: status stall {st.stall_left}/{st.stall_right} bumpers rear "
+            f"{st.bumpers_rear:#x}, robot at rest {t_rest - t_hit:.2f} simulated s after the "
+            f"report (moved {moved * 1000:.3f} mm since), "
+            f"daemon mode {st.mode} ({st.mode_detail!r})"
         )
-        assert rig.robot_stopped_after(t_hit) is not None
-        assert st["mode"] == "stopped", st  # the daemon stopped commanding into the wall
-        assert "bumper" in st.get("mode_detail", "") or "stall" in st.get("mode_detail", ""), st
-    finally:
-        sender.stop()
+        assert moved < 1e-4, poses  # still at rest against the wall, teleop still coming
+        assert st.mode == "stopped", st  # the daemon stopped commanding into the wall
+        assert "bumper" in st.mode_detail or "stall" in st.mode_detail, st

@@ -37,12 +37,21 @@ def _drive(rig: Rig) -> None:
     rig.wait_nav(lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving")
 
 
+# SIGTERM and SIGINT share one handler (bridge/cli.py): both are sent while driving (the state
+# where a slow or unclean exit matters most), one each in the other link states
+SIGNALS = {
+    "syncing": (signal.SIGTERM,),
+    "driving": (signal.SIGTERM, signal.SIGINT),
+    "reconnecting": (signal.SIGINT,),
+}
+
+
 @pytest.mark.parametrize("state", ["syncing", "driving", "reconnecting"])
 def test_sigterm_sigint_exit_fast_and_close(tmp_path: Path, state: str) -> None:
     rig = Rig(tmp_path, start_daemon=False)
     figures = []
     try:
-        for sig in (signal.SIGTERM, signal.SIGINT):
+        for sig in SIGNALS[state]:
             rig.ctl.robot(True)
             rig.start_daemon()
             if state == "syncing":

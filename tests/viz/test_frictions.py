@@ -5,6 +5,7 @@ figures table, the emulator's robot list, nothing cited outside the repository."
 from __future__ import annotations
 
 import configparser
+import importlib
 import re
 import shlex
 import socket
@@ -138,10 +139,21 @@ def test_second_daemon_on_the_same_endpoint_says_what_to_do(tmp_path: Path) -> N
     assert "--listen" in r.stderr and ".rs" not in r.stderr and "/root/" not in r.stderr
 
 
+VERSION = r"pioneer-bridge \d+\.\d+\.\d+ \(Zenoh API schema \d+\.\d+\)"
+
+
+def test_version() -> None:
+    """`python -m bridge --version`: the process path once (the other tools are run as processes
+    by their own tests; their --version is in-process below)."""
+    argv = [PY, "-m", "bridge", "--version"]
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0 and re.search(VERSION, r.stdout)
+
+
 @pytest.mark.parametrize(
     "module",
     [
-        "bridge",
+        "bridge.cli",
         "bridge.goal_cli",
         "bridge.monitor",
         "bridge.teleop",
@@ -150,10 +162,13 @@ def test_second_daemon_on_the_same_endpoint_says_what_to_do(tmp_path: Path) -> N
         "bridge.record",
     ],
 )
-def test_version(module: str) -> None:
-    r = subprocess.run([PY, "-m", module, "--version"], capture_output=True, text=True, timeout=30)
-    assert r.returncode == 0
-    assert re.search(r"pioneer-bridge \d+\.\d+\.\d+ \(Zenoh API schema \d+\.\d+\)", r.stdout)
+def test_version_of_every_tool(module: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """Each console script's main (pyproject [project.scripts]) answers --version, exit 0."""
+    main = importlib.import_module(module).main
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code in (0, None)
+    assert re.search(VERSION, capsys.readouterr().out)
 
 
 def test_sim_version() -> None:
