@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, Literal, get_type_hints
 
 from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
 
-from control.navigator import ControllerDiag
+from control.diag import ControllerDiag
 
 # 1.1: link "refused", mode/nav "paused", "odometry_reset"
 # 1.2: honest goal outcomes: "reached_uncertain"; GoalResult sigma/error_bound/radius; Nav

@@ -2,7 +2,7 @@
 
 Only the publishing side of the cycle uses these; the hot path (decode -> state -> step ->
 command, bridge/loop.py) runs before any of them. Navigator diagnostics are read typed
-(``control.navigator.StepDiagnostics`` / ``ControllerDiag``).
+(``control.navigator.StepDiagnostics`` / ``control.diag.ControllerDiag``).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import platform
 from importlib import metadata
 from typing import Any
 
-from control.navigator import ControllerDiag
+from control.diag import ControllerDiag
 from control.outcome import position_sigma
 from protocol import RobotParams, RobotState, SyncReply
 from protocol.laser import DEFAULT_MOUNT, MAX_RANGE, LaserScan

@@ -25,6 +25,7 @@ from .controllers import (
     goal_polar,
     sat,
 )
+from .diag import ControllerDiag
 from .dif import InformationFilter
 from .fuzzy import PAPER_RULES, FuzzyCovariance, RuleBase
 from .localization import HeadingCorrector, HeadingFixConfig
@@ -97,17 +98,6 @@ class NavigatorConfig:
             dead_end_gs_off=False,
             final_approach=0.0,
         )
-
-
-@dataclass(slots=True)
-class ControllerDiag:
-    u: float
-    w: float
-    covariance_u: float
-    covariance_w: float
-    active: bool
-    in_context: bool
-    energy: float
 
 
 @dataclass(slots=True)

@@ -406,7 +406,7 @@ def test_controller_msg_is_the_diag_dataclass_on_the_wire() -> None:
 
     from bridge.messages import ControllerMsg
     from bridge.telemetry import controller_msg
-    from control.navigator import ControllerDiag
+    from control.diag import ControllerDiag
 
     names = [f.name for f in dataclasses.fields(ControllerDiag)]
     assert list(ControllerMsg.model_fields) == ["name", *names]
