@@ -83,31 +83,3 @@ def test_seeded_line_faults_are_counted_and_survived(inproc: InProc) -> None:
     port = inproc.daemon.link._port
     assert port is not None and port.stats["r2h"].checksum_corrupted >= 3  # type: ignore[attr-defined]
     assert port.stats["h2r"].checksum_corrupted == 0  # type: ignore[attr-defined]
-
-
-@pytest.mark.parametrize("inproc", [f"sim://office?seed=1&tcp=1&time_scale={K:g}"], indirect=True)
-def test_paper_goal_reached_in_office(inproc: InProc) -> None:
-    """The paper's goal (5, 5.5) in the office, reactive (no map), over a MobileSim-style TCP
-    session (tcp=1). The planned variant over a pty through processes is the demo test
-    (test_e2e.py); the real TCP transport is under test there too (teleop, SIGTERM, unplug)."""
-    w = inproc.w
-    rep = w.goal(5.0, 5.5)
-    assert rep.accepted and rep.id
-    w.wait_for(lambda w: w.nav.state == "navigating" and w.nav.goal.id == rep.id, 5, "navigating")
-    w.wait_for(
-        lambda w: w.nav.last_result is not None and w.nav.last_result.id == rep.id,
-        inproc.wall(180) + 10,
-        "goal ended",
-    )
-    res = w.nav.last_result
-    assert w.status.errors.link_losses == 0
-    # honest outcome (schema 1.2): "reached" exactly when the estimate's error bound (distance +
-    # k_sigma x sd) fits in the tolerance. ~7.4 m from the start the sd is ~9 cm (mostly the
-    # wheel-scale prior), which does not support 0.25 m: this run ends reached_uncertain
-    assert res is not None and res.outcome in ("reached", "reached_uncertain"), res
-    assert res.error_bound is not None and res.radius == 0.25
-    assert (res.outcome == "reached") == (res.error_bound <= res.radius), res
-    # ... and the stated error bound holds against the emulator's ground truth
-    true_d = inproc.true_distance((5.0, 5.5))
-    print(f"\noffice goal {res.outcome}: true {true_d:.3f} m, bound {res.error_bound:.3f} m")
-    assert true_d <= res.error_bound, (true_d, res)

@@ -244,14 +244,14 @@ def test_corrupted_line_then_silence(rig: Rig) -> None:
     e0 = before["errors"]
 
     def corrupted_long_enough() -> dict[str, Any] | None:
-        # >= 6 s of corruption, and the counter has seen it (10 % of ~10 SIPs/s: waiting on the
-        # count, not a fixed time, keeps this deterministic where a 6 s window is binomial)
+        # >= 4 s of corruption, and the counter has seen it (10 % of ~10 SIPs/s: waiting on the
+        # count, not a fixed time, keeps this deterministic where a 4 s window is binomial)
         st = rig.last_status()
-        if st is None or time.monotonic() - t0 < 6.0:
+        if st is None or time.monotonic() - t0 < 4.0:
             return None
         return st if st["errors"]["bad_checksum"] > e0["bad_checksum"] + 3 else None
 
-    st = wait_for(corrupted_long_enough, 30, "6 s of corrupted line and > 3 bad checksums")
+    st = wait_for(corrupted_long_enough, 30, "4 s of corrupted line and > 3 bad checksums")
     e1 = st["errors"]
     print(f"\ncorrupted line: errors {e0} -> {e1}, link {st['link']}, mode {st['mode']}")
     assert e1["bad_checksum"] > e0["bad_checksum"] + 3

@@ -4,10 +4,12 @@ SIGKILL (the firmware watchdog must stop the robot)."""
 from __future__ import annotations
 
 import contextlib
+import math
 import signal
 import socket
 import subprocess
 import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
@@ -94,33 +96,46 @@ def test_hung_loop_stops_watchdog_pings(tmp_path: Path) -> None:
     )
     got: list[tuple[float, str]] = []
 
-    def pump(until: float) -> None:
-        while time.monotonic() < until:
+    def pump(until: float, done: Callable[[], bool] = lambda: False) -> None:
+        """Collect notify messages until `until` (or `done` says enough was seen)."""
+        while time.monotonic() < until and not done():
             with contextlib.suppress(TimeoutError):
                 got.append((time.monotonic(), ns.recv(4096).decode()))
+
+    def pings() -> list[float]:
+        return [t for t, m in got if "WATCHDOG=1" in m]
 
     try:
         d = rig.start_daemon()
         rig.wait_connected()
-        pump(time.monotonic() + 2.0)
+        healthy = time.monotonic()
+        pump(healthy + 2.0, lambda: len(pings()) >= 3 and any("READY=1" in m for _, m in got))
+        healthy = time.monotonic() - healthy
         assert any("READY=1" in m for _, m in got), got
-        pings = [t for t, m in got if "WATCHDOG=1" in m]
-        assert len(pings) >= 3, got  # every WATCHDOG_USEC/2 = 0.5 s
+        n_healthy = len(pings())
+        assert n_healthy >= 3, got  # every WATCHDOG_USEC/2 = 0.5 s
+        ns.setblocking(False)  # drain what was sent before the hang: it is not a hung ping
+        with contextlib.suppress(BlockingIOError):
+            while True:
+                got.append((time.monotonic(), ns.recv(4096).decode()))
+        ns.settimeout(0.05)
         mark = rig.sim.mark()
         t_stop = time.monotonic()
         d.signal(signal.SIGSTOP)  # the loop hangs
         got.clear()
-        pump(t_stop + 2.5)
-        hung = [t for t, m in got if "WATCHDOG=1" in m]
+        pump(t_stop + 2.5)  # the whole window: no ping may come while hung
+        hung = pings()
         # ... and the robot is stopped by its firmware watchdog meanwhile
         t_wd, _ = rig.sim.wait_line(r"watchdog: no packet", 3, since=mark)
         d.signal(signal.SIGCONT)
         got.clear()
-        pump(time.monotonic() + 1.5)
-        resumed = [t for t, m in got if "WATCHDOG=1" in m]
+        t_cont = time.monotonic()
+        pump(t_cont + 1.5, lambda: bool(pings()))
+        resumed = pings()
         print(
-            f"\nwatchdog pings: {len(pings)} in 2 s healthy, {len(hung)} in 2.5 s hung, "
-            f"{len(resumed)} in 1.5 s after SIGCONT; firmware watchdog tripped "
+            f"\nwatchdog pings: {n_healthy} in {healthy:.1f} s healthy, {len(hung)} in 2.5 s "
+            f"hung, first after SIGCONT in {resumed[0] - t_cont if resumed else math.nan:.2f} s "
+            "(within 1.5 s); firmware watchdog tripped "
             f"{t_wd - t_stop:.2f} s after the hang"
         )
         assert hung == []
