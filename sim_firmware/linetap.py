@@ -10,6 +10,11 @@ pty master is closed, the link removed, then a new pty is created and linked at 
 TCP mode the listener and connection are closed and reopened on the same port). If the robot side
 goes away (emulator restarted) the tap reopens it by path/address and carries on.
 
+The pieces are shared: the framer and the fault model are sim_firmware/linefaults.py (the same
+seeded draws as the in-process ``faulty://`` pyserial handler), the host side is the emulator's
+own pty / TCP endpoint (sim_firmware/transport.py ``PtyEndpoint`` / ``TcpEndpoint``). linetap adds
+the relay process around them: the robot-side client, output queues, the control socket, the log.
+
 Faults are changed at run time through a unix control socket (one JSON object per line, one JSON
 reply per line; see `TapControl`), e.g.
     {"cmd": "set", "dir": "both", "faults": {"checksum": 0.1, "garbage": 0.05}}
@@ -45,10 +50,11 @@ import time
 import tty
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, fields
+from functools import partial
 from typing import Any, Literal, TextIO
 
 from .linefaults import Chunk, DirStats, Faults, Framer, inject
-from .transport import listen_tcp, open_pty
+from .transport import PtyEndpoint, TcpEndpoint
 
 __all__ = ["Chunk", "DirStats", "Faults", "Framer", "LineTap", "TapConfig", "TapControl"]
 
@@ -61,32 +67,32 @@ RECONNECT_S = 0.05  # robot-side reopen period
 
 
 class Endpoint:
-    """One side of the relay: an fd we read from and write to, with an output queue."""
+    """One side of the relay: an fd we read from and write to, with an output queue (what a slow
+    reader has not taken yet, up to MAX_PENDING). The fd belongs to whoever attached it: the
+    host side's to transport.PtyEndpoint / TcpEndpoint (the emulator's pty and TCP transport),
+    the robot side's to the tap; ``detach`` calls the owner's close."""
 
     def __init__(self, name: str) -> None:
         self.name = name
         self.fd: int | None = None
-        self.sock: socket.socket | None = None
+        self._close: Callable[[], None] | None = None
         self.out = bytearray()
 
     @property
     def connected(self) -> bool:
         return self.fd is not None
 
-    def attach(self, fd: int, sock: socket.socket | None = None) -> None:
+    def attach(self, fd: int, close: Callable[[], None]) -> None:
         self.fd = fd
-        self.sock = sock
+        self._close = close
         self.out.clear()
 
     def detach(self) -> None:
-        if self.sock is not None:
+        if self._close is not None:
             with contextlib.suppress(OSError):
-                self.sock.close()
-        elif self.fd is not None:
-            with contextlib.suppress(OSError):
-                os.close(self.fd)
+                self._close()
         self.fd = None
-        self.sock = None
+        self._close = None
         self.out.clear()
 
     def read(self) -> bytes | None:
@@ -112,6 +118,10 @@ class Endpoint:
             return False
         del self.out[:n]
         return True
+
+
+def _keep_open() -> None:
+    """The host pty's fds stay with its PtyEndpoint (closed on unplug), not with the relay."""
 
 
 @dataclass
@@ -142,10 +152,14 @@ class LineTap:
         self._timers: list[tuple[float, int, Callable[[], None]]] = []
         self._seq = 0
         self._running = False
-        self._host_slave: int | None = None  # held open: the master never sees EIO (platform-notes)
-        self._host_listener: socket.socket | None = None
-        self._host_path: str | None = None
-        self._host_port: int | None = None  # TCP: kept across unplugs
+        # the host side: the emulator's own pty / TCP endpoint (sim_firmware/transport.py; the
+        # pty's slave is held open there, so the master never sees EIO)
+        self._host_pty: PtyEndpoint | None = None
+        self._host_tcp: TcpEndpoint | None = None
+        if cfg.host_tcp is not None:
+            self._host_tcp = TcpEndpoint(*cfg.host_tcp)  # its port is kept across unplugs
+        else:
+            self._host_pty = PtyEndpoint(cfg.link)
         self._unplugged_until: float | None = None
         self._robot_wanted = True
         self._next_robot_try = 0.0
@@ -162,45 +176,53 @@ class LineTap:
     # --- host side -------------------------------------------------------------------------
     def host_address(self) -> str:
         """`PTY <path>` or `TCP host:port` (what the daemon should open)."""
-        if self.cfg.host_tcp is not None:
-            return f"TCP {self.cfg.host_tcp[0]}:{self._host_port}"
-        return f"PTY {self.cfg.link or self._host_path}"
+        if self._host_tcp is not None:
+            return f"TCP {self._host_tcp.host}:{self._host_tcp.port}"
+        assert self._host_pty is not None
+        return f"PTY {self.cfg.link or self._host_pty.path}"
 
     def _plug_host(self) -> None:
         self._unplugged_until = None
-        if self.cfg.host_tcp is not None:
-            host, port = self.cfg.host_tcp
-            ls = listen_tcp(host, port if self._host_port is None else self._host_port, 1)
-            self._host_port = ls.getsockname()[1]
-            self._host_listener = ls
-            self.sel.register(ls, selectors.EVENT_READ, self._accept_host)
+        if self._host_tcp is not None:
+            self._host_tcp.open()
+            assert self._host_tcp.listener is not None
+            self.sel.register(self._host_tcp.listener, selectors.EVENT_READ, self._accept_host)
             return
-        master, self._host_slave, self._host_path = open_pty(self.cfg.link)
-        self.host.attach(master)
+        assert self._host_pty is not None
+        self._host_pty.open()
+        assert self._host_pty.master is not None
+        self.host.attach(self._host_pty.master, _keep_open)
         self.counters["host_connections"] += 1
-        self.sel.register(master, selectors.EVENT_READ, self._on_host_readable)
-        log.info("host side: pty %s (link %s)", self._host_path, self.cfg.link)
+        self.sel.register(self._host_pty.master, selectors.EVENT_READ, self._on_host_readable)
+        log.info("host side: pty %s (link %s)", self._host_pty.path, self.cfg.link)
 
     def _accept_host(self) -> None:
-        assert self._host_listener is not None
-        try:
-            conn, addr = self._host_listener.accept()
-        except BlockingIOError:
-            return
+        tcp = self._host_tcp
+        assert tcp is not None
         if self.host.connected:  # one host at a time: the newest wins, like a re-plugged cable
             self._drop_host_conn()
-        conn.setblocking(False)
-        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.host.attach(conn.fileno(), conn)
+        if not tcp.accept():
+            return
+        assert tcp.client is not None
+        self.host.attach(tcp.client.fileno(), tcp.drop_client)
         self.counters["host_connections"] += 1
         self.framers["h2r"].reset()
-        self.sel.register(conn.fileno(), selectors.EVENT_READ, self._on_host_readable)
-        log.info("host connected from %s", addr)
+        self.sel.register(tcp.client.fileno(), selectors.EVENT_READ, self._on_host_readable)
 
     def _drop_host_conn(self) -> None:
         if self.host.fd is not None:
             self.sel.unregister(self.host.fd)
         self.host.detach()
+
+    def _close_host(self) -> None:
+        """Pull the host side out: its connection, then the pty (and its link) or the listener."""
+        self._drop_host_conn()
+        if self._host_pty is not None:
+            self._host_pty.close()
+        if self._host_tcp is not None:
+            if self._host_tcp.listener is not None:
+                self.sel.unregister(self._host_tcp.listener)
+            self._host_tcp.close()
 
     def unplug(self, seconds: float) -> None:
         """Pull the cable on the host side for `seconds` (then a new pty at the same link)."""
@@ -209,17 +231,7 @@ class LineTap:
             return
         self.counters["unplugs"] += 1
         log.info("unplug host side for %.2f s", seconds)
-        self._drop_host_conn()
-        if self._host_slave is not None:
-            os.close(self._host_slave)
-            self._host_slave = None
-        if self._host_listener is not None:
-            self.sel.unregister(self._host_listener)
-            self._host_listener.close()
-            self._host_listener = None
-        if self.cfg.link:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(self.cfg.link)
+        self._close_host()
         self.framers["h2r"].reset()
         until = time.monotonic() + seconds
         self._unplugged_until = until
@@ -251,12 +263,12 @@ class LineTap:
                 s = socket.create_connection((host, int(port)), timeout=0.5)
                 s.setblocking(False)
                 s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                self.robot.attach(s.fileno(), s)
+                self.robot.attach(s.fileno(), s.close)
             else:
                 fd = os.open(target, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
                 with contextlib.suppress(OSError):
                     tty.setraw(fd)
-                self.robot.attach(fd)
+                self.robot.attach(fd, partial(os.close, fd))
         except OSError:
             return
         assert self.robot.fd is not None
@@ -295,7 +307,7 @@ class LineTap:
             return
         data = self.host.read()
         if data is None:
-            if self.cfg.host_tcp is not None:
+            if self._host_tcp is not None:
                 self._drop_host_conn()
             return
         if data:
@@ -339,7 +351,7 @@ class LineTap:
         if not ep.flush():
             if ep is self.robot:
                 self._drop_robot()
-            elif self.cfg.host_tcp is not None:
+            elif self._host_tcp is not None:
                 self._drop_host_conn()
         if c is not None:
             self._log_packet(d, c, time.monotonic(), action)
@@ -493,17 +505,7 @@ class LineTap:
 
     def close(self) -> None:
         self._drop_robot()
-        self._drop_host_conn()
-        if self._host_slave is not None:
-            with contextlib.suppress(OSError):
-                os.close(self._host_slave)
-            self._host_slave = None
-        if self.cfg.link:
-            with contextlib.suppress(OSError):
-                if os.path.islink(self.cfg.link):
-                    os.unlink(self.cfg.link)
-        if self._host_listener is not None:
-            self._host_listener.close()
+        self._close_host()  # idempotent (also when unplugged, or closed before)
         if self._ctl_sock is not None:
             self._ctl_sock.close()
             if self.cfg.control:

@@ -202,8 +202,12 @@ def test_signal_stops_and_closes(rig_factory) -> None:  # type: ignore[no-untype
     assert moves and max(moves) < 1e-3, after
 
 
-def test_link_loss_reconnects(rig_factory) -> None:  # type: ignore[no-untyped-def]
-    rig: Rig = rig_factory("pty", sim_extra=("--unplug-seconds", "1"))
+def test_link_loss_reconnects(rig_factory, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    # the daemon opens the stable link: the replugged pty is a new one, and its /dev/pts number
+    # need not be the old one's (another process may have taken that meanwhile)
+    link = str(tmp_path / "robot")
+    rig: Rig = rig_factory("pty", sim_extra=("--unplug-seconds", "1", "--link", link))
+    assert f"pioneer-bridge on {link}," in rig.daemon.text()
     w = rig.w
     os.kill(rig.sim.popen.pid, signal.SIGUSR1)
     w.wait_for(lambda w: w.status.link != "connected", 10, "link lost")

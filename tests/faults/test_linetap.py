@@ -6,7 +6,6 @@ import contextlib
 import os
 import socket
 import time
-import tty
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from protocol import (
     StreamDecoder,
 )
 from sim_firmware.linetap import Faults, Framer, TapControl, parse_faults, read_log
+from sim_firmware.transport import open_pty
 
 from .harness import Proc, address, start_emulator, start_tap, tcp_target, wait_for
 
@@ -31,10 +31,7 @@ class FakeRobot:
 
     def __init__(self, link: Path) -> None:
         self.link = link
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        os.set_blocking(self.master, False)
-        os.symlink(os.ttyname(self.slave), link)
+        self.master, self.slave, _ = open_pty(str(link))  # the emulator's own pty set-up
 
     def read(self, n: int, timeout: float = 5.0) -> bytes:
         buf = b""

@@ -17,6 +17,7 @@ import serial
 from protocol import ClientConnection, ClientState, ServerConnection, SipReceived, SyncReply
 from protocol.server import Closed, HandshakeReset
 from sim_firmware.linetap import read_log
+from sim_firmware.transport import open_pty
 
 from .harness import Rig, wait_for
 
@@ -321,12 +322,9 @@ class _OddRobot:
 
     def __init__(self, tmp_path: Path, identity: SyncReply) -> None:
         import threading
-        import tty
 
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
         self.link = tmp_path / "odd-robot"
-        os.symlink(os.ttyname(self.slave), self.link)
+        self.master, self.slave, _ = open_pty(str(self.link))  # the emulator's pty set-up
         self.stop = threading.Event()
         self.closes = 0  # CLOSE commands received (one per refused attempt)
         self.srv = ServerConnection(identity)
@@ -334,7 +332,6 @@ class _OddRobot:
         self.th.start()
 
     def _run(self) -> None:
-        os.set_blocking(self.master, False)
         while not self.stop.is_set():
             try:
                 data = os.read(self.master, 512)
