@@ -60,8 +60,11 @@ def _unplug_mid_goal(rig: Rig, seconds: float, expect: str = "resumed") -> dict[
             lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving again"
         )
         assert nav["goal"]["id"] == gid and nav["last_result"] is None, nav
-        log = rig.daemon.text() if rig.daemon else ""  # every transition is logged (INFO)
-        assert f"goal {gid} paused: robot link lost" in log and f"goal {gid} resumed after" in log
+        # every transition is logged (INFO); the log is a pipe read by a thread, which may
+        # lag the Zenoh sample on a loaded box: wait for the lines
+        assert rig.daemon is not None
+        rig.daemon.wait_line(rf"goal {gid} paused: robot link lost", 5)
+        rig.daemon.wait_line(rf"goal {gid} resumed after", 5)
         p0 = rig.true_poses()[-1]
         wait_for(
             lambda: math.dist(rig.true_poses()[-1][2:], p0[2:]) > 0.1, 10, "robot moving again"
@@ -70,7 +73,8 @@ def _unplug_mid_goal(rig: Rig, seconds: float, expect: str = "resumed") -> dict[
         _, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 5, "goal result")
         res = nav["last_result"]
         assert res["outcome"] == expect and res["detail"], res  # ended with a reason
-        assert f"goal {gid} {expect}: " in (rig.daemon.text() if rig.daemon else "")
+        assert rig.daemon is not None
+        rig.daemon.wait_line(rf"goal {gid} {expect}: ", 5)
     _no_traceback(rig)
     fig = {
         "down": t_down - t_pull,
@@ -130,7 +134,7 @@ def test_unplug_mid_goal_end_mode(tmp_path: Path) -> None:
         assert res["id"] == gid and res["outcome"] == "link_lost", res
         assert res["detail"] and "robot link lost" in res["detail"], res  # with its reason
         assert rig.daemon is not None
-        assert f"goal {gid} link_lost: " in rig.daemon.text()
+        rig.daemon.wait_line(rf"goal {gid} link_lost: ", 5)  # the log pipe may lag the sample
         rig.ctl.plug()
         rig.wait_connected(10)
         assert rig.nav[-1][1]["state"] == "idle"  # ended, not resumed after the replug
@@ -154,7 +158,7 @@ def test_unplug_longer_than_resume_within(tmp_path: Path) -> None:
         assert res["id"] == gid and res["outcome"] == "link_lost", res
         assert "not back within 3 s" in res["detail"] and 2.5 < t_end - t_down < 4.5
         assert rig.daemon is not None
-        assert f"goal {gid} link_lost: link not back within 3 s" in rig.daemon.text()
+        rig.daemon.wait_line(rf"goal {gid} link_lost: link not back within 3 s", 5)
         rig.ctl.plug()
         rig.wait_connected(15)
         assert rig.nav[-1][1]["state"] == "idle"  # not resumed after the replug
@@ -183,7 +187,7 @@ def test_power_cycle_mid_goal_ends_with_odometry_reset(tmp_path: Path) -> None:
         assert res["id"] == gid and res["outcome"] == "odometry_reset", res
         assert "(0, 0, 0)" in res["detail"], res
         assert rig.daemon is not None
-        assert f"goal {gid} odometry_reset: odometry restarted" in rig.daemon.text()
+        rig.daemon.wait_line(rf"goal {gid} odometry_reset: odometry restarted", 5)
         st = rig.wait_connected(5)
         assert st["mode"] == "idle" and rig.nav[-1][1]["state"] == "idle"
         _no_traceback(rig)
