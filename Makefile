@@ -2,10 +2,12 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-# pytest-xdist workers: the suite mostly waits on time-scaled robots, so two workers halve it on
-# a 2-core box; tests are isolated (ports from free_port, files in tmp_path). Tests marked
-# `serial` (load tests) run afterwards on their own. JOBS=0: everything in one process.
-JOBS    ?= 2
+# pytest-xdist workers: the suite mostly waits on robots in real or scaled time (its CPU time is
+# ~200 s of the ~500 s two cores offer over a 2-worker run), so three workers overlap the waits on
+# a 2-core box (2 workers: ~4:15, 3: ~3:20 here with other load); tests are isolated (ports from
+# free_port, files in tmp_path). Tests marked `serial` (load tests) run afterwards on their own.
+# JOBS=0: everything in one process.
+JOBS    ?= 3
 STAMP   := $(VENV)/.installed
 
 .PHONY: demo test lint typecheck pytest bench clean

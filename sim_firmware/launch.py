@@ -128,11 +128,44 @@ def daemon_argv(
     return argv + list(extra)
 
 
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago (the OS picks it)."""
+# Under pytest-xdist each worker hands out ports from its own slice of a range below Linux's
+# ephemeral ports (32768-60999, where bind(0) and outgoing connections take theirs), in order.
+# With ports from bind(0), two workers were given the same port: one test's daemon process was
+# still starting when another's in-process daemon bound it, and the first test's e-stop went to
+# the second test's daemon. A run-unique offset keeps concurrent runs on one machine apart too.
+_XDIST_PORTS = (20000, 32000)
+_next_port: list[int] = []
+
+
+def _probe(port: int) -> bool:
     with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago (outside pytest-xdist: the OS picks
+    it; in a pytest-xdist worker: the next free one of the worker's own slice, see above)."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    if not worker.startswith("gw"):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return int(s.getsockname()[1])
+    lo, hi = _XDIST_PORTS
+    span = (hi - lo) // max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+    base = lo + int(worker[2:]) * span
+    if not _next_port:
+        run = os.environ.get("PYTEST_XDIST_TESTRUNUID", "") or str(os.getppid())
+        _next_port.append(int.from_bytes(run.encode()[-6:], "big") % span)
+    for _ in range(span):
+        port = base + _next_port[0] % span
+        _next_port[0] += 1
+        if _probe(port):
+            return port
+    raise RuntimeError(f"no free port in {base}..{base + span - 1}")
 
 
 def read_ready_line(p: subprocess.Popen[bytes], timeout: float, prefix: str = "") -> str | None:
