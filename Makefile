@@ -30,12 +30,17 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
+# bytecode caches on (__pycache__/ is ignored by git) even where the environment turns them off
+# (PYTHONDONTWRITEBYTECODE, common in containers): otherwise every worker re-compiles and
+# assert-rewrites every test module (collection 9 s -> 4 s) and every subprocess the project
+PYTEST  := env -u PYTHONDONTWRITEBYTECODE $(BIN)/pytest
+
 pytest: $(STAMP)
 ifeq ($(JOBS),0)
-	$(BIN)/pytest -q
+	$(PYTEST) -q
 else
-	$(BIN)/pytest -q -n $(JOBS) --dist worksteal -m "not serial"
-	$(BIN)/pytest -q -m serial
+	$(PYTEST) -q -n $(JOBS) --dist worksteal -m "not serial"
+	$(PYTEST) -q -m serial
 endif
 
 bench: $(STAMP)

@@ -28,3 +28,12 @@ def rig(tmp_path: Path) -> Iterator[Rig]:
     r = Rig(tmp_path)
     yield r
     r.close()
+
+
+@pytest.fixture
+def direct_rig(tmp_path: Path) -> Iterator[Rig]:
+    """Emulator -> daemon without linetap, for tests that inject no line fault (one process
+    less to start and wait for)."""
+    r = Rig(tmp_path, tap=False)
+    yield r
+    r.close()

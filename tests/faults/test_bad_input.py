@@ -40,7 +40,8 @@ def _alive(rig: Rig) -> dict[str, Any]:
     return st
 
 
-def test_bad_payloads_rejected_with_reason(rig: Rig) -> None:
+def test_bad_payloads_rejected_with_reason(direct_rig: Rig) -> None:
+    rig = direct_rig
     rig.wait_connected()
     st0 = _alive(rig)
     # queryable: every bad goal gets a reply saying why
@@ -75,7 +76,8 @@ def test_bad_payloads_rejected_with_reason(rig: Rig) -> None:
     assert "Traceback" not in rig.daemon.text()
 
 
-def test_goal_outside_geofence_rejected(rig: Rig) -> None:
+def test_goal_outside_geofence_rejected(direct_rig: Rig) -> None:
+    rig = direct_rig
     rig.wait_connected()
     for x, y in ((1e6, 0.0), (-1e300, 1e300), (500.0, -500.0)):
         r = rig.get("goal", json.dumps({"x": x, "y": y}))

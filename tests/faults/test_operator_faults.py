@@ -16,7 +16,8 @@ DEADMAN = 0.5  # teleop.deadman default (s)
 K = 5.0  # time scale of the in-process test
 
 
-def test_teleop_sender_dies(rig: Rig) -> None:
+def test_teleop_sender_dies(direct_rig: Rig) -> None:
+    rig = direct_rig
     rig.wait_connected()
     sender = start_sender(rig, "cmd/vel", json.dumps({"v": 0.3, "w": 0.0}), 10.0)
     try:

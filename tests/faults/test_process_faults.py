@@ -92,6 +92,7 @@ def test_hung_loop_stops_watchdog_pings(tmp_path: Path) -> None:
     rig = Rig(
         tmp_path,
         start_daemon=False,
+        tap=False,
         daemon_env={"NOTIFY_SOCKET": str(sock_path), "WATCHDOG_USEC": "1000000"},
     )
     got: list[tuple[float, str]] = []
@@ -146,7 +147,8 @@ def test_hung_loop_stops_watchdog_pings(tmp_path: Path) -> None:
         ns.close()
 
 
-def test_sigkill_firmware_watchdog_stops_robot(rig: Rig) -> None:
+def test_sigkill_firmware_watchdog_stops_robot(direct_rig: Rig) -> None:
+    rig = direct_rig
     _drive(rig)
     assert rig.daemon is not None
     mark = rig.sim.mark()
