@@ -21,6 +21,7 @@ from bridge.zconf import client_config
 from sim_firmware.launch import Launched, daemon_argv, emulator_argv, launch
 
 Proc = Launched  # the lab's one launcher (sim_firmware/launch.py)
+SIP_TIMEOUT = 5.0  # simulated s: the daemons' link.sip_timeout above time scale 1
 
 
 def start_sim(
@@ -62,6 +63,12 @@ def start_daemon(
     env: dict[str, str] | None = None,
     extra: tuple[str, ...] = (),
 ) -> Proc:
+    """The daemon process. Above time scale 1 its SIP timeout is SIP_TIMEOUT simulated s unless
+    ``env`` says otherwise: the default 1 s is 0.2 real s at scale 5, a stall a loaded box
+    produces (a link loss in the middle of a telemetry test). Link-loss detection itself is
+    tested at scale 1 (tests/faults) or through a read error (an unplugged pty)."""
+    if scale > 1:
+        env = {"PIONEER_BRIDGE_LINK_SIP_TIMEOUT": f"{SIP_TIMEOUT:g}", **(env or {})}
     argv = daemon_argv(port, name=name, listen=endpoint, time_scale=scale, rate=rate, extra=extra)
     return launch(f"daemon-{name}", argv, tmp / f"daemon-{name}.log", env=env, stdout=False)
 
