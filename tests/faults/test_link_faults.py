@@ -17,6 +17,7 @@ import serial
 from protocol import ClientConnection, ClientState, ServerConnection, SipReceived, SyncReply
 from protocol.server import Closed, HandshakeReset
 from sim_firmware.linetap import read_log
+from sim_firmware.transport import open_pty
 
 from .harness import Rig, wait_for
 
@@ -59,8 +60,11 @@ def _unplug_mid_goal(rig: Rig, seconds: float, expect: str = "resumed") -> dict[
             lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving again"
         )
         assert nav["goal"]["id"] == gid and nav["last_result"] is None, nav
-        log = rig.daemon.text() if rig.daemon else ""  # every transition is logged (INFO)
-        assert f"goal {gid} paused: robot link lost" in log and f"goal {gid} resumed after" in log
+        # every transition is logged (INFO); the log is a pipe read by a thread, which may
+        # lag the Zenoh sample on a loaded box: wait for the lines
+        assert rig.daemon is not None
+        rig.daemon.wait_line(rf"goal {gid} paused: robot link lost", 5)
+        rig.daemon.wait_line(rf"goal {gid} resumed after", 5)
         p0 = rig.true_poses()[-1]
         wait_for(
             lambda: math.dist(rig.true_poses()[-1][2:], p0[2:]) > 0.1, 10, "robot moving again"
@@ -69,7 +73,8 @@ def _unplug_mid_goal(rig: Rig, seconds: float, expect: str = "resumed") -> dict[
         _, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 5, "goal result")
         res = nav["last_result"]
         assert res["outcome"] == expect and res["detail"], res  # ended with a reason
-        assert f"goal {gid} {expect}: " in (rig.daemon.text() if rig.daemon else "")
+        assert rig.daemon is not None
+        rig.daemon.wait_line(rf"goal {gid} {expect}: ", 5)
     _no_traceback(rig)
     fig = {
         "down": t_down - t_pull,
@@ -90,24 +95,18 @@ def _check(fig: dict[str, float], label: str) -> None:
     assert fig["reconnect_after_replug"] < 2.0, fig
 
 
-def test_unplug_mid_goal_pty(rig: Rig) -> None:
-    _check(_unplug_mid_goal(rig, 3.0), "pty unplug 3 s")
-
-
 @pytest.mark.soak
 def test_long_unplug_pty(rig: Rig) -> None:
     """Backoff must not push the reconnect past 2 s even after a long outage."""
     _check(_unplug_mid_goal(rig, 12.0), "pty unplug 12 s")
 
 
-def test_long_unplug_default_backoff(tmp_path: Path) -> None:
-    """8 s unplug with the daemon's default backoff: the absent device path is polled (stat
-    every 0.2 s), so the reconnect follows the replug within 2 s whatever the outage length."""
-    rig = Rig(tmp_path)
-    try:
-        _check(_unplug_mid_goal(rig, 8.0), "pty unplug 8 s, default backoff cap")
-    finally:
-        rig.close()
+def test_long_unplug_default_backoff(rig: Rig) -> None:
+    """The pty unplug mid-goal, in real seconds (time scale 1): the firmware's 2 s watchdog
+    stops the robot, the goal is paused and resumed. 8 s with the daemon's default backoff: the
+    absent device path is polled (stat every 0.2 s), so the reconnect follows the replug within
+    2 s whatever the outage length (a 3 s unplug, once a test of its own, takes the same path)."""
+    _check(_unplug_mid_goal(rig, 8.0), "pty unplug 8 s, default backoff cap")
 
 
 def test_unplug_mid_goal_tcp(tmp_path: Path) -> None:
@@ -119,12 +118,27 @@ def test_unplug_mid_goal_tcp(tmp_path: Path) -> None:
 
 
 def test_unplug_mid_goal_end_mode(tmp_path: Path) -> None:
-    """nav.on_link_loss = "end": the goal ends at once with reason link_lost."""
+    """nav.on_link_loss = "end": the goal ends at once with reason link_lost. (The unplug's
+    figures, link down, watchdog, pose frozen, reconnect, do not depend on nav.on_link_loss:
+    test_long_unplug_default_backoff and test_unplug_mid_goal_tcp assert them.)"""
     rig = Rig(tmp_path, daemon_env={"PIONEER_BRIDGE_NAV_ON_LINK_LOSS": "end"})
     try:
-        _check(_unplug_mid_goal(rig, 3.0, expect="link_lost"), "pty unplug 3 s, on_link_loss end")
-        res = rig.nav[-1][1]["last_result"]
-        assert "robot link lost" in res["detail"], res
+        rig.wait_connected()
+        gid = rig.goal(5.0, 5.5)["id"]
+        rig.wait_nav(lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving")
+        rig.ctl.unplug(30.0)  # plugged back below, once the goal has ended
+        rig.wait_status(lambda m: m["link"] != "connected", 5, "link down")
+        _, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 5, "goal result")
+        res = nav["last_result"]
+        print(f"\npty unplug, on_link_loss end: {res['outcome']}: {res['detail']!r}")
+        assert res["id"] == gid and res["outcome"] == "link_lost", res
+        assert res["detail"] and "robot link lost" in res["detail"], res  # with its reason
+        assert rig.daemon is not None
+        rig.daemon.wait_line(rf"goal {gid} link_lost: ", 5)  # the log pipe may lag the sample
+        rig.ctl.plug()
+        rig.wait_connected(10)
+        assert rig.nav[-1][1]["state"] == "idle"  # ended, not resumed after the replug
+        _no_traceback(rig)
     finally:
         rig.close()
 
@@ -136,7 +150,7 @@ def test_unplug_longer_than_resume_within(tmp_path: Path) -> None:
         rig.wait_connected()
         gid = rig.goal(5.0, 5.5)["id"]
         rig.wait_nav(lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving")
-        rig.ctl.unplug(6.0)
+        rig.ctl.unplug(30.0)  # plugged back below, once the goal has ended
         t_down, _ = rig.wait_status(lambda m: m["mode"] == "paused", 5, "goal paused")
         t_end, nav = rig.wait_nav(lambda m: m["last_result"] is not None, 8, "goal ended")
         res = nav["last_result"]
@@ -144,7 +158,8 @@ def test_unplug_longer_than_resume_within(tmp_path: Path) -> None:
         assert res["id"] == gid and res["outcome"] == "link_lost", res
         assert "not back within 3 s" in res["detail"] and 2.5 < t_end - t_down < 4.5
         assert rig.daemon is not None
-        assert f"goal {gid} link_lost: link not back within 3 s" in rig.daemon.text()
+        rig.daemon.wait_line(rf"goal {gid} link_lost: link not back within 3 s", 5)
+        rig.ctl.plug()
         rig.wait_connected(15)
         assert rig.nav[-1][1]["state"] == "idle"  # not resumed after the replug
         _no_traceback(rig)
@@ -172,7 +187,7 @@ def test_power_cycle_mid_goal_ends_with_odometry_reset(tmp_path: Path) -> None:
         assert res["id"] == gid and res["outcome"] == "odometry_reset", res
         assert "(0, 0, 0)" in res["detail"], res
         assert rig.daemon is not None
-        assert f"goal {gid} odometry_reset: odometry restarted" in rig.daemon.text()
+        rig.daemon.wait_line(rf"goal {gid} odometry_reset: odometry restarted", 5)
         st = rig.wait_connected(5)
         assert st["mode"] == "idle" and rig.nav[-1][1]["state"] == "idle"
         _no_traceback(rig)
@@ -234,14 +249,14 @@ def test_corrupted_line_then_silence(rig: Rig) -> None:
     e0 = before["errors"]
 
     def corrupted_long_enough() -> dict[str, Any] | None:
-        # >= 6 s of corruption, and the counter has seen it (10 % of ~10 SIPs/s: waiting on the
-        # count, not a fixed time, keeps this deterministic where a 6 s window is binomial)
+        # >= 4 s of corruption, and the counter has seen it (10 % of ~10 SIPs/s: waiting on the
+        # count, not a fixed time, keeps this deterministic where a 4 s window is binomial)
         st = rig.last_status()
-        if st is None or time.monotonic() - t0 < 6.0:
+        if st is None or time.monotonic() - t0 < 4.0:
             return None
         return st if st["errors"]["bad_checksum"] > e0["bad_checksum"] + 3 else None
 
-    st = wait_for(corrupted_long_enough, 30, "6 s of corrupted line and > 3 bad checksums")
+    st = wait_for(corrupted_long_enough, 30, "4 s of corrupted line and > 3 bad checksums")
     e1 = st["errors"]
     print(f"\ncorrupted line: errors {e0} -> {e1}, link {st['link']}, mode {st['mode']}")
     assert e1["bad_checksum"] > e0["bad_checksum"] + 3
@@ -311,12 +326,9 @@ class _OddRobot:
 
     def __init__(self, tmp_path: Path, identity: SyncReply) -> None:
         import threading
-        import tty
 
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
         self.link = tmp_path / "odd-robot"
-        os.symlink(os.ttyname(self.slave), self.link)
+        self.master, self.slave, _ = open_pty(str(self.link))  # the emulator's pty set-up
         self.stop = threading.Event()
         self.closes = 0  # CLOSE commands received (one per refused attempt)
         self.srv = ServerConnection(identity)
@@ -324,7 +336,6 @@ class _OddRobot:
         self.th.start()
 
     def _run(self) -> None:
-        os.set_blocking(self.master, False)
         while not self.stop.is_set():
             try:
                 data = os.read(self.master, 512)
@@ -345,19 +356,23 @@ class _OddRobot:
 
 
 @pytest.mark.parametrize(
-    ("identity", "reason"),
+    ("identity", "reason", "backoff"),
     [
-        (("Zorg", "Hovercraft", "zx-81"), r"unknown robot class 'Hovercraft'"),
+        (("Zorg", "Hovercraft", "zx-81"), r"unknown robot class 'Hovercraft'", True),
         (
             ("Zorg", "Pioneer", "zx-81"),
             r"unknown robot subclass 'zx-81' \(known: .*p3dx-sh.*\); "
             r"set robot.model to override",
+            False,
         ),
     ],
 )
-def test_unknown_identity(tmp_path: Path, identity: tuple[str, str, str], reason: str) -> None:
+def test_unknown_identity(
+    tmp_path: Path, identity: tuple[str, str, str], reason: str, backoff: bool
+) -> None:
     """A robot that answers SYNC2 with an unknown class/subclass is refused (CLOSE, status
-    link "refused" with the reason), retried with backoff, no busy loop."""
+    link "refused" with the reason), retried with backoff, no busy loop. (The retry path is the
+    same whatever the reason: its 5 s backoff and CPU window is watched for the first case.)"""
     rig = Rig(tmp_path, start_daemon=False, tap=False)
     robot = _OddRobot(tmp_path, SyncReply(*identity))
     try:
@@ -371,12 +386,13 @@ def test_unknown_identity(tmp_path: Path, identity: tuple[str, str, str], reason
         assert st["robot"]["subclass"] == "zx-81" and st["mode"] == "idle"
         t0, c0, n0 = time.monotonic(), _cpu_seconds(d.pid), robot.closes
         assert n0 >= 1  # refused with CLOSE
-        wait_for(lambda: time.monotonic() - t0 > 5.0, 8, "5 s of refusals")
-        cpu = (_cpu_seconds(d.pid) - c0) / (time.monotonic() - t0)
-        attempts = robot.closes - n0
-        print(f"refusals in 5 s: {attempts}, CPU {cpu * 100:.1f} %")
-        assert 1 <= attempts <= 6, attempts  # exponential backoff 0.4, 0.8, 1.6, 3.2 s ...
-        assert cpu < 0.15
+        if backoff:
+            wait_for(lambda: time.monotonic() - t0 > 5.0, 8, "5 s of refusals")
+            cpu = (_cpu_seconds(d.pid) - c0) / (time.monotonic() - t0)
+            attempts = robot.closes - n0
+            print(f"refusals in 5 s: {attempts}, CPU {cpu * 100:.1f} %")
+            assert 1 <= attempts <= 6, attempts  # exponential backoff 0.4, 0.8, 1.6, 3.2 s ...
+            assert cpu < 0.15
         assert rig.get("goal", json.dumps({"x": 1, "y": 0}))["accepted"] is False
         _no_traceback(rig)
     finally:

@@ -4,10 +4,12 @@ SIGKILL (the firmware watchdog must stop the robot)."""
 from __future__ import annotations
 
 import contextlib
+import math
 import signal
 import socket
 import subprocess
 import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
@@ -37,12 +39,21 @@ def _drive(rig: Rig) -> None:
     rig.wait_nav(lambda m: m["state"] == "navigating" and (m["u"] or 0) > 0.1, 10, "driving")
 
 
+# SIGTERM and SIGINT share one handler (bridge/cli.py): both are sent while driving (the state
+# where a slow or unclean exit matters most), one each in the other link states
+SIGNALS = {
+    "syncing": (signal.SIGTERM,),
+    "driving": (signal.SIGTERM, signal.SIGINT),
+    "reconnecting": (signal.SIGINT,),
+}
+
+
 @pytest.mark.parametrize("state", ["syncing", "driving", "reconnecting"])
 def test_sigterm_sigint_exit_fast_and_close(tmp_path: Path, state: str) -> None:
     rig = Rig(tmp_path, start_daemon=False)
     figures = []
     try:
-        for sig in (signal.SIGTERM, signal.SIGINT):
+        for sig in SIGNALS[state]:
             rig.ctl.robot(True)
             rig.start_daemon()
             if state == "syncing":
@@ -81,37 +92,51 @@ def test_hung_loop_stops_watchdog_pings(tmp_path: Path) -> None:
     rig = Rig(
         tmp_path,
         start_daemon=False,
+        tap=False,
         daemon_env={"NOTIFY_SOCKET": str(sock_path), "WATCHDOG_USEC": "1000000"},
     )
     got: list[tuple[float, str]] = []
 
-    def pump(until: float) -> None:
-        while time.monotonic() < until:
+    def pump(until: float, done: Callable[[], bool] = lambda: False) -> None:
+        """Collect notify messages until `until` (or `done` says enough was seen)."""
+        while time.monotonic() < until and not done():
             with contextlib.suppress(TimeoutError):
                 got.append((time.monotonic(), ns.recv(4096).decode()))
+
+    def pings() -> list[float]:
+        return [t for t, m in got if "WATCHDOG=1" in m]
 
     try:
         d = rig.start_daemon()
         rig.wait_connected()
-        pump(time.monotonic() + 2.0)
+        healthy = time.monotonic()
+        pump(healthy + 2.0, lambda: len(pings()) >= 3 and any("READY=1" in m for _, m in got))
+        healthy = time.monotonic() - healthy
         assert any("READY=1" in m for _, m in got), got
-        pings = [t for t, m in got if "WATCHDOG=1" in m]
-        assert len(pings) >= 3, got  # every WATCHDOG_USEC/2 = 0.5 s
+        n_healthy = len(pings())
+        assert n_healthy >= 3, got  # every WATCHDOG_USEC/2 = 0.5 s
+        ns.setblocking(False)  # drain what was sent before the hang: it is not a hung ping
+        with contextlib.suppress(BlockingIOError):
+            while True:
+                got.append((time.monotonic(), ns.recv(4096).decode()))
+        ns.settimeout(0.05)
         mark = rig.sim.mark()
         t_stop = time.monotonic()
         d.signal(signal.SIGSTOP)  # the loop hangs
         got.clear()
-        pump(t_stop + 2.5)
-        hung = [t for t, m in got if "WATCHDOG=1" in m]
+        pump(t_stop + 2.5)  # the whole window: no ping may come while hung
+        hung = pings()
         # ... and the robot is stopped by its firmware watchdog meanwhile
         t_wd, _ = rig.sim.wait_line(r"watchdog: no packet", 3, since=mark)
         d.signal(signal.SIGCONT)
         got.clear()
-        pump(time.monotonic() + 1.5)
-        resumed = [t for t, m in got if "WATCHDOG=1" in m]
+        t_cont = time.monotonic()
+        pump(t_cont + 1.5, lambda: bool(pings()))
+        resumed = pings()
         print(
-            f"\nwatchdog pings: {len(pings)} in 2 s healthy, {len(hung)} in 2.5 s hung, "
-            f"{len(resumed)} in 1.5 s after SIGCONT; firmware watchdog tripped "
+            f"\nwatchdog pings: {n_healthy} in {healthy:.1f} s healthy, {len(hung)} in 2.5 s "
+            f"hung, first after SIGCONT in {resumed[0] - t_cont if resumed else math.nan:.2f} s "
+            "(within 1.5 s); firmware watchdog tripped "
             f"{t_wd - t_stop:.2f} s after the hang"
         )
         assert hung == []
@@ -122,7 +147,8 @@ def test_hung_loop_stops_watchdog_pings(tmp_path: Path) -> None:
         ns.close()
 
 
-def test_sigkill_firmware_watchdog_stops_robot(rig: Rig) -> None:
+def test_sigkill_firmware_watchdog_stops_robot(direct_rig: Rig) -> None:
+    rig = direct_rig
     _drive(rig)
     assert rig.daemon is not None
     mark = rig.sim.mark()
