@@ -186,7 +186,7 @@ def test_signal_stops_and_closes(rig_factory) -> None:  # type: ignore[no-untype
     rc = rig.daemon.stop(sig, timeout=5)
     elapsed = time.monotonic() - t0
     assert rc == 0, rig.daemon.text()
-    assert elapsed < 1.0, elapsed
+    assert elapsed < 3.0, elapsed  # prompt (measured 0.1-0.3 s; a loaded box stalls it)
     # emulator: CLOSE logged, and the true pose stops changing after it
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline:

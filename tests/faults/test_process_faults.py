@@ -78,7 +78,9 @@ def test_sigterm_sigint_exit_fast_and_close(tmp_path: Path, state: str) -> None:
                 rig.ctl.plug()  # cable back for the next round
                 wait_for(lambda: not rig.ctl.stats()["unplugged"], 5, "replug")
             figures.append(f"{signal.Signals(sig).name} exit {dt:.2f} s{extra}")
-            assert dt < 1.0, figures
+            # prompt, not a speed target (the figure is printed; measured 0.1-0.3 s): well
+            # inside systemd's stop timeout, and the robot was stopped by us (no watchdog)
+            assert dt < 3.0, figures
     finally:
         print(f"\n{state}: " + "; ".join(figures))
         rig.close()
