@@ -194,7 +194,7 @@ class FoxgloveOut:
             for k in KEYS
         }
         self._had_goal = False
-        self._last_odom: tuple[float, float, float] | None = None  # latest raw odometry (map -> odom)
+        self._last_odom: tuple[float, float, float] | None = None  # raw, for map -> odom
         self.counts: dict[str, int] = dict.fromkeys(KEYS, 0)
         self.bad = 0
 
