@@ -264,6 +264,11 @@ class Daemon:
                 log.info("goal rejected: %s", where)
                 d = Decision(False, reason=where)
                 gx = gy = math.nan
+            elif self.link.connected and self.robot is None and m.mode != "estop":
+                where = "robot link up, its first SIP not yet in: retry in a moment"
+                log.info("goal rejected: %s", where)
+                d = Decision(False, reason=where)
+                gx = gy = math.nan
             else:
                 gx, gy = where
                 d = m.request_goal(

@@ -86,7 +86,12 @@ def run_demo(
             return 1
         pty = line.split(" ", 1)[1]
         ep = f"tcp/127.0.0.1:{free_port()}"
-        env = {"PIONEER_BRIDGE_GOAL_TIMEOUT": str(timeout)}
+        # the link-loss bound stays 1 real s at any time scale (the daemon's clock is scaled:
+        # its default 1 s is 0.2 real s at x5, which a loaded machine can stall for)
+        env = {
+            "PIONEER_BRIDGE_GOAL_TIMEOUT": str(timeout),
+            "PIONEER_BRIDGE_LINK_SIP_TIMEOUT": str(min(max(time_scale, 1.0), 10.0)),
+        }
         argv = daemon_argv(
             pty, name="demo", listen=ep, time_scale=time_scale, rate=rate, extra=map_args
         )

@@ -343,7 +343,9 @@ def test_demo_reaches_goal_and_writes_table(tmp_path: Path) -> None:
     from bridge.record import read_mcap  # the demo's recording beside the PNGs, read back
 
     rec, counts = read_mcap(out / "demo.mcap")
-    assert counts["/tf"] == counts["/raw/odom"] > 100 and len(rec.truth) > 100
+    # /tf: odom -> base_link per odom, and map -> odom per nav sample (MCL on the map)
+    assert counts["/raw/odom"] < counts["/tf"] <= counts["/raw/odom"] + counts["/raw/nav"]
+    assert counts["/raw/odom"] > 100 and len(rec.truth) > 100
     # planned mode: the grid and the paths are in the recording too (`pioneer-bridge plot`)
     assert rec.grid is not None and rec.grid.source == "map+sonar" and rec.plans(None)
 

@@ -132,9 +132,10 @@ def status_of(inbox: Inbox, prefix: str) -> dict[str, Any] | None:
 
 
 def linked(inbox: Inbox, prefix: str) -> bool:
-    """The robot's latest status says its robot link is up (a goal before it is refused)."""
+    """The robot's latest status says its robot link is up and a SIP has come in (battery
+    known): a goal before that is refused."""
     st = status_of(inbox, prefix)
-    return st is not None and st.get("link") == "connected"
+    return st is not None and st.get("link") == "connected" and st.get("battery_v") is not None
 
 
 def goal(s: zenoh.Session, prefix: str, x: float, timeout: float = 3.0) -> list[dict[str, Any]]:
