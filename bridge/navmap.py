@@ -29,6 +29,7 @@ from control.mcl import MclConfig
 from control.navigator import NavigatorConfig
 from control.perception import SonarPoseLike
 from control.planned import PlannedNavigator, make_navigator
+from protocol.angles import wrap_angle
 
 from .config import ConfigError
 from .messages import GoalCmd, InitialPoseCmd, InitialPoseReply
@@ -187,7 +188,7 @@ class MapContext:
             cmd.sigma_y or default[1],
             cmd.sigma_theta or default[2],
         )
-        pose = (cmd.x, cmd.y, math.remainder(cmd.theta, math.tau))
+        pose = (cmd.x, cmd.y, wrap_angle(cmd.theta))
         self.pose, self.sigma = pose, sigma
         if isinstance(navigator, PlannedNavigator):
             navigator.set_initial_pose(pose, sigma)

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.angles import wrap_angle
+
 from .perception import SonarPoseLike
 from .sonar_beam import BeamModel, beam_model
 
@@ -198,16 +200,16 @@ class SonarMCL:
             return
         x0, y0, t0 = self._odom
         dx, dy = odom[0] - x0, odom[1] - y0
-        dth = math.remainder(odom[2] - t0, math.tau)
+        dth = wrap_angle(odom[2] - t0)
         self._odom = odom
         trans = math.hypot(dx, dy)
         if trans < 1e-6 and abs(dth) < 1e-7:
             return
-        rot1 = math.remainder(math.atan2(dy, dx) - t0, math.tau) if trans > 1e-3 else 0.0
+        rot1 = wrap_angle(math.atan2(dy, dx) - t0) if trans > 1e-3 else 0.0
         if abs(rot1) > math.pi / 2:  # driving backwards: a backward translation
-            rot1 = math.remainder(rot1 + math.pi, math.tau)
+            rot1 = wrap_angle(rot1 + math.pi)
             trans = -trans
-        rot2 = math.remainder(dth - rot1, math.tau)
+        rot2 = wrap_angle(dth - rot1)
         a1, a2, a3, a4 = self.cfg.alpha
         n = self.n
         g = self.rng.standard_normal((n, 3))

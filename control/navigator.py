@@ -10,6 +10,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
+from protocol.angles import wrap_angle
+
 from .controllers import (
     Controller,
     ControlOutput,
@@ -152,7 +154,7 @@ class Navigator(Protocol):
 
 def _pair(poses: Sequence[SonarPoseLike], direction: float) -> tuple[int, int] | None:
     """The discs nearest ``direction`` on its left and on its right (within 30 deg)."""
-    off = [math.remainder(p.heading - direction, math.tau) for p in poses]
+    off = [wrap_angle(p.heading - direction) for p in poses]
     left = [i for i, a in enumerate(off) if 0.0 < a < math.radians(30.0)]
     right = [i for i, a in enumerate(off) if -math.radians(30.0) < a < 0.0]
     if not left or not right:
@@ -188,7 +190,7 @@ class FusedNavigator:
         def off(pair: tuple[int, int] | None, direction: float) -> float:
             if pair is None:
                 return 0.0
-            return abs(math.remainder(sonar_poses[pair[0]].heading - direction, math.tau))
+            return abs(wrap_angle(sonar_poses[pair[0]].heading - direction))
 
         offsets = (off(self._front, 0.0), off(self._rear, math.pi))
         self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses, cfg.sonar_model, offsets)

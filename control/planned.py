@@ -29,6 +29,8 @@ from typing import Any, Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.angles import wrap_angle
+
 from .controllers import Point, Pose
 from .mcl import LikelihoodField, MclConfig, SonarMCL
 from .navigator import FusedNavigator, NavigatorConfig, StepDiagnostics
@@ -72,7 +74,7 @@ def _compose_delta(base: Pose, odom_from: Pose, odom_to: Pose) -> Pose:
     dx, dy = odom_to[0] - odom_from[0], odom_to[1] - odom_from[1]
     fx, fy = c * dx + s * dy, -s * dx + c * dy  # increment in the old robot frame
     cb, sb = math.cos(base[2]), math.sin(base[2])
-    dth = math.remainder(odom_to[2] - odom_from[2], math.tau)
+    dth = wrap_angle(odom_to[2] - odom_from[2])
     return (base[0] + cb * fx - sb * fy, base[1] + sb * fx + cb * fy, base[2] + dth)
 
 

@@ -20,6 +20,8 @@ from array import array
 from collections import deque
 from dataclasses import dataclass
 
+from protocol.angles import wrap_angle
+
 from .perception import Perception
 
 Pose = tuple[float, float, float]
@@ -92,7 +94,7 @@ class SafetyGovernor:
         turning = False
         if self._prev is not None and dt > 0.0:
             self.v = math.hypot(x - self._prev[0], y - self._prev[1]) / dt
-            turning = abs(math.remainder(th - self._prev[2], math.tau)) > cfg.still_turn * dt
+            turning = abs(wrap_angle(th - self._prev[2])) > cfg.still_turn * dt
         self._prev = pose
         in_place = turning and self.v < cfg.still_speed
         self.t += dt * cfg.still_rate if in_place else dt
