@@ -33,8 +33,7 @@ class GovernorConfig:
     radius: float = 0.26  # m, robot disc (0.25 + 5 mm contact skin) + 5 mm
     stop_margin: float = 0.04  # m, free arc length kept when stopped
     decel: float = 0.3  # m/s^2, trans_decel (protocol geometry, MobileSim default)
-    latency: float = 0.1  # s, one control period before the command takes effect (or the
-    # last step's dt when longer: a late cycle on a loaded computer is latency too)
+    latency: float = 0.1  # s, one control period before the command takes effect
     keep: float = 1.5  # s, echo-point memory
     # turning in place (below still_speed, turning faster than still_turn) the memory ages at
     # still_rate only: a box corner turned slowly into the 57-83 deg gap is still there when
@@ -79,7 +78,6 @@ class SafetyGovernor:
         self.t = 0.0
         self.free = math.inf
         self.v = 0.0  # m/s, speed measured from the odometry
-        self.dt = 0.0  # s, the last step's period
         self._prev: Pose | None = None
         self.held = False  # stopped by the creep rule
         self._side: dict[int, deque[tuple[float, float, float]]] = {
@@ -90,7 +88,6 @@ class SafetyGovernor:
         """Store this sweep's echo points (used sonars, clipped ranges) in the odometry frame."""
         cfg, ring = self.cfg, self.ring
         x, y, th = pose
-        self.dt = dt
         turning = False
         if self._prev is not None and dt > 0.0:
             self.v = math.hypot(x - self._prev[0], y - self._prev[1]) / dt
@@ -211,7 +208,7 @@ class SafetyGovernor:
         if not cfg.enabled or u <= 0.0:
             self.free = math.inf
             return u
-        a, tau = cfg.decel, max(cfg.latency, self.dt)
+        a, tau = cfg.decel, cfg.latency
         vmax = max(u, self.v)
         horizon = vmax * tau + vmax * vmax / (2.0 * a) + cfg.stop_margin  # beyond: no effect
         # the robot still moves at its measured speed v: its path bends with w / v until the

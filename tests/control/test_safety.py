@@ -139,17 +139,3 @@ def test_a_corner_left_in_the_sonar_gap_is_not_forgotten_while_turning(poses) ->
     for k in range(1, 11):  # drive 0.5 m on: out of blind_reach, dropped
         on.observe(p.features([3.0] * 16).r, (0.05 * k, 0.0, 0.0), 0.1)
     assert on.free_arc((0.5, 0.0, 0.0), 0.3, -0.6) == math.inf
-
-
-def test_a_late_cycle_counts_as_latency(poses) -> None:  # type: ignore[no-untyped-def]
-    """The stop distance uses the longer of the configured latency and the last step's dt: a
-    daemon whose cycle came 0.3 s late (a loaded computer, a time-scaled emulator) commands
-    less speed towards the same wall than one on time."""
-    p = Perception(poses, PerceptionConfig())
-    r = [3.0] * 16
-    r[3] = r[4] = 0.6  # a wall 0.77 m ahead of the centre
-    on_time, late = SafetyGovernor(p), SafetyGovernor(p)
-    on_time.observe(p.features(r).r, (0.0, 0.0, 0.0), 0.1)
-    late.observe(p.features(r).r, (0.0, 0.0, 0.0), 0.3)
-    u_on, u_late = on_time.limit((0, 0, 0), 0.5, 0.0), late.limit((0, 0, 0), 0.5, 0.0)
-    assert 0.0 < u_late < u_on - 0.03
