@@ -80,6 +80,21 @@ def wait_log(p: Proc, text: str, timeout: float = 20.0) -> None:
         time.sleep(0.02)
 
 
+def robot_toml(tmp: Path, name: str, ep: str, seed: int, access: dict[str, Any]) -> Path:
+    """A daemon config connecting out to the router at ``ep`` as a zenoh client, over an
+    in-process ``sim://`` robot."""
+    return write_toml(
+        tmp / f"{name}.toml",
+        {
+            "robot": {"name": name, "port": sim_url(seed)},
+            "loop": {"time_scale": SCALE},
+            "link": {"sip_timeout": SIP_TIMEOUT},
+            "zenoh": {"mode": "client", "listen": [], "connect": [ep]},
+            "access": access,
+        },
+    )
+
+
 def tls_endpoint() -> str:
     return f"tls/localhost:{free_port()}"
 

@@ -22,15 +22,13 @@ import zenoh
 from tests.bridge.procs import Proc
 from tests.fleet.rig import (
     NEGATIVE_WAIT,
-    SCALE,
-    SIP_TIMEOUT,
     TIMEOUT,
     Inbox,
     Pki,
     goal,
     linked,
     make_pki,
-    sim_url,
+    robot_toml,
     start_robot,
     start_router,
     status_of,
@@ -50,19 +48,6 @@ class Fleet:
     pki: Pki
     router: Proc
     robots: dict[str, Proc]
-
-
-def robot_toml(tmp: Path, name: str, ep: str, seed: int, access: dict) -> Path:
-    return write_toml(
-        tmp / f"{name}.toml",
-        {
-            "robot": {"name": name, "port": sim_url(seed)},
-            "loop": {"time_scale": SCALE},
-            "link": {"sip_timeout": SIP_TIMEOUT},
-            "zenoh": {"mode": "client", "listen": [], "connect": [ep]},
-            "access": access,
-        },
-    )
 
 
 def wait_telemetry(fleet: Fleet) -> None:

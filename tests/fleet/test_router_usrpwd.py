@@ -18,15 +18,13 @@ from bridge.access import client_usrpwd_json5
 from tests.bridge.procs import Proc
 from tests.fleet.rig import (
     NEGATIVE_WAIT,
-    SCALE,
-    SIP_TIMEOUT,
     TIMEOUT,
     Inbox,
     Pki,
     goal,
     linked,
     make_pki,
-    sim_url,
+    robot_toml,
     start_robot,
     start_router,
     tls_endpoint,
@@ -70,16 +68,8 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, Pki, di
             },
         ),
     )
-    conf = write_toml(
-        tmp / "r1.toml",
-        {
-            "robot": {"name": "r1", "port": sim_url(3)},
-            "loop": {"time_scale": SCALE},
-            "link": {"sip_timeout": SIP_TIMEOUT},
-            "zenoh": {"mode": "client", "listen": [], "connect": [ep]},
-            "access": {"user": "r1", "password_file": pw["r1"], "tls_root_ca": pki.ca.cert},
-        },
-    )
+    access = {"user": "r1", "password_file": pw["r1"], "tls_root_ca": pki.ca.cert}
+    conf = robot_toml(tmp, "r1", ep, 3, access)
     r1 = start_robot(tmp, "r1", conf)
     try:
         wait_log(r1, "link connected")
