@@ -12,8 +12,9 @@ goes away (emulator restarted) the tap reopens it by path/address and carries on
 
 The pieces are shared: the framer and the fault model are sim_firmware/linefaults.py (the same
 seeded draws as the in-process ``faulty://`` pyserial handler), the host side is the emulator's
-own pty / TCP endpoint (sim_firmware/transport.py ``PtyEndpoint`` / ``TcpEndpoint``). linetap adds
-the relay process around them: the robot-side client, output queues, the control socket, the log.
+own pty / TCP endpoint (sim_firmware/transport.py ``PtyEndpoint`` / ``TcpEndpoint``), the robot
+side is opened by transport.py ``connect_client``. linetap adds the relay process around them:
+output queues, reconnection, the control socket, the log.
 
 Faults are changed at run time through a unix control socket (one JSON object per line, one JSON
 reply per line; see `TapControl`), e.g.
@@ -47,14 +48,12 @@ import signal
 import socket
 import sys
 import time
-import tty
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, fields
-from functools import partial
 from typing import Any, Literal, TextIO
 
 from .linefaults import Chunk, DirStats, Faults, Framer, inject
-from .transport import PtyEndpoint, TcpEndpoint
+from .transport import PtyEndpoint, TcpEndpoint, connect_client
 
 __all__ = ["Chunk", "DirStats", "Faults", "Framer", "LineTap", "TapConfig", "TapControl"]
 
@@ -258,17 +257,7 @@ class LineTap:
             return
         target = self.cfg.robot
         try:
-            if target.startswith("tcp://"):
-                host, _, port = target[6:].rpartition(":")
-                s = socket.create_connection((host, int(port)), timeout=0.5)
-                s.setblocking(False)
-                s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                self.robot.attach(s.fileno(), s.close)
-            else:
-                fd = os.open(target, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-                with contextlib.suppress(OSError):
-                    tty.setraw(fd)
-                self.robot.attach(fd, partial(os.close, fd))
+            self.robot.attach(*connect_client(target))
         except OSError:
             return
         assert self.robot.fd is not None

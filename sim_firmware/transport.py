@@ -34,7 +34,9 @@ import sys
 import termios
 import time
 import tty
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from types import FrameType
 from typing import TYPE_CHECKING
 
@@ -75,6 +77,22 @@ def listen_tcp(host: str, port: int, backlog: int = 4) -> socket.socket:
     ls.listen(backlog)
     ls.setblocking(False)
     return ls
+
+
+def connect_client(target: str, timeout: float = 0.5) -> tuple[int, Callable[[], None]]:
+    """Open a robot as its client: ``tcp://host:port`` (TCP_NODELAY) or a pty/device path (raw,
+    not as the controlling tty). Returns a non-blocking fd and the call that closes it; raises
+    OSError when nothing is there (yet)."""
+    if target.startswith("tcp://"):
+        host, _, port = target[len("tcp://") :].rpartition(":")
+        s = socket.create_connection((host, int(port)), timeout=timeout)
+        s.setblocking(False)
+        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        return s.fileno(), s.close
+    fd = os.open(target, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    with contextlib.suppress(OSError):
+        tty.setraw(fd)
+    return fd, partial(os.close, fd)
 
 
 class PtyEndpoint:

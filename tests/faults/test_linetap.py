@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import select
 import socket
 import time
 from collections.abc import Iterator
@@ -21,7 +22,7 @@ from protocol import (
     StreamDecoder,
 )
 from sim_firmware.linetap import Faults, Framer, TapControl, parse_faults, read_log
-from sim_firmware.transport import open_pty
+from sim_firmware.transport import connect_client, listen_tcp, open_pty
 
 from .harness import Proc, address, start_emulator, start_tap, tcp_target, wait_for
 
@@ -97,6 +98,51 @@ def test_framer_keeps_every_byte() -> None:
     assert [c.data for c in chunks if c.is_packet] == [good]
     late = f.flush_stale(2.0)  # the partial packet at the end is given up on, raw
     assert b"".join(c.data for c in late) == good[:5]
+
+
+def _read_fd(fd: int, n: int) -> bytes:
+    buf = b""
+    while len(buf) < n and select.select([fd], [], [], 5.0)[0]:
+        buf += os.read(fd, n - len(buf))
+    return buf
+
+
+def test_connect_client_opens_a_pty_or_a_tcp_robot(tmp_path: Path) -> None:
+    """linetap's robot side, in-process: a raw non-blocking fd to a pty or a TCP port."""
+    line = b"\xfa\xfb\r\n\x03\x11"  # CR, NL, ^C, XON: a cooked tty would change these
+    with pytest.raises(OSError):
+        connect_client(str(tmp_path / "robot"))  # nothing there yet
+    master, slave = os.openpty()  # a cooked pty: connect_client makes it raw
+    fd, close = connect_client(os.ttyname(slave))
+    try:
+        assert not os.get_blocking(fd)
+        with pytest.raises(BlockingIOError):
+            os.read(fd, 1)
+        os.write(master, line)
+        assert _read_fd(fd, len(line)) == line
+        os.write(fd, line)
+        assert _read_fd(master, len(line)) == line
+    finally:
+        close()
+        os.close(master)
+        os.close(slave)
+    ls = listen_tcp("127.0.0.1", 0)
+    port = ls.getsockname()[1]
+    fd, close = connect_client(f"tcp://127.0.0.1:{port}")
+    conn, _ = ls.accept()
+    ls.close()
+    try:
+        assert not os.get_blocking(fd)
+        with socket.socket(fileno=os.dup(fd)) as s:
+            assert s.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY)
+        conn.sendall(line)
+        assert _read_fd(fd, len(line)) == line
+        close()
+        assert conn.recv(16) == b""  # closed: the robot sees the end of the connection
+    finally:
+        conn.close()
+    with pytest.raises(OSError):
+        connect_client(f"tcp://127.0.0.1:{port}")  # nobody listens any more
 
 
 def test_fault_spec_validation() -> None:
