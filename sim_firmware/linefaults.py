@@ -1,8 +1,9 @@
 """The line-fault model shared by linetap (a relay process) and the ``faulty://`` pyserial
 handler (in-process): a lossless framer that splits a byte stream into packets and raw runs with
 arrival times, and seeded per-packet faults (drop, duplicate, truncate, checksum corruption, a
-flipped bit, a garbage burst, delays). Framing rules: ARIA packets ``FA FB N body CK``
-(protocol/framing.py); bytes that are no valid packet are passed on raw, never lost."""
+flipped bit, a garbage burst, delays), put together per direction as ``FaultyDirection``, which
+both callers use. Framing rules: ARIA packets ``FA FB N body CK`` (protocol/framing.py); bytes
+that are no valid packet are passed on raw, never lost."""
 
 from __future__ import annotations
 
@@ -209,4 +210,39 @@ def inject(f: Faults, st: DirStats, rng: random.Random, c: Chunk) -> list[Out]:
     return out
 
 
-__all__ = ["PARTIAL_FLUSH_S", "Chunk", "DirStats", "Faults", "Framer", "Out", "inject"]
+class FaultyDirection:
+    """One direction of a faulty line: its framer, faults and counters, and the random source
+    (one for both directions of a line, so the draws follow the order the bytes arrive in).
+    ``feed`` frames bytes and applies ``inject`` to each chunk, in order; ``flush_stale`` does
+    the same for a partial packet held too long. Each returns (chunk, what to send) pairs; the
+    caller schedules and logs them."""
+
+    def __init__(self, faults: Faults, rng: random.Random) -> None:
+        self.faults = faults
+        self.rng = rng
+        self.stats = DirStats()
+        self.framer = Framer()
+
+    def feed(self, data: bytes, now: float) -> list[tuple[Chunk, Out]]:
+        return self._inject(self.framer.feed(data, now))
+
+    def flush_stale(self, now: float) -> list[tuple[Chunk, Out]]:
+        return self._inject(self.framer.flush_stale(now))
+
+    def reset(self) -> None:
+        self.framer.reset()
+
+    def _inject(self, chunks: list[Chunk]) -> list[tuple[Chunk, Out]]:
+        return [(c, o) for c in chunks for o in inject(self.faults, self.stats, self.rng, c)]
+
+
+__all__ = [
+    "PARTIAL_FLUSH_S",
+    "Chunk",
+    "DirStats",
+    "Faults",
+    "FaultyDirection",
+    "Framer",
+    "Out",
+    "inject",
+]

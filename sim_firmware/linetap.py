@@ -10,11 +10,11 @@ pty master is closed, the link removed, then a new pty is created and linked at 
 TCP mode the listener and connection are closed and reopened on the same port). If the robot side
 goes away (emulator restarted) the tap reopens it by path/address and carries on.
 
-The pieces are shared: the framer and the fault model are sim_firmware/linefaults.py (the same
-seeded draws as the in-process ``faulty://`` pyserial handler), the host side is the emulator's
-own pty / TCP endpoint (sim_firmware/transport.py ``PtyEndpoint`` / ``TcpEndpoint``), the robot
-side is opened by transport.py ``connect_client``. linetap adds the relay process around them:
-output queues, reconnection, the control socket, the log.
+The pieces are shared: framing and faults per direction are sim_firmware/linefaults.py
+``FaultyDirection`` (the same seeded draws as the in-process ``faulty://`` pyserial handler), the
+host side is the emulator's own pty / TCP endpoint (sim_firmware/transport.py ``PtyEndpoint`` /
+``TcpEndpoint``), the robot side is opened by transport.py ``connect_client``. linetap adds the
+relay process around them: output queues, reconnection, the control socket, the log.
 
 Faults are changed at run time through a unix control socket (one JSON object per line, one JSON
 reply per line; see `TapControl`), e.g.
@@ -52,7 +52,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal, TextIO
 
-from .linefaults import Chunk, DirStats, Faults, Framer, inject
+from .linefaults import Chunk, DirStats, Faults, FaultyDirection, Framer, Out
 from .transport import PtyEndpoint, TcpEndpoint, connect_client
 
 __all__ = ["Chunk", "DirStats", "Faults", "Framer", "LineTap", "TapConfig", "TapControl"]
@@ -140,13 +140,12 @@ class LineTap:
 
     def __init__(self, cfg: TapConfig) -> None:
         self.cfg = cfg
-        self.faults = cfg.faults
         self.rng = random.Random(cfg.seed)
-        self.stats = {d: DirStats() for d in DIRECTIONS}
+        # framer, faults and counters of each direction (sim_firmware/linefaults.py, as faulty://)
+        self.lines = {d: FaultyDirection(cfg.faults[d], self.rng) for d in DIRECTIONS}
         self.counters = {"unplugs": 0, "robot_reconnects": 0, "host_connections": 0}
         self.robot = Endpoint("robot")
         self.host = Endpoint("host")
-        self.framers = {d: Framer() for d in DIRECTIONS}
         self.sel = selectors.DefaultSelector()
         self._timers: list[tuple[float, int, Callable[[], None]]] = []
         self._seq = 0
@@ -171,6 +170,15 @@ class LineTap:
         )
         if self._log:
             self._log.write("dir,t_first,t_last,t_out,id,length,action\n")
+
+    @property
+    def faults(self) -> dict[Direction, Faults]:
+        """Each direction's faults (to replace them, set ``lines[d].faults``)."""
+        return {d: ln.faults for d, ln in self.lines.items()}
+
+    @property
+    def stats(self) -> dict[Direction, DirStats]:
+        return {d: ln.stats for d, ln in self.lines.items()}
 
     # --- host side -------------------------------------------------------------------------
     def host_address(self) -> str:
@@ -205,7 +213,7 @@ class LineTap:
         assert tcp.client is not None
         self.host.attach(tcp.client.fileno(), tcp.drop_client)
         self.counters["host_connections"] += 1
-        self.framers["h2r"].reset()
+        self.lines["h2r"].reset()
         self.sel.register(tcp.client.fileno(), selectors.EVENT_READ, self._on_host_readable)
 
     def _drop_host_conn(self) -> None:
@@ -231,7 +239,7 @@ class LineTap:
         self.counters["unplugs"] += 1
         log.info("unplug host side for %.2f s", seconds)
         self._close_host()
-        self.framers["h2r"].reset()
+        self.lines["h2r"].reset()
         until = time.monotonic() + seconds
         self._unplugged_until = until
         self._at(until, self._maybe_replug)
@@ -263,7 +271,7 @@ class LineTap:
         assert self.robot.fd is not None
         self.sel.register(self.robot.fd, selectors.EVENT_READ, self._on_robot_readable)
         self.counters["robot_reconnects"] += 1
-        self.framers["r2h"].reset()
+        self.lines["r2h"].reset()
         log.info("robot side connected: %s", target)
 
     def _drop_robot(self) -> None:
@@ -271,7 +279,7 @@ class LineTap:
             self.sel.unregister(self.robot.fd)
             log.info("robot side lost: %s", self.cfg.robot)
         self.robot.detach()
-        self.framers["r2h"].reset()
+        self.lines["r2h"].reset()
 
     def set_robot_connected(self, wanted: bool) -> None:
         self._robot_wanted = wanted
@@ -303,12 +311,10 @@ class LineTap:
             self._relay("h2r", data)
 
     def _relay(self, d: Direction, data: bytes) -> None:
-        now = time.monotonic()
-        for chunk in self.framers[d].feed(data, now):
-            self._inject(d, chunk)
+        self._send(d, self.lines[d].feed(data, time.monotonic()))
 
-    def _inject(self, d: Direction, c: Chunk) -> None:
-        for out in inject(self.faults[d], self.stats[d], self.rng, c):
+    def _send(self, d: Direction, sent: list[tuple[Chunk, Out]]) -> None:
+        for c, out in sent:
             if out.action == "drop":
                 self._log_packet(d, c, None, "drop")
             elif out.action:
@@ -326,7 +332,7 @@ class LineTap:
 
     def _write(self, d: Direction, data: bytes, c: Chunk | None, action: str) -> None:
         ep = self.host if d == "r2h" else self.robot
-        st = self.stats[d]
+        st = self.lines[d].stats
         if not ep.connected:
             st.lost_unplugged += len(data)
             if c is not None:
@@ -417,10 +423,10 @@ class LineTap:
                 for d in dirs:
                     trial = Faults(**asdict(self.faults[d]))
                     trial.update(values)  # validate before applying
-                    self.faults[d] = trial
+                    self.lines[d].faults = trial
             elif cmd == "clear":
                 for d in _dirs(msg.get("dir", "both")):
-                    self.faults[d] = Faults()
+                    self.lines[d].faults = Faults()
             elif cmd == "unplug":
                 seconds = float(msg.get("seconds", 1.0))
                 if not 0 <= seconds < 3600:
@@ -472,8 +478,7 @@ class LineTap:
                 self._next_robot_try = now + RECONNECT_S
                 self._try_robot()
             for d in DIRECTIONS:
-                for chunk in self.framers[d].flush_stale(now):
-                    self._inject(d, chunk)
+                self._send(d, self.lines[d].flush_stale(now))
             for ep in (self.robot, self.host):
                 if ep.out and not ep.flush():
                     if ep is self.robot:

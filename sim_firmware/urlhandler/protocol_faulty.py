@@ -20,7 +20,7 @@ from typing import Any
 import serial
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
-from ..linefaults import Chunk, DirStats, Faults, Framer, inject
+from ..linefaults import DirStats, Faults, FaultyDirection
 
 FAULT_KEYS = {f for f in Faults.__dataclass_fields__} | {"flip"}
 OWN_KEYS = FAULT_KEYS | {"fault_seed", "dir"}
@@ -72,13 +72,13 @@ class Serial(SerialBase):
         if way not in ("r2h", "h2r", "both"):
             raise SerialException(f"faulty://: dir must be r2h, h2r or both, not {way!r}")
         none = Faults()
-        self.faults = {
-            "r2h": faults if way in ("r2h", "both") else none,
-            "h2r": faults if way in ("h2r", "both") else none,
+        rng = random.Random(seed)
+        self._lines = {
+            "r2h": FaultyDirection(faults if way in ("r2h", "both") else none, rng),
+            "h2r": FaultyDirection(faults if way in ("h2r", "both") else none, rng),
         }
-        self.stats = {"r2h": DirStats(), "h2r": DirStats()}
-        self._rng = random.Random(seed)
-        self._framers = {"r2h": Framer(), "h2r": Framer()}
+        self.faults = {d: ln.faults for d, ln in self._lines.items()}
+        self.stats: dict[str, DirStats] = {d: ln.stats for d, ln in self._lines.items()}
         self._held: list[tuple[float, bytes]] = []  # (release time, bytes) robot->host, in order
         self.inner = serial.serial_for_url(
             inner_url, baudrate=self._baudrate, timeout=0, write_timeout=self._write_timeout
@@ -100,15 +100,9 @@ class Serial(SerialBase):
         return int(self.inner.fileno())
 
     def _faulted(self, d: str, data: bytes, now: float) -> list[tuple[float, bytes]]:
-        framer = self._framers[d]
-        chunks: list[Chunk] = framer.feed(data, now) if data else []
-        chunks += framer.flush_stale(now)
-        out: list[tuple[float, bytes]] = []
-        for c in chunks:
-            for o in inject(self.faults[d], self.stats[d], self._rng, c):
-                if o.data:
-                    out.append((now + o.delay, o.data))
-        return out
+        line = self._lines[d]
+        sent = (line.feed(data, now) if data else []) + line.flush_stale(now)
+        return [(now + o.delay, o.data) for _, o in sent if o.data]
 
     def _pump(self) -> None:
         now = time.monotonic()
@@ -156,7 +150,7 @@ class Serial(SerialBase):
         if self.is_open:
             self.inner.reset_input_buffer()
             self._held.clear()
-            self._framers["r2h"].reset()
+            self._lines["r2h"].reset()
 
     def reset_output_buffer(self) -> None:
         if self.is_open:
