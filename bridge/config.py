@@ -160,14 +160,14 @@ class NavSection(_Section):
         "travelled); 0 = the tolerance",
     )
     k_sigma: float = Field(
-        default=2.0,
+        default=3.0,
         ge=0.0,
         le=10.0,
         description="reached only if distance + k_sigma x position sd of the estimate fits in "
         "the radius; else reached_uncertain",
     )
     approach: float = Field(
-        default=0.5,
+        default=0.2,
         gt=0.0,
         le=1.0,
         description="a goal ends once the estimate is this fraction of the tolerance away",

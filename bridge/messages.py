@@ -164,7 +164,7 @@ class GoalMsg(_Msg):
     radius: float  # acceptance radius in force now (the tolerance unless radius_growth > 0)
     travelled: float  # m of odometry path since the goal started
     radius_growth: float = 0.0  # opt-in (nav.odometry_error): radius = max(tol, this x path)
-    k_sigma: float = 2.0  # "reached" needs distance + k_sigma x pose_sigma <= radius
+    k_sigma: float = 3.0  # "reached" needs distance + k_sigma x pose_sigma <= radius
 
 
 class GoalResult(_Msg):

@@ -114,7 +114,7 @@ class GoalGains:
     """
 
     u_max: float = 0.3  # m/s
-    k_rho: float = 3.0  # 1/m ; k_u = u_max * k_rho near the goal (README: 1 -> 3)
+    k_rho: float = 5.0  # 1/m ; k_u = u_max * k_rho near the goal (README: 1 -> 3 -> 5)
     speed_law: str = "const"  # "cos" (paper), "half" = (1 + cos a)/2, "const" (README)
     k_alpha: float = 1.0  # 1/s (the paper's alpha gain is exactly 1)
     w_max: float = 1.0  # rad/s

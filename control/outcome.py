@@ -23,9 +23,9 @@ Cov3 = Sequence[Sequence[float]]  # 3x3 covariance of (x, y, theta), row-major
 
 @dataclass(frozen=True, slots=True)
 class ArrivalConfig:
-    approach: float = 0.5  # the goal ends when the estimate is this fraction of tolerance away
+    approach: float = 0.2  # the goal ends when the estimate is this fraction of tolerance away
     settle: float = 0.05  # m, ... or this close (> the navigator's 3 cm stop: a goal always ends)
-    k_sigma: float = 2.0  # distance + k_sigma * position sd must fit in the tolerance
+    k_sigma: float = 3.0  # distance + k_sigma * position sd must fit in the tolerance
     grow_with_path: float = 0.0  # paper Sec. V: radius = max(tol, this x path); 0 = off
 
 

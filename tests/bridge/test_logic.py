@@ -73,12 +73,14 @@ def test_goal_reached_and_timeout() -> None:
     assert out.motion and out.v == 0.3
     m.step(0.2, 0.1, (0.85, 0.0, 0.0), R)  # 0.15 m left: inside the tolerance, not yet ended
     assert m.mode == "navigating" and m.goal_distance == pytest.approx(0.15)
-    m.step(0.3, 0.1, (0.92, 0.0, 0.0), R)  # 0.08 m <= approach 0.5 x 0.2 m
+    m.step(0.3, 0.1, (0.92, 0.0, 0.0), R)  # 0.08 m left: > approach 0.2 x 0.2 m and > 5 cm
+    assert m.mode == "navigating"
+    m.step(0.4, 0.1, (0.97, 0.0, 0.0), R)  # 0.03 m <= 0.05 m (settle)
     assert m.mode == "idle" and m.last_result is not None
     res = m.last_result
     assert res.outcome == "reached" and res.id == "g1" and m.detail == "goal g1 reached"
-    assert res.sigma == pytest.approx(0.01) and res.error_bound == pytest.approx(0.10)
-    assert res.radius == 0.2 and res.distance == pytest.approx(0.08)
+    assert res.sigma == pytest.approx(0.01) and res.error_bound == pytest.approx(0.06)
+    assert res.radius == 0.2 and res.distance == pytest.approx(0.03)
     d = m.request_goal(5.0, 0.0, 0.5, 1.0, link_ok=True)
     m.step(11.5, 0.1, (0.0, 0.0, 0.0), R)
     assert m.last_result.outcome == "unreachable" and m.last_result.id == d.id
@@ -285,20 +287,20 @@ def test_reached_only_when_the_uncertainty_supports_the_tolerance() -> None:
     m = ModeMachine(nav, default_tolerance=0.2, goal_timeout=10.0, deadman=0.5)
     d = m.request_goal(1.0, 0.0, None, 0.0, link_ok=True)
     assert (d.tolerance, d.radius) == (0.2, 0.2)
-    m.step(0.1, 0.1, (0.95, 0.0, 0.0), R)  # estimate 5 cm off, but sd 10 cm
+    m.step(0.1, 0.1, (0.96, 0.0, 0.0), R)  # estimate 4 cm off, but sd 10 cm
     res = m.last_result
     assert res is not None and res.outcome == "reached_uncertain" and m.mode == "idle"
-    assert res.sigma == pytest.approx(0.1) and res.error_bound == pytest.approx(0.25)
-    assert "0.250 m > radius 0.200 m" in res.detail
+    assert res.sigma == pytest.approx(0.1) and res.error_bound == pytest.approx(0.34)
+    assert "0.340 m > radius 0.200 m" in res.detail
     # a larger k_sigma makes the same evidence uncertain; a smaller one makes it reached
     nav.sigma = 0.03
     m.arrival = ArrivalConfig(k_sigma=6.0)
     m.request_goal(2.0, 0.0, None, 1.0, link_ok=True)
-    m.step(1.1, 0.1, (1.95, 0.0, 0.0), R)
-    assert m.last_result.outcome == "reached_uncertain"  # 0.05 + 6 x 0.03 > 0.2
+    m.step(1.1, 0.1, (1.96, 0.0, 0.0), R)
+    assert m.last_result.outcome == "reached_uncertain"  # 0.04 + 6 x 0.03 > 0.2
     m.arrival = ArrivalConfig(k_sigma=1.0)
     m.request_goal(3.0, 0.0, None, 2.0, link_ok=True)
-    m.step(2.1, 0.1, (2.95, 0.0, 0.0), R)
+    m.step(2.1, 0.1, (2.96, 0.0, 0.0), R)
     assert m.last_result.outcome == "reached"
     # a navigator that reports no covariance never claims "reached"
     nav.sigma = None
@@ -315,10 +317,10 @@ def test_every_outcome_and_pause_is_logged_at_info(caplog: pytest.LogCaptureFixt
         StraightNav(), 0.2, goal_timeout=10.0, deadman=0.5, on_link_loss="resume", resume_within=5
     )
     m.request_goal(1.0, 0.0, None, 0.0, link_ok=True)  # g1 reached
-    m.step(0.1, 0.1, (0.95, 0.0, 0.0), R)
+    m.step(0.1, 0.1, (0.96, 0.0, 0.0), R)
     m.arrival = ArrivalConfig(k_sigma=20.0)
     m.request_goal(1.0, 0.0, None, 0.2, link_ok=True)  # g2 reached_uncertain
-    m.step(0.3, 0.1, (0.95, 0.0, 0.0), R)
+    m.step(0.3, 0.1, (0.96, 0.0, 0.0), R)
     m.request_goal(5.0, 0.0, None, 1.0, link_ok=True)  # g3 unreachable
     m.step(11.5, 0.1, (0.0, 0.0, 0.0), R)
     m.request_goal(5.0, 0.0, None, 12.0, link_ok=True)  # g4 preempted by g5
@@ -341,9 +343,9 @@ def test_every_outcome_and_pause_is_logged_at_info(caplog: pytest.LogCaptureFixt
     m.sense_contact(front=True, rear=False, stall=False, now=25.2)
     lines = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
     expect = [
-        "goal g1 reached: estimate 0.050 m from the goal, sigma 0.010 m, error bound 0.070 m",
-        "goal g2 reached_uncertain: estimate 0.050 m from the goal, but sigma 0.010 m, error "
-        "bound 0.250 m > radius 0.200 m",
+        "goal g1 reached: estimate 0.040 m from the goal, sigma 0.010 m, error bound 0.070 m",
+        "goal g2 reached_uncertain: estimate 0.040 m from the goal, but sigma 0.010 m, error "
+        "bound 0.240 m > radius 0.200 m",
         "goal g3 unreachable: not reached within 10 s (5.00 m from the goal by the estimate)",
         "goal g4 preempted: replaced by a new goal",
         "goal g5 cancelled: stop requested",

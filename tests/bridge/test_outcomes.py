@@ -69,7 +69,7 @@ def test_each_goal_outcome_through_the_daemon(caplog: pytest.LogCaptureFixture) 
         assert rep.accepted and rep.id == "g2" and rep.radius == 0.3
         res = _ended(w, "g2")
         assert res.outcome == "reached", res
-        assert res.distance is not None and res.distance <= 0.15  # approach: 0.5 x tol
+        assert res.distance is not None and res.distance <= 0.06  # approach: 0.2 x tol
         assert res.error_bound is not None and res.error_bound <= res.radius == 0.3
         true_d = ip.true_distance((2.0, 0.0))
         print(f"g2 {res.outcome}: true {true_d:.3f} m; {res.detail}")

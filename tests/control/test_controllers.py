@@ -102,7 +102,8 @@ def test_goal_seeker_converges_energy_decreases(start: tuple[float, float, float
     for k in range(3000):
         o = gs.compute(None, (x, y, th), goal, dt)
         assert o.u <= 0.3 + 1e-12
-        assert o.energy <= v_prev + 1e-9  # eq. 7
+        if goal_polar((x, y, th), goal)[0] > 1e-3:  # eq. 7; at the goal alpha is undefined
+            assert o.energy <= v_prev + 1e-9
         v_prev = o.energy
         if k == 100:  # t = 1 s: alpha = alpha0 e^-1
             assert goal_polar((x, y, th), goal)[1] == pytest.approx(a0 * math.exp(-1.0), abs=0.02)
