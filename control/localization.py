@@ -37,7 +37,10 @@ class HeadingFixConfig:
     # learned building directions (docs/localization.md): a candidate direction (mod grid)
     # becomes a reference after dir_fits fits within dir_tol of its mean over dir_travel m
     dir_fits: int = 6
-    dir_tol: float = math.radians(4.0)
+    # None: per sonar model (_MODEL_FIT). A window narrow for the fits' noise keeps whichever
+    # side of the truth the first fit fell on: polaroid's two-disc fits (sd 4-5 deg, about a
+    # quarter gross outliers) set references 2-3 deg off with 4 deg (control/README, round 8)
+    dir_tol: float | None = None
     dir_travel: float = 0.5  # m of odometric travel between the first and the last fit ...
     dir_turn: float = math.radians(20.0)  # ... or this much turning (the wall seen by other discs)
     dir_expire: float = 4.0  # m: a candidate not established within this is dropped
@@ -115,9 +118,24 @@ _Disc = tuple[int, float, float, float, tuple[float, float], tuple[float, float]
 # on polaroid only the two 90 deg discs echo from a wall near the heading (sd 5.2 deg, unbiased
 # when placed along the normal; the pair's axis placement was biased by 1-2 deg past 15 deg)
 _MODEL_FIT: dict[str, dict[str, Any]] = {
-    "cone": {"wall_fit": True, "fit_min_sigma": math.radians(1.0), "fit_min_discs": 3},
-    "ray": {"wall_fit": True, "fit_min_sigma": math.radians(0.5), "fit_min_discs": 3},
-    "polaroid": {"wall_fit": True, "fit_min_sigma": math.radians(5.0), "fit_min_discs": 2},
+    "cone": {
+        "wall_fit": True,
+        "fit_min_sigma": math.radians(1.0),
+        "fit_min_discs": 3,
+        "dir_tol": math.radians(4.0),
+    },
+    "ray": {
+        "wall_fit": True,
+        "fit_min_sigma": math.radians(0.5),
+        "fit_min_discs": 3,
+        "dir_tol": math.radians(4.0),
+    },
+    "polaroid": {
+        "wall_fit": True,
+        "fit_min_sigma": math.radians(5.0),
+        "fit_min_discs": 2,
+        "dir_tol": math.radians(8.0),
+    },
 }
 
 
@@ -338,6 +356,7 @@ class HeadingCorrector:
         defaults = _MODEL_FIT.get(sonar_model, _MODEL_FIT["polaroid"])
         cfg = replace(cfg, **{k: v for k, v in defaults.items() if getattr(cfg, k) is None})
         self.cfg = cfg
+        self._dir_tol = cfg.dir_tol if cfg.dir_tol is not None else math.radians(4.0)
         self._pair_offsets = pair_offsets
         self.wall_fit: WallFit | None = None
         self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)
@@ -577,7 +596,8 @@ class HeadingCorrector:
         cfg = self.cfg
         s, grid, hh = self.travel, cfg.grid, self._P[0][0]
         self.dirs = [d for d in self.dirs if d.established or s - d.s0 <= cfg.dir_expire]
-        near = [d for d in self.dirs if abs(_wrap_grid(psi - d.beta, grid)) <= cfg.dir_tol]
+        tol = self._dir_tol
+        near = [d for d in self.dirs if abs(_wrap_grid(psi - d.beta, grid)) <= tol]
         if not near:
             self.dirs.append(_Direction(psi, r, hh, s, th))
             return
@@ -587,7 +607,7 @@ class HeadingCorrector:
         d.add(psi, r, hh, s, th, grid)
         if len(d.fits) < cfg.dir_fits or (d.s1 - d.s0 < cfg.dir_travel and d.turn < cfg.dir_turn):
             return
-        if d.prune(cfg.dir_tol):
+        if d.prune(tol):
             return  # not yet consistent: outliers dropped, the rest wait for more
         if sum(1.0 / r for _, r, _ in d.fits) < cfg.dir_info**-2:
             return  # not yet precise enough
