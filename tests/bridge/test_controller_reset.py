@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 import threading
 import time
-import tty
 from pathlib import Path
 
 import pytest
@@ -18,6 +17,7 @@ from protocol import Packet, SyncReply, params_for
 from sim_firmware.firmware import Firmware
 from sim_firmware.launch import free_port
 from sim_firmware.robot import SimRobot
+from sim_firmware.transport import open_pty
 from sim_firmware.world import load_world
 
 from .procs import start_daemon, watcher
@@ -30,9 +30,7 @@ class PtyRobot:
         params = params_for("p3dx-sh")
         robot = SimRobot(load_world("empty"), params, seed=1)
         self.fw = Firmware(robot, params, SyncReply("pioneer-sim", "Pioneer", "p3dx-sh"))
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        self.path = os.ttyname(self.slave)
+        self.master, self.slave, self.path = open_pty()
         self._inject: list[bytes] = []
         self._lock = threading.Lock()
         self.stop = threading.Event()
@@ -45,7 +43,6 @@ class PtyRobot:
             self._inject.append(data)
 
     def _run(self) -> None:
-        os.set_blocking(self.master, False)
         while not self.stop.is_set():
             now = time.monotonic() - self.t0
             try:
