@@ -5,9 +5,11 @@
 Ctrl-C while following cancels the goal this command sent, waits (up to 1 s) for the daemon to
 confirm, and says so (exit 130).
 
-The progress bar is the straight-line distance to the goal against the distance at the start:
-the navigator is reactive and plans no path, so there is no remaining path length to show, and
-the bar goes back on a detour.
+The progress bar is the length left along the planned path against its length when the path
+first came (``nav.mode = "planned"``: ``Nav.path_remaining``); the path is replanned as the map
+grows, so the bar can go back when a detour is found. With the paper's reactive navigator there
+is no path, and the bar is the straight-line distance to the goal against the distance at the
+start (it goes back on a detour). Each line says which one it shows.
 
 Exit status: 0 reached (--cancel: cancelled, or no goal was running), 1 ended otherwise
 (reached_uncertain: arrived by the estimate, but its uncertainty does not support the
@@ -69,7 +71,8 @@ class Follower:
     def __init__(self, goal_id: str, out: TextIO) -> None:
         self.goal_id = goal_id
         self.out = out
-        self.start_distance: float | None = None
+        self.start_distance: float | None = None  # straight-line, at the first sample
+        self.start_path: float | None = None  # along the path, when the first one came
         self.result: GoalResult | None = None  # how the goal ended
         self._last_line = 0.0
         self._tty = out.isatty()
@@ -83,9 +86,15 @@ class Follower:
             return None
         if self.start_distance is None:
             self.start_distance = max(nav.distance, 1e-6)
-        frac = 1.0 - nav.distance / self.start_distance
+        if nav.path_remaining is not None:
+            if self.start_path is None:
+                self.start_path = max(nav.path_remaining, 1e-6)
+            left, start, what = nav.path_remaining, self.start_path, "path"
+        else:
+            left, start, what = nav.distance, self.start_distance, "straight-line"
+        frac = 1.0 - left / start
         line = (
-            f"{bar(frac)} {100 * max(frac, 0):3.0f}%  straight-line {nav.distance:5.2f} m"
+            f"{bar(frac)} {100 * max(frac, 0):3.0f}%  {what} {left:5.2f} m"
             f"  t {nav.elapsed or 0:6.1f} s  v {nav.u:4.2f} m/s"
         )
         now = time.monotonic()

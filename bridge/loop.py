@@ -428,7 +428,9 @@ class Daemon:
         return msg.model_copy(update={"state_error": err}) if err else msg
 
     def nav(self, now: float) -> Nav:
-        return fill_localisation(nav_msg(now, self.machine, self._last_out), self.machine.navigator)
+        out = self._last_out
+        msg = nav_msg(now, self.machine, out)
+        return fill_localisation(msg, self.machine.navigator, out.nav_diag)
 
     def info(self) -> Info:
         return info_msg(self.cfg, self.prefix, self.link.identity, self.link.params)

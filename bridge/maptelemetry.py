@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from control.occupancy import OccupancyGrid
 from control.outcome import position_sigma
 from control.planned import PlannedDiagnostics, PlannedNavigator
+from control.planner import remaining_length
 
 from .messages import MapMsg, Nav, PathMsg
 
@@ -191,10 +192,13 @@ class MapTelemetry:
             self.maps_sent += 1
 
 
-def fill_localisation(msg: Nav, navigator: Any) -> Nav:
-    """``Nav.localizer``, and with MCL the pose and covariance also between goals."""
+def fill_localisation(msg: Nav, navigator: Any, diag: Any = None) -> Nav:
+    """``Nav.localizer``, and with MCL the pose and covariance also between goals; with a
+    goal and a planned path (``diag``), ``Nav.path_remaining``."""
     if not isinstance(navigator, PlannedNavigator):
         return msg
+    if isinstance(diag, PlannedDiagnostics) and diag.path and msg.goal and msg.pose:
+        msg.path_remaining = remaining_length(diag.path, (msg.pose[0], msg.pose[1]))
     mcl = navigator.mcl
     msg.localizer = "mcl" if mcl is not None else "odometry"
     if msg.pose is None and mcl is not None and mcl.n > 0:

@@ -201,6 +201,9 @@ class Nav(_Msg):
     # planned mode: "mcl" (localised on the given map; pose/pose_cov also between goals) or
     # "odometry" (the fused navigator's corrected odometry); None in paper mode
     localizer: Literal["odometry", "mcl"] | None = None
+    # planned mode, while a goal has a path: metres left along it (the pose to the path's
+    # nearest point, then the path to the goal); None otherwise (the bar falls back to distance)
+    path_remaining: float | None = None
 
 
 MAP_ENCODING: Literal["zlib+base64:uint8"] = "zlib+base64:uint8"

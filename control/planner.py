@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -58,6 +59,26 @@ class Plan:
     path: list[Point]  # world points, start to goal (empty: no path)
     expanded: int
     found: bool
+
+
+def remaining_length(path: Sequence[tuple[float, float]], xy: tuple[float, float]) -> float:
+    """Distance from ``xy`` to the nearest point of ``path`` (a polyline ending at the goal),
+    plus the path's length from there to its end."""
+    if len(path) < 2:
+        return math.dist(xy, path[0]) if path else 0.0
+    best, seg, near = math.inf, 0, path[0]
+    for i in range(len(path) - 1):
+        (ax, ay), (bx, by) = path[i], path[i + 1]
+        dx, dy = bx - ax, by - ay
+        n2 = dx * dx + dy * dy
+        t = 0.0 if n2 <= 0.0 else min(max(((xy[0] - ax) * dx + (xy[1] - ay) * dy) / n2, 0.0), 1.0)
+        q = (ax + t * dx, ay + t * dy)
+        d = math.dist(xy, q)
+        if d < best:
+            best, seg, near = d, i, q
+    rest = math.dist(near, path[seg + 1])
+    rest += sum(math.dist(path[k], path[k + 1]) for k in range(seg + 1, len(path) - 1))
+    return best + rest
 
 
 def dilate_square(mask: BoolArray, r: int) -> BoolArray:

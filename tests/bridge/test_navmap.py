@@ -137,6 +137,12 @@ def test_goal_by_cairn_name_is_reached_on_the_true_pose_with_map_and_path(
     assert (rep.x, rep.y) == (5.0, 5.5)  # the Cairn's pose, mm -> m
     w.wait_for(lambda w: w.nav.state == "navigating", 5, "navigating")
     assert w.nav.goal is not None and (w.nav.goal.x, w.nav.goal.y) == (5.0, 5.5)
+    # the path left (the progress bar's measure): at least the straight line, and the office
+    # route (out along the corridor, then back to the goal room) is much longer than it
+    w.wait_for(lambda w: w.nav.path_remaining is not None, 10, "path_remaining")
+    assert w.nav.path_remaining is not None and w.nav.distance is not None
+    assert w.nav.path_remaining >= w.nav.distance - 0.05
+    assert w.nav.path_remaining > 1.5 * w.nav.distance
     w.wait_for(
         lambda w: w.nav.last_result is not None and w.nav.last_result.id == rep.id,
         150 / K + 20,

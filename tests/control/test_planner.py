@@ -5,10 +5,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from bench.planned import trap_world
 from control.occupancy import GridConfig, OccupancyGrid
-from control.planner import PlannerConfig, Replanner, Search, cost_grid
+from control.planner import PlannerConfig, Replanner, Search, cost_grid, remaining_length
 
 
 def _grid(segments: np.ndarray) -> OccupancyGrid:
@@ -115,3 +116,13 @@ def test_a_door_closed_by_the_lethal_margin_is_retried_with_it_relaxed() -> None
     assert not rp.found and rp.fallback_used and rp.search is not None
     rp.step([g], (0.0, 0.0), (4.0, 0.0), 0.1)
     assert rp.found and all(abs(y) < 0.25 for x, y in rp.path if abs(x - 2.0) < 0.05)
+
+
+def test_remaining_length_follows_the_path_from_the_nearest_point() -> None:
+    path = [(0.0, 0.0), (4.0, 0.0), (4.0, 3.0)]  # 7 m, an L
+    assert remaining_length(path, (0.0, 0.0)) == pytest.approx(7.0)
+    assert remaining_length(path, (1.0, 0.5)) == pytest.approx(0.5 + 3.0 + 3.0)
+    assert remaining_length(path, (4.5, 2.0)) == pytest.approx(0.5 + 1.0)  # on the second leg
+    assert remaining_length(path, (4.0, 3.0)) == pytest.approx(0.0)
+    assert remaining_length([(1.0, 1.0)], (1.0, 2.0)) == pytest.approx(1.0)
+    assert remaining_length([], (1.0, 2.0)) == 0.0

@@ -221,8 +221,8 @@ def test_nothing_cites_a_file_outside_the_repository() -> None:
 
 
 def test_progress_bar_says_it_is_the_straight_line_distance() -> None:
-    """The navigator plans no path, so the bar cannot use the remaining path; it says what it
-    shows instead (and may go back on a detour)."""
+    """The paper's navigator plans no path, so the bar cannot use the remaining path; it says
+    what it shows instead (and may go back on a detour)."""
     import io
 
     from bridge.goal_cli import Follower
@@ -235,6 +235,30 @@ def test_progress_bar_says_it_is_the_straight_line_distance() -> None:
         f.feed(Nav(t=0.0, state="navigating", goal=goal, distance=d, elapsed=1.0))
     assert "straight-line  5.00 m" in out.getvalue()
     assert "straight-line  4.00 m" not in out.getvalue()  # one line per second when not a tty
+
+
+def test_progress_bar_follows_the_planned_path_when_there_is_one() -> None:
+    """Planned mode: the bar is the length left along the path (``Nav.path_remaining``) against
+    its length when the path came, not the straight line, which a detour makes meaningless."""
+    import io
+
+    from bridge.goal_cli import Follower, bar
+    from bridge.messages import GoalMsg, Nav
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    out = Tty()
+    f = Follower("g1", out)
+    goal = GoalMsg(id="g1", x=5, y=5.5, tolerance=0.25, radius=0.25, travelled=0.0)
+    f.feed(Nav(t=0.0, state="navigating", goal=goal, distance=3.0, elapsed=0.1))  # no path yet
+    f.feed(Nav(t=0.1, state="navigating", goal=goal, distance=3.0, path_remaining=12.0))
+    f.feed(Nav(t=5.0, state="navigating", goal=goal, distance=3.5, path_remaining=9.0))
+    lines = out.getvalue().split("\r")[1:]
+    assert "straight-line  3.00 m" in lines[0]
+    assert lines[1].startswith(bar(0.0)) and "path 12.00 m" in lines[1]
+    assert lines[2].startswith(bar(0.25)) and " 25%  path  9.00 m" in lines[2]
 
 
 def test_figures_have_titles_axis_names_and_legends(tmp_path: Path) -> None:
