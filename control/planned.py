@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -57,6 +57,11 @@ class PlannedConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     mcl: MclConfig = field(default_factory=MclConfig)
     mcl_seed: int = 0
+    # GS gain while seeking the path's waypoints (None: the navigator's own, GoalGains.k_rho).
+    # Waypoints are the path's corners, next to walls: the faster law the paper mode uses to
+    # close the last centimetres (k_rho 5) took the robot into corners in 5 of 360 runs
+    # (control/README.md, round 8), so here GS keeps the gain of round 1.
+    waypoint_k_rho: float | None = 3.0
 
 
 @dataclass(slots=True)
@@ -100,7 +105,11 @@ class PlannedNavigator:
     ) -> None:
         self.cfg = planned or PlannedConfig()
         self.nav_cfg = config or NavigatorConfig()
-        self.inner = FusedNavigator(self.nav_cfg, sonar_poses=sonar_poses)
+        inner_cfg = self.nav_cfg
+        if self.cfg.waypoint_k_rho is not None:
+            gs = replace(inner_cfg.goal, k_rho=self.cfg.waypoint_k_rho)
+            inner_cfg = replace(inner_cfg, goal=gs)
+        self.inner = FusedNavigator(inner_cfg, sonar_poses=sonar_poses)
         self._poses = tuple(sonar_poses)
         self.replanner = Replanner(self.cfg.planner)
         self.timer = timer
