@@ -221,7 +221,11 @@ class WallFit:
         lateral pair's ``phi``; None when fewer than three discs agree on one line."""
         cfg = self.cfg
         lim = cfg.fit_range
-        seen = [(r, d) for d in self.discs[side] if (r := ranges[d[0]]) < lim]
+        seen: list[tuple[float, _Disc]] = []
+        for d in self.discs[side]:  # (a plain loop: cheaper than a comprehension here)
+            r = ranges[d[0]]
+            if r < lim:
+                seen.append((r, d))
         if len(seen) < self.min_discs:
             return None
         got = self._fit(seen, side, phi)
@@ -502,9 +506,13 @@ class HeadingCorrector:
         """Kalman update of the covariance for a heading measurement of variance r."""
         c = self._cov
         s = c[2][2] + r
-        col = (c[0][2], c[1][2], c[2][2])
-        self._cov = [[c[i][j] - col[i] * col[j] / s for j in range(3)] for i in range(3)]
-        self._cov[2][2] = self._P[0][0]
+        r0, r1, r2 = c
+        c0, c1, c2 = r0[2], r1[2], r2[2]  # c - col col^T / s, unrolled (per-step path)
+        self._cov = [
+            [r0[0] - c0 * c0 / s, r0[1] - c0 * c1 / s, r0[2] - c0 * c2 / s],
+            [r1[0] - c1 * c0 / s, r1[1] - c1 * c1 / s, r1[2] - c1 * c2 / s],
+            [r2[0] - c2 * c0 / s, r2[1] - c2 * c1 / s, self._P[0][0]],
+        ]
 
     def _scaled(self) -> Pose:
         """The heading-corrected path rescaled about the start (constant wheel-scale error)."""
@@ -522,9 +530,9 @@ class HeadingCorrector:
         ~30x a lateral pair's information), else from the lateral pairs' mean. ``turn_rate``
         (rad/s): no fix while turning faster than ``fit_turn``."""
         cfg = self.cfg
-        walls = [w for w in walls if abs(w[1]) <= cfg.fit_phi_max]
         if abs(turn_rate) > cfg.fit_turn:
             return
+        walls = [w for w in walls if abs(w[1]) <= cfg.fit_phi_max]
         fit = self.wall_fit
         if fit is not None:
             self._turn = not self._turn
@@ -636,13 +644,17 @@ class HeadingCorrector:
         sv = P[0][0] + r
         if z * z > self.cfg.innovation_gate**2 * sv:
             return 0.0
-        col = (P[0][0], P[1][0], P[2][0])
-        k = [c / sv for c in col]
-        self._P = [[P[i][j] - k[i] * col[j] for j in range(3)] for i in range(3)]
-        self._P[0][0] = max(self._P[0][0], floor)
+        p0, p1, p2 = P
+        c0, c1, c2 = p0[0], p1[0], p2[0]
+        k0, k1, k2 = c0 / sv, c1 / sv, c2 / sv  # the gain
+        self._P = [  # P - k col^T, unrolled (per-step path)
+            [max(p0[0] - k0 * c0, floor), p0[1] - k0 * c1, p0[2] - k0 * c2],
+            [p1[0] - k1 * c0, p1[1] - k1 * c1, p1[2] - k1 * c2],
+            [p2[0] - k2 * c0, p2[1] - k2 * c1, p2[2] - k2 * c2],
+        ]
         cfg = self.cfg
         lim = cfg.drift_bounds
-        self.drift = min(max(self.drift + k[1] * z, -lim), lim)
+        self.drift = min(max(self.drift + k1 * z, -lim), lim)
         lim = cfg.rot_bounds
-        self.rot = min(max(self.rot + k[2] * z, -lim), lim)
-        return k[0] * z
+        self.rot = min(max(self.rot + k2 * z, -lim), lim)
+        return k0 * z
