@@ -209,10 +209,18 @@ class FuzzyCovariance:
     def _strengths(self, x: Mapping[str, float]) -> list[float]:
         """Rule firing strengths: AND = min over clauses, OR = max within one, NOT = 1 - mu."""
         mu: list[float] = []
+        add = mu.append
         for v, mfs in self._mfs:
             xv = x[v]
-            for mf in mfs:
-                mu.append(trapezoid(xv, mf))
+            for a, b, c, d in mfs:  # trapezoid(xv, mf), inlined (the per-step path)
+                if xv < a or xv > d:
+                    add(0.0)
+                elif xv < b:
+                    add((xv - a) / (b - a))
+                elif xv <= c:
+                    add(1.0)
+                else:
+                    add((d - xv) / (d - c) if d > c else 1.0)
         out = []
         for clauses in self._when:
             w = 1.0
@@ -231,10 +239,10 @@ class FuzzyCovariance:
         """Weighted average of the consequents per controller (log domain)."""
         rb = self.rb
         d0 = rb.outputs[rb.default]
+        num0, den0 = self._num0, rb.default_weight
         log_cov: dict[str, float] = {}
         for c, cons in self._cons.items():
-            num = self._num0
-            den = rb.default_weight
+            num, den = num0, den0
             for i, o in cons:
                 s = strengths[i]
                 num += s * o
@@ -244,7 +252,10 @@ class FuzzyCovariance:
 
     def covariance(self, x: Mapping[str, float]) -> dict[str, float]:
         """Controller -> covariance only (``evaluate(x).covariance``, without the rest)."""
-        return {c: 10.0**v for c, v in self._log_cov(self._strengths(x)).items()}
+        out: dict[str, float] = {}
+        for c, v in self._log_cov(self._strengths(x)).items():  # (a loop: no comprehension frame)
+            out[c] = 10.0**v
+        return out
 
     def evaluate(self, x: Mapping[str, float]) -> FuzzyResult:
         rb = self.rb

@@ -250,13 +250,17 @@ class FusedNavigator:
                 self._goal_open = False
             elif not self._goal_open and dg >= cfg.goal_open[0]:
                 self._goal_open = opened = True
-        outs: dict[str, ControlOutput] = {
-            n: c.compute(f, pose, goal, dt) for n, c in self.ctrl.items()
-        }
-        x = {n: getattr(f, n, 0.0) for n in self._fuzzy_inputs}
+        # (plain loops on the per-step path: a comprehension costs a frame each)
+        outs: dict[str, ControlOutput] = {}
+        energies: dict[str, float] = {}
+        for n, ctl in self.ctrl.items():
+            outs[n] = o = ctl.compute(f, pose, goal, dt)
+            energies[n] = o.energy
+        x: dict[str, float] = {}
+        for n in self._fuzzy_inputs:
+            x[n] = getattr(f, n, 0.0)
         x["rho"], x["alpha"] = rho, alpha
         cov = self.fuzzy.covariance(x)  # Sec. II-B
-        energies = {n: o.energy for n, o in outs.items()}
         ctx = f.in_context  # read only (supervisor, diagnostics)
         keep = ("GS",) if cfg.goal_keep > 0.0 and self._d_goal >= cfg.goal_keep else ()
         sup = self.supervisor.step(energies, ctx, dt, opened, keep)  # Sec. IV
@@ -264,8 +268,11 @@ class FusedNavigator:
         active = sup.active
         if blocked and cfg.dead_end_gs_off and any(active.get(n, False) for n in _GUIDES):
             active = {**active, "GS": False}
-        act = [active[n] for n in names]
-        covs = [cov[n] for n in names]
+        act: list[bool] = []
+        covs: list[float] = []
+        for n in names:
+            act.append(active[n])
+            covs.append(cov[n])
         u, w = self._combine(outs, covs, act, f)
         if 0.0 < rho < cfg.final_approach and dg >= rho and "GS" in outs:
             u, w = outs["GS"].u, outs["GS"].w
@@ -357,7 +364,10 @@ class FusedNavigator:
         self, outs: dict[str, ControlOutput], covs: list[float], act: list[bool], f: Features
     ) -> tuple[float, float]:
         """Behaviour coordination: the two DIFs (Sec. II-A). Baselines override this."""
-        names = self.names
-        u = self.dif_u.step([outs[n].u for n in names], covs, act)
-        w = self.dif_w.step([outs[n].w for n in names], covs, act)
-        return u, w
+        zu: list[float] = []
+        zw: list[float] = []
+        for n in self.names:
+            o = outs[n]
+            zu.append(o.u)
+            zw.append(o.w)
+        return self.dif_u.step(zu, covs, act), self.dif_w.step(zw, covs, act)

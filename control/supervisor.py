@@ -82,57 +82,72 @@ class Supervisor:
         """``event``: a phase change sensed outside the context flags (e.g. an opening
         toward the goal appeared, README); ``protect``: not deactivated this step."""
         cfg = self.cfg
+        names, state, ctx, ctx_count = self.names, self.state, self.ctx, self.ctx_count
         self.t += dt
         phase = event
         # (c) context changes, debounced against single spurious echoes
-        for k in self.names:
-            c = in_context[k]
-            if not self.started:
-                self.ctx[k] = c
-            elif c != self.ctx[k]:
-                self.ctx_count[k] += 1
-                if self.ctx_count[k] >= cfg.debounce:
-                    self.ctx[k] = c
-                    self.ctx_count[k] = 0
-                    phase = True
-            else:
-                self.ctx_count[k] = 0
+        if not self.started:
+            for k in names:
+                ctx[k] = in_context[k]
+        else:
+            for k in names:
+                if in_context[k] != ctx[k]:
+                    ctx_count[k] += 1
+                    if ctx_count[k] >= cfg.debounce:
+                        ctx[k] = in_context[k]
+                        ctx_count[k] = 0
+                        phase = True
+                else:
+                    ctx_count[k] = 0
         # (c) energy jumps of in-context sonar controllers
+        prev_v = self.prev_v
         for k in cfg.jump_names:
             if k not in energies:
                 continue
-            v, pv = energies[k], self.prev_v[k]
-            if in_context[k] and pv is not None and v - pv > cfg.jump and self.state[k]:
-                phase = True
-            self.prev_v[k] = v if in_context[k] else None
+            v, pv = energies[k], prev_v[k]
+            if in_context[k]:
+                if pv is not None and v - pv > cfg.jump and state[k]:
+                    phase = True
+                prev_v[k] = v
+            else:
+                prev_v[k] = None
         self.started = True
         if phase:
             self._phase_change()
         # (b) growth monitoring on moving averages
         growing: dict[str, bool] = {}
         sys_growth = 0.0
-        for k in self.names:
-            raw, avg = self.raw[k], self.avg[k]
+        window, sustain, eps_rel = cfg.window, cfg.sustain, cfg.eps_rel
+        raws, avgs, grow_count = self.raw, self.avg, self.grow_count
+        for k in names:
+            raw, avg = raws[k], avgs[k]
             if in_context[k]:
                 raw.append(energies[k])
                 avg.append(sum(raw) / len(raw))
             else:
                 raw.clear()
                 avg.clear()
-            g = False
-            if len(avg) > cfg.window:
+            if len(avg) > window:
                 d = avg[-1] - avg[0]
-                if self.state[k]:
+                if state[k]:
                     sys_growth += d
-                eps = cfg.eps_abs.get(k, 0.05) + cfg.eps_rel * avg[-1]
-                g = d > eps
-            self.grow_count[k] = self.grow_count[k] + 1 if g else 0
-            growing[k] = self.grow_count[k] >= cfg.sustain
+                if d > cfg.eps_abs.get(k, 0.05) + eps_rel * avg[-1]:
+                    grow_count[k] += 1
+                    growing[k] = grow_count[k] >= sustain
+                    continue
+            grow_count[k] = 0
+            growing[k] = sustain <= 0
         if self.t >= self.holdoff_until and sys_growth > cfg.eps_sys:
-            for k in self.names:
-                if growing[k] and k not in cfg.always_on and self.state[k] and k not in protect:
-                    self.state[k] = False
+            for k in names:
+                if growing[k] and k not in cfg.always_on and state[k] and k not in protect:
+                    state[k] = False
                     self.off_at[k] = self.t
-        active = {k: (self.state[k] and in_context[k]) or k in cfg.always_on for k in self.names}
-        v = sum(energies[k] for k in self.names if active[k])  # eq. 9
+        always = cfg.always_on
+        active: dict[str, bool] = {}
+        on: list[float] = []  # the active controllers' energies
+        for k in names:
+            active[k] = a = (state[k] and in_context[k]) or k in always
+            if a:
+                on.append(energies[k])
+        v = sum(on)  # eq. 9
         return SupervisorOutput(active, dict(self.state), v, phase)
