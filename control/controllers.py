@@ -257,34 +257,36 @@ class ImpedanceAvoider:
                 if abs(yl) < g.path_half:
                     lo, hi = lo or yl < 0.0, hi or yl >= 0.0
             across = lo and hi
+        d_max, ahead, radius, behind = g.d_max, g.ahead, g.radius, g.behind
+        path_half, path_fade, hypot = g.path_half, g.path_fade, math.hypot
         for d, (sx, sy, sc, ss) in zip(r, ring.rays, strict=True):
-            if d >= g.d_max:
+            if d >= d_max:
                 continue
             px = sx + d * sc
             py = sy + d * ss
-            if px > g.ahead:  # body clearance of echoes ahead of the lateral discs
-                closest = min(closest, math.hypot(px, py) - g.radius)
-            if px * cp - py * sp < g.behind:
+            if px > ahead:  # body clearance of echoes ahead of the lateral discs
+                closest = min(closest, hypot(px, py) - radius)
+            lon = px * cp - py * sp  # the echo point in the path frame
+            if lon < behind:
                 continue
-            lat = abs(px * sp + py * cp)  # offset from the path line (path frame)
-            if lat >= g.path_fade:
+            yl = px * sp + py * cp
+            lat = abs(yl)  # offset from the path line
+            if lat >= path_fade:
                 continue
-            m = min((g.d_max - d) / span, 1.0)
+            m = min((d_max - d) / span, 1.0)
             if g.quadratic:
                 m *= m
-            if lat > g.path_half:
-                m *= (g.path_fade - lat) / fade
+            if lat > path_half:
+                m *= (path_fade - lat) / fade
             m *= g.f_max
-            lon = px * cp - py * sp
-            yl = px * sp + py * cp
-            n = math.hypot(lon, yl)
+            n = hypot(lon, yl)
             if lat < g.brake_half:  # only echoes on a collision course brake
                 ft -= m * lon / n
             if lat < g.cap_half:
                 in_band = min(in_band, d)
             if not g.sideways:
                 fr -= m * yl / n
-            elif abs(yl) < g.centre_band or (across and lat < g.path_half):
+            elif lat < g.centre_band or (across and lat < path_half):
                 # (nearly) head-on, or a surface across the path: towards the freer side
                 fr += m * self._free_side(r)
             else:

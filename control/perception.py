@@ -247,7 +247,10 @@ class Perception:
     def features(self, ranges: Sequence[float], theta: float | None = None) -> Features:
         cfg, ring = self.cfg, self.ring
         rmax = cfg.r_max
-        r = [min(float(ranges[i]), rmax) for i in ring.idx]
+        r: list[float] = []
+        for i in ring.idx:  # (a plain loop: cheaper than a comprehension on 10 items)
+            d = float(ranges[i])
+            r.append(rmax if rmax < d else d)  # min(d, rmax)
         at = r.__getitem__  # min/max over map(at, group): no per-group comprehension frame
         d_f = min(map(at, ring.front), default=rmax)
         d_fl = min(map(at, ring.front_l), default=rmax)
@@ -279,36 +282,13 @@ class Perception:
         x_tilde = 0.5 * (dist_r - dist_l)
         corridor = wall_l and wall_r and cfg.corridor_min < width < cfg.corridor_max
         obstacle = d_path < cfg.obstacle_range
-        return Features(
-            d_f=d_f,
-            d_path=d_path,
-            path_angle=path_angle,
-            d_fl=d_fl,
-            d_fr=d_fr,
-            d_l=d_l,
-            d_r=d_r,
-            width=width,
-            wall_l=wall_l,
-            wall_r=wall_r,
-            phi_l=phi_l,
-            phi_r=phi_r,
-            dist_l=dist_l,
-            dist_r=dist_r,
-            phi=phi,
-            x_tilde=x_tilde,
-            opening_l=max(map(at, ring.lat_l)) > cfg.opening_range,
-            opening_r=max(map(at, ring.lat_r)) > cfg.opening_range,
-            obstacle=obstacle,
-            min_range=min(r),
-            r=r,
-            # Sec. IV: a controller is in context when its state variables are measurable.
-            in_context={
-                "CN": corridor,
-                "WF_L": wall_l,
-                "WF_R": wall_r,
-                "GS": True,  # odometry is always available
-                "OA": True,  # Sec. IV: always kept active
-            },
-            meas_l=meas_l,
-            meas_r=meas_r,
-        )
+        # Sec. IV: a controller is in context when its state variables are measurable
+        # (GS: odometry is always available; OA: always kept active)
+        in_context = {"CN": corridor, "WF_L": wall_l, "WF_R": wall_r, "GS": True, "OA": True}
+        opening_l = max(map(at, ring.lat_l)) > cfg.opening_range
+        opening_r = max(map(at, ring.lat_r)) > cfg.opening_range
+        return Features(  # positional, in field order (keywords cost 1.3 us per step here)
+            d_f, d_path, path_angle, d_fl, d_fr, d_l, d_r, width, wall_l, wall_r,
+            phi_l, phi_r, dist_l, dist_r, phi, x_tilde, opening_l, opening_r, obstacle,
+            min(r), r, in_context, meas_l, meas_r,
+        )  # fmt: skip

@@ -103,12 +103,16 @@ class SafetyGovernor:
             del pt[:n], self._px[:n], self._py[:n]
         c, s = math.cos(th), math.sin(th)
         t = self.t
+        reach = cfg.reach
+        add_t, add_x, add_y = pt.append, self._px.append, self._py.append  # _add, inlined
         loc: dict[int, tuple[float, float]] = {}
         for k, (d, (sx, sy, sc, ss)) in enumerate(zip(r, ring.rays, strict=True)):
-            if d < cfg.reach:
+            if d < reach:
                 lx, ly = sx + d * sc, sy + d * ss
                 loc[k] = (lx, ly)
-                self._add(t, x + c * lx - s * ly, y + s * lx + c * ly)
+                add_t(t)
+                add_x(x + c * lx - s * ly)
+                add_y(y + s * lx + c * ly)
         for a, b in self._pairs:  # a surface seen by both discs continues through the gap
             if a in loc and b in loc:
                 (ax, ay), (bx, by) = loc[a], loc[b]
