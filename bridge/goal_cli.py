@@ -3,7 +3,8 @@
 `pioneer-goal --cancel`: end the goal that is running (a stop on ``<p>/cmd/stop``).
 
 Ctrl-C while following cancels the goal this command sent, waits (up to 1 s) for the daemon to
-confirm, and says so (exit 130).
+confirm, and says so (exit 130). A Ctrl-C while the goal is being submitted is held until the
+daemon's reply names the goal, then acted on: the daemon may already be driving it.
 
 The progress bar is the length left along the planned path against its length when the path
 first came (``nav.mode = "planned"``: ``Nav.path_remaining``); the path is replanned as the map
@@ -20,11 +21,14 @@ away, 5 gave up waiting (--wait), 130 interrupted (Ctrl-C; the goal was cancelle
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import queue
+import signal
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import TextIO
 
 import zenoh
@@ -107,6 +111,22 @@ class Follower:
         return None
 
 
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[list[bool]]:
+    """Ctrl-C inside the block is noted (the flag list gets True), not raised: the goal may be
+    accepted and driving while its reply is still on the way, and only with the reply's id can
+    it be cancelled. Outside the main thread (no signals there) the block just runs."""
+    hit: list[bool] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield hit
+        return
+    old = signal.signal(signal.SIGINT, lambda *_: hit.append(True))
+    try:
+        yield hit
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def follow(
     session: zenoh.Session,
     prefix: str,
@@ -124,23 +144,28 @@ def follow(
         f"{prefix}/alive", lambda s: gone.put(True) if s.kind == zenoh.SampleKind.DELETE else None
     )
     try:
-        reply = submit_goal(session, prefix, x, y, tolerance, name=goal_name)
+        with _sigint_deferred() as interrupted:
+            reply = submit_goal(session, prefix, x, y, tolerance, name=goal_name)
         if reply is None:
             print(f"no daemon answered on {prefix}/goal", file=sys.stderr)
-            return EXIT_NO_DAEMON
+            return EXIT_INTERRUPTED if interrupted else EXIT_NO_DAEMON
         if not reply.accepted or reply.id is None:
             print(f"goal rejected: {reply.reason}", file=sys.stderr)
-            return EXIT_REJECTED
-        rule = f"tolerance {reply.tolerance:g} m" if reply.tolerance is not None else ""
-        if reply.x is not None and reply.y is not None:
-            x, y = reply.x, reply.y  # a named goal: where the map has it
-        named = f"{goal_name!r} " if goal_name else ""
-        print(
-            f"goal {reply.id} accepted: {named}({x:g}, {y:g}) {rule}".rstrip(), file=out, flush=True
-        )
-        f = Follower(reply.id, out)
-        deadline = None if wait is None else time.monotonic() + wait
+            return EXIT_INTERRUPTED if interrupted else EXIT_REJECTED
         try:
+            if interrupted:  # Ctrl-C while the goal was being accepted
+                raise KeyboardInterrupt
+            rule = f"tolerance {reply.tolerance:g} m" if reply.tolerance is not None else ""
+            if reply.x is not None and reply.y is not None:
+                x, y = reply.x, reply.y  # a named goal: where the map has it
+            named = f"{goal_name!r} " if goal_name else ""
+            print(
+                f"goal {reply.id} accepted: {named}({x:g}, {y:g}) {rule}".rstrip(),
+                file=out,
+                flush=True,
+            )
+            f = Follower(reply.id, out)
+            deadline = None if wait is None else time.monotonic() + wait
             while deadline is None or time.monotonic() < deadline:
                 if not gone.empty():
                     print("\ndaemon went away", file=sys.stderr)

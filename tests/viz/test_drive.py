@@ -10,6 +10,8 @@ import signal
 import subprocess
 import time
 
+import pytest
+
 from bridge.teleop import Drive, keys
 from sim_firmware.launch import PY
 
@@ -154,6 +156,21 @@ def test_ctrl_c_on_pioneer_goal_cancels_it(robot: Robot) -> None:
             p.kill()
             p.wait()
     robot.idle()
+
+
+def test_ctrl_c_while_the_goal_is_being_accepted_is_held_until_its_id_is_known() -> None:
+    """The daemon may accept a goal and drive before its reply reaches pioneer-goal: a Ctrl-C
+    then must not kill the tool before it knows which goal to cancel (seen once under load:
+    the robot drove on). Inside the submission the signal is noted, then acted on."""
+    from bridge.goal_cli import _sigint_deferred
+
+    before = signal.getsignal(signal.SIGINT)
+    with _sigint_deferred() as hit:
+        signal.raise_signal(signal.SIGINT)  # no KeyboardInterrupt here
+        assert hit == [True]
+    assert signal.getsignal(signal.SIGINT) is before
+    with pytest.raises(KeyboardInterrupt):
+        signal.raise_signal(signal.SIGINT)  # outside: Ctrl-C as usual
 
 
 def test_goal_cancel_command(robot: Robot) -> None:
