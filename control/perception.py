@@ -287,8 +287,29 @@ class Perception:
         in_context = {"CN": corridor, "WF_L": wall_l, "WF_R": wall_r, "GS": True, "OA": True}
         opening_l = max(map(at, ring.lat_l)) > cfg.opening_range
         opening_r = max(map(at, ring.lat_r)) > cfg.opening_range
-        return Features(  # positional, in field order (keywords cost 1.3 us per step here)
-            d_f, d_path, path_angle, d_fl, d_fr, d_l, d_r, width, wall_l, wall_r,
-            phi_l, phi_r, dist_l, dist_r, phi, x_tilde, opening_l, opening_r, obstacle,
-            min(r), r, in_context, meas_l, meas_r,
-        )  # fmt: skip
+        return Features(
+            d_f=d_f,
+            d_path=d_path,
+            path_angle=path_angle,
+            d_fl=d_fl,
+            d_fr=d_fr,
+            d_l=d_l,
+            d_r=d_r,
+            width=width,
+            wall_l=wall_l,
+            wall_r=wall_r,
+            phi_l=phi_l,
+            phi_r=phi_r,
+            dist_l=dist_l,
+            dist_r=dist_r,
+            phi=phi,
+            x_tilde=x_tilde,
+            opening_l=opening_l,
+            opening_r=opening_r,
+            obstacle=obstacle,
+            min_range=min(r),
+            r=r,
+            in_context=in_context,
+            meas_l=meas_l,
+            meas_r=meas_r,
+        )
