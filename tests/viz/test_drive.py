@@ -118,9 +118,17 @@ def test_teleop_through_a_pty(robot: Robot) -> None:
     robot.idle()
 
 
+# pioneer-goal as a user starts it from a terminal: SIGINT handled (a test run started in the
+# background, e.g. `make test &`, inherits SIGINT ignored, and Python keeps it ignored)
+_AS_FROM_A_TERMINAL = (
+    "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "sys.argv[0] = 'pioneer-goal'; runpy.run_module('bridge.goal_cli', run_name='__main__')"
+)
+
+
 def _start_goal(robot: Robot, x: float, y: float) -> subprocess.Popen[str]:
     p = subprocess.Popen(
-        [PY, "-m", "bridge.goal_cli", str(x), str(y), *robot.client_args()],
+        [PY, "-c", _AS_FROM_A_TERMINAL, str(x), str(y), *robot.client_args()],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -164,13 +172,16 @@ def test_ctrl_c_while_the_goal_is_being_accepted_is_held_until_its_id_is_known()
     the robot drove on). Inside the submission the signal is noted, then acted on."""
     from bridge.goal_cli import _sigint_deferred
 
-    before = signal.getsignal(signal.SIGINT)
-    with _sigint_deferred() as hit:
-        signal.raise_signal(signal.SIGINT)  # no KeyboardInterrupt here
-        assert hit == [True]
-    assert signal.getsignal(signal.SIGINT) is before
-    with pytest.raises(KeyboardInterrupt):
-        signal.raise_signal(signal.SIGINT)  # outside: Ctrl-C as usual
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        with _sigint_deferred() as hit:
+            signal.raise_signal(signal.SIGINT)  # no KeyboardInterrupt here
+            assert hit == [True]
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)  # outside: Ctrl-C as usual
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def test_goal_cancel_command(robot: Robot) -> None:
