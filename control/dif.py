@@ -56,18 +56,10 @@ class InformationFilter:
 
     def step(self, z: Sequence[float], cov: Sequence[float], active: Sequence[bool]) -> float:
         yh, Y = self.predict()
-        isfinite = math.isfinite
         for lf, zi, ri, si in zip(self.locals, z, cov, active, strict=True):
-            # LocalFilter.assimilate, inlined (the per-step path)
-            if not si or not isfinite(ri) or ri <= 0.0 or not isfinite(zi):
-                lf.i = lf.info = 0.0
-                yh += 0.0  # as before: adding the zero contribution turns -0.0 into 0.0
-                Y += 0.0
-            else:
-                lf.info = info = 1.0 / ri
-                lf.i = i = zi * info
-                yh += i
-                Y += info
+            lf.assimilate(zi, ri, si)
+            yh += lf.i
+            Y += lf.info
         self.y_hat, self.Y = yh, Y
         for lf in self.locals:  # global -> local feedback
             lf.y_hat, lf.Y = yh, Y

@@ -212,15 +212,8 @@ class FuzzyCovariance:
         add = mu.append
         for v, mfs in self._mfs:
             xv = x[v]
-            for a, b, c, d in mfs:  # trapezoid(xv, mf), inlined (the per-step path)
-                if xv < a or xv > d:
-                    add(0.0)
-                elif xv < b:
-                    add((xv - a) / (b - a))
-                elif xv <= c:
-                    add(1.0)
-                else:
-                    add((d - xv) / (d - c) if d > c else 1.0)
+            for mf in mfs:
+                add(trapezoid(xv, mf))
         out = []
         for clauses in self._when:
             w = 1.0

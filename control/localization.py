@@ -360,7 +360,8 @@ class HeadingCorrector:
         defaults = _MODEL_FIT.get(sonar_model, _MODEL_FIT["polaroid"])
         cfg = replace(cfg, **{k: v for k, v in defaults.items() if getattr(cfg, k) is None})
         self.cfg = cfg
-        self._dir_tol = cfg.dir_tol if cfg.dir_tol is not None else math.radians(4.0)
+        assert cfg.dir_tol is not None  # every _MODEL_FIT entry sets it
+        self._dir_tol: float = cfg.dir_tol
         self._pair_offsets = pair_offsets
         self.wall_fit: WallFit | None = None
         self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)
