@@ -7,7 +7,7 @@ python -m bench.table1 [--seeds 20] [--office-models cone,polaroid]
                        [--models cone,ray,polaroid] [--navs fused,paper,planned,planned-map]
                        [--no-baselines]
                        [--dev 17] [--held 59] [--held-out] [--jobs 2] [--max-time 120]
-                       [--json FILE] [--plots DIR]
+                       [--odometry realistic|perfect] [--json FILE] [--plots DIR]
 
 Office world (sonar + odometry noise on, one run per seed): for each office sonar model, the
 Table I indexes (median [min-max] over the truly successful runs) beside the paper's, success,
@@ -18,7 +18,12 @@ end-pose error p50/p90 of the navigator's estimate and of raw odometry; contacts
 development part (``--dev`` suite seeds) is always run; the held-out part (``--held``) only
 with ``--held-out`` (for reports: do not look at it while tuning). "paper" is
 ``NavigatorConfig.paper()`` (the paper's architecture, every extension off). The baselines
-(priority, schema, lowest-cov) run on the cone model only, to save time.
+(priority, schema, lowest-cov) run on the cone model only, to save time. ``fused-raw`` and
+``planned-raw`` are fused and planned with every odometry correction off (raw odometry, the
+localisation switches of docs/localization.md). ``--odometry perfect`` turns the odometry
+error off in the suites (sonar noise stays on): with a ``-raw`` navigator that is navigation
+with the true pose (its ceiling); beside the corrected navigator it is what the corrections
+cost when there is nothing to correct (control/README, ninth round).
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from sim_firmware.lab.baselines import LowestCovarianceNavigator, PriorityNaviga
 from sim_firmware.lab.harness import Episode, run_episode, sonar_model_available
 from sim_firmware.lab.metrics import HIGHER_IS_BETTER, PAPER_TABLE_I, RunMetrics
 from sim_firmware.lab.plots import format_table_i
+from sim_firmware.odometry import OdometryNoise
 from sim_firmware.world import load_world
 
 KEYS = ("safety", "avg_speed", "smoothness", "distance", "time")
@@ -58,11 +64,14 @@ def navigators(sonar_model: str = "cone") -> dict[str, Factory]:
     ``pioneer-bridge run --map`` gives them (MCL against the map; issue 11)."""
     poses = params_for("p2dx").sonars
     cfg = NavigatorConfig(sonar_model=sonar_model)
+    raw = replace(cfg, heading_fix=replace(cfg.heading_fix, enabled=False, scale_fix=False))
     paper = replace(NavigatorConfig.paper(), sonar_model=sonar_model)
     return {
         "fused": lambda w: FusedNavigator(cfg, sonar_poses=poses),
+        "fused-raw": lambda w: FusedNavigator(raw, sonar_poses=poses),
         "paper": lambda w: FusedNavigator(paper, sonar_poses=poses),
         "planned": lambda w: PlannedNavigator(cfg, sonar_poses=poses),
+        "planned-raw": lambda w: PlannedNavigator(raw, sonar_poses=poses),
         "planned-map": lambda w: PlannedNavigator(
             cfg, sonar_poses=poses, map_data=w, initial_pose=w.start
         ),
@@ -248,11 +257,12 @@ def _world(family: str, seed: int) -> Any:
     return generate_world(seed, None, None, family=family)
 
 
-Job = tuple[str, str, str, str, int, int, float]  # part, family, model, nav, suite, i, max_time
+# part, family, model, nav, suite, i, max_time, perfect odometry
+Job = tuple[str, str, str, str, int, int, float, bool]
 
 
 def _suite_run(job: Job) -> Record:
-    part, family, model, nav, suite, i, max_time = job
+    part, family, model, nav, suite, i, max_time, perfect = job
     world = _world(family, suite * 1000 + i)
     ep = run_episode(
         world,
@@ -262,6 +272,7 @@ def _suite_run(job: Job) -> Record:
         max_time=max_time,
         record_diagnostics=False,
         sonar_model=model,
+        odometry=OdometryNoise() if perfect else None,
     )
     return record(
         ep,
@@ -286,6 +297,7 @@ def suites(
     max_time: float,
     jobs: int,
     out: dict[str, Any],
+    perfect_odometry: bool = False,
 ) -> None:
     work: list[Job] = []
     for part, seeds in parts.items():
@@ -294,7 +306,10 @@ def suites(
                 names = list(navs) + (list(BASELINES) if baselines and model == "cone" else [])
                 for nav in names:
                     for sd in seeds:
-                        work += [(part, fam, model, nav, sd, i, max_time) for i in range(n)]
+                        work += [
+                            (part, fam, model, nav, sd, i, max_time, perfect_odometry)
+                            for i in range(n)
+                        ]
     t0 = time.perf_counter()
     if jobs > 1:
         with ProcessPoolExecutor(jobs) as ex:
@@ -304,7 +319,8 @@ def suites(
     wall = time.perf_counter() - t0
     seeds_txt = "; ".join(f"{p} suites {','.join(map(str, s))}" for p, s in parts.items())
     print(
-        f"\n== Generated suites: {n} worlds per suite and family ({seeds_txt}), noise on, "
+        f"\n== Generated suites: {n} worlds per suite and family ({seeds_txt}), sonar noise on, "
+        f"odometry {'perfect' if perfect_odometry else 'realistic'}, "
         f"time limit {max_time:g} s, judged by the true pose; {len(rows)} runs, "
         f"{wall:.1f} s wall =="
     )
@@ -358,6 +374,7 @@ def suites(
         "families": list(families),
         "models": list(models),
         "max_time": max_time,
+        "odometry": "perfect" if perfect_odometry else "realistic",
         "wall_s": wall,
         "summary": summ,
         "runs": rows,
@@ -397,6 +414,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--held-out", action="store_true", help="also run the held-out part")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for the suites")
     ap.add_argument("--max-time", type=float, default=120.0)
+    ap.add_argument(
+        "--odometry",
+        choices=("realistic", "perfect"),
+        default="realistic",
+        help="suites' odometry error (perfect: none; sonar noise stays on)",
+    )
     ap.add_argument("--json", default=None, help="write every figure (and every run) here")
     ap.add_argument("--plots", default=None, help="directory for Figs. 8-10 (needs matplotlib)")
     a = ap.parse_args(argv)
@@ -440,6 +463,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             a.max_time * 2,
             a.jobs,
             out,
+            perfect_odometry=a.odometry == "perfect",
         )
     out["notes"] = notes
     out["wall_s"] = time.perf_counter() - t0

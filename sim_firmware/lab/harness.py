@@ -26,6 +26,7 @@ from control.navigator import Navigator
 from control.outcome import ArrivalConfig, ArrivalJudgement, judge_arrival
 from control.perception import PAPER_SONARS
 
+from ..odometry import OdometryNoise
 from .metrics import RunMetrics, compute_metrics
 
 Pose = tuple[float, float, float]
@@ -114,12 +115,15 @@ def run_episode(
     record_diagnostics: bool = True,
     sonar_model: str = "cone",
     arrival: ArrivalConfig | None = None,
+    odometry: OdometryNoise | None = None,
 ) -> Episode:
     """Run one episode until the navigator's estimate has arrived (``judge_arrival`` with
     ``goal_tolerance``, ``arrival``) or ``max_time`` simulated seconds elapse; success is the
     TRUE final position within ``goal_tolerance`` of the goal. ``world`` is a
     ``sim_firmware.world.World``; ``sonar_model`` is the emulator's ("cone", "ray",
-    "polaroid"). The robot is not commanded after the step that ends the run."""
+    "polaroid"). ``odometry``: the odometry error model (default: realistic with ``noise``;
+    ``OdometryNoise()`` is perfect odometry, which measures navigation with a right pose).
+    The robot is not commanded after the step that ends the run."""
     from protocol import params_for
     from sim_firmware.robot import SimRobot
 
@@ -129,6 +133,8 @@ def run_episode(
     gx, gy = float(g[0]), float(g[1])
     _check_sonar_model(sonar_model)
     extra: dict[str, Any] = {} if sonar_model == "cone" else {"sonar_model": sonar_model}
+    if odometry is not None:
+        extra["odometry_noise"] = odometry
     sim = SimRobot(world, params_for(robot), seed=seed, noise=noise, **extra)
     navigator.reset()
     tr = Trace()

@@ -44,3 +44,22 @@ def test_one_world_per_family_and_model_to_json(tmp_path: Path, capsys) -> None:
             )
         else:
             assert s["reached_precision"] is None  # no claim, no precision (not 0, not 100)
+
+
+def test_perfect_odometry_leaves_the_raw_navigators_on_the_true_pose(tmp_path: Path) -> None:
+    """``--odometry perfect``: the suites' odometry is the true motion, so a navigator with
+    every correction off (``-raw``) ends on the true pose; realistic odometry does not."""
+    runs = {}
+    for odo in ("perfect", "realistic"):
+        out = tmp_path / f"{odo}.json"
+        main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
+              "--navs", "fused-raw,planned-raw", "--no-baselines", "--jobs", "1",
+              "--max-time", "15", "--odometry", odo, "--json", str(out)])  # fmt: skip
+        data = json.loads(out.read_text())
+        assert data["suites"]["odometry"] == odo
+        runs[odo] = data["suites"]["runs"]
+    assert {r["nav"] for r in runs["perfect"]} == {"fused-raw", "planned-raw"}
+    for r in runs["perfect"]:
+        assert r["odom_error"] < 1e-9 and r["est_error"] < 1e-6
+    for r in runs["realistic"]:
+        assert r["odom_error"] > 1e-3 and r["est_error"] == pytest.approx(r["odom_error"])
