@@ -45,6 +45,11 @@ class HeadingFixConfig:
     dir_turn: float = math.radians(20.0)  # ... or this much turning (the wall seen by other discs)
     dir_expire: float = 4.0  # m: a candidate not established within this is dropped
     dir_max: int = 4  # established directions kept (the first ones: smallest variance)
+    # ... and one straight wall among its fits seen over dir_travel: fits on one line (the
+    # same direction mod 180 deg within dir_tol, offsets within dir_line_tol m). A fit across
+    # two walls near an obtuse corner has a steady angle but a moving offset (control/README,
+    # ninth round). None: off
+    dir_line_tol: float | None = 0.1
     gain: float = 0.05  # complementary-filter gain per wall measurement (drift_cal off)
     # heading drift calibration (PROPOSAL, README): a 2-state Kalman filter on (heading
     # error, heading drift per metre) fed by the wall fixes; the drift estimate is removed from
@@ -91,6 +96,10 @@ class HeadingFixConfig:
     fit_min_sigma: float | None = None
     fit_min_discs: int | None = None  # discs that must see the wall; None: per sonar model
     innovation_gate: float = 3.0  # a fix further than this many std from the estimate is dropped
+    # a wall further than new_dir_k std from its nearest reference is evidence for another
+    # direction, not a fix: diagonal buildings have directions 7-11 deg apart, and the first
+    # one learned captured its neighbour's walls (control/README, ninth round)
+    new_dir_k: float = 2.0
     # fits are honest only near the robot's heading (docs/localization.md): a wall at phi
     # has its variance scaled by 1 + (phi / fit_phi)^6 (measured: sd 0.7 deg up to 25 deg,
     # 2 deg at 30-40 deg) and none past fit_phi_max; none while turning faster than fit_turn
@@ -113,6 +122,8 @@ class HeadingFixConfig:
 
 
 _Disc = tuple[int, float, float, float, tuple[float, float], tuple[float, float]]
+_Fit = tuple[float, float, float, float]  # WallFit.fit: phi, variance, the wall's foot (x, y)
+_Line = tuple[float, float, float]  # a fit's wall: direction mod pi, offset, travel at the fit
 # Per sonar model, for the HeadingFixConfig fields left None (docs/localization.md): a
 # straight wall at 0-40 deg, noise on, measured the fit's sd at cone 0.7-2 deg, ray 0.02 deg;
 # on polaroid only the two 90 deg discs echo from a wall near the heading (sd 5.2 deg, unbiased
@@ -139,6 +150,9 @@ _MODEL_FIT: dict[str, dict[str, Any]] = {
 }
 
 
+_MAX_LINES = 64  # walls a candidate remembers (line_support: one pass per fit)
+
+
 def _wrap_grid(a: float, grid: float) -> float:
     """``a`` wrapped into [-grid/2, grid/2)."""
     return (a + 0.5 * grid) % grid - 0.5 * grid
@@ -148,9 +162,14 @@ class _Direction:
     """A building direction (mod grid) in the estimate frame: a candidate until enough
     consistent fits confirm it, then a fixed reference with the variance it was set with."""
 
-    __slots__ = ("beta", "established", "fits", "s0", "s1", "shared", "th0", "turn", "var")
+    __slots__ = (
+        "beta", "established", "fits", "lines", "s0", "s1", "shared", "th0", "turn", "var"
+    )  # fmt: skip
 
-    def __init__(self, psi: float, r: float, hh: float, s: float, th: float) -> None:
+    def __init__(
+        self, psi: float, r: float, hh: float, s: float, th: float, line: _Line | None = None
+    ) -> None:
+        self.lines: list[_Line] = [] if line is None else [line]  # the fits' walls
         # (direction, fit variance, heading variance at the fit)
         self.fits: list[tuple[float, float, float]] = [(psi, r, hh)]
         self.beta = psi
@@ -161,7 +180,20 @@ class _Direction:
         self.turn = 0.0  # rad, largest heading change since the first fit
         self.established = False
 
-    def add(self, psi: float, r: float, hh: float, s: float, th: float, grid: float) -> None:
+    def add(
+        self,
+        psi: float,
+        r: float,
+        hh: float,
+        s: float,
+        th: float,
+        grid: float,
+        line: _Line | None = None,
+    ) -> None:
+        if line is not None:
+            self.lines.append(line)
+            if len(self.lines) > _MAX_LINES:
+                del self.lines[0]
         # unwrap next to the current mean, then the inverse-variance weighted mean
         self.fits.append((self.beta + _wrap_grid(psi - self.beta, grid), r, hh))
         self._mean()
@@ -172,6 +204,20 @@ class _Direction:
         w = [1.0 / (r + h) for _, r, h in self.fits]
         self.beta = sum(p * wi for (p, _, _), wi in zip(self.fits, w, strict=True)) / sum(w)
 
+    def line_support(self, line: _Line, tol: float, offset_tol: float) -> float:
+        """Travel (m) between the first and the last fit on ``line``'s wall: direction (mod
+        pi) within ``tol``, offset within ``offset_tol`` (the offset's sign flips with the
+        direction across 0 / pi)."""
+        a0, r0, _ = line
+        lo = hi = line[2]
+        for a, r, s in self.lines:
+            da = abs(a - a0)
+            if da > 0.5 * math.pi:  # across 0 / pi: the same line with the normal flipped
+                da, r = math.pi - da, -r
+            if da <= tol and abs(r - r0) <= offset_tol:
+                lo, hi = min(lo, s), max(hi, s)
+        return hi - lo
+
     def establish(self) -> None:
         """Fix the reference. Its variance: the fits' noise averages out, the heading error
         they share does not (the smallest heading variance among them stays)."""
@@ -179,6 +225,7 @@ class _Direction:
         self.var = 1.0 / sum(1.0 / r for _, r, _ in self.fits) + self.shared
         self.established = True
         self.fits = []
+        self.lines = []
 
     def prune(self, tol: float) -> bool:
         """Drop fits further than ``tol`` from the mean; True if any were dropped."""
@@ -216,9 +263,10 @@ class WallFit:
             for side in (1, -1)
         }
 
-    def fit(self, ranges: Sequence[float], side: int, phi: float) -> tuple[float, float] | None:
-        """(phi, variance) of the wall on ``side`` (+1 left, -1 right), refined from the
-        lateral pair's ``phi``; None when fewer than three discs agree on one line."""
+    def fit(self, ranges: Sequence[float], side: int, phi: float) -> _Fit | None:
+        """(phi, variance, foot x, foot y) of the wall on ``side`` (+1 left, -1 right),
+        refined from the lateral pair's ``phi``; the foot is the point of the wall nearest
+        the robot (robot frame). None when fewer than three discs agree on one line."""
         cfg = self.cfg
         lim = cfg.fit_range
         seen: list[tuple[float, _Disc]] = []
@@ -233,9 +281,7 @@ class WallFit:
             got = self._fit(seen, side, got[0])  # echo directions depend on phi: redo
         return got
 
-    def _fit(
-        self, seen: list[tuple[float, _Disc]], side: int, phi: float
-    ) -> tuple[float, float] | None:
+    def _fit(self, seen: list[tuple[float, _Disc]], side: int, phi: float) -> _Fit | None:
         """Weighted least squares y = a + t x through the echo points (robot frame)."""
         cfg = self.cfg
         rs0, rs1 = cfg.range_sigma
@@ -285,7 +331,8 @@ class WallFit:
             swxy -= w * px * py
         var = 1.0 / (sxx * (1.0 + t * t) ** 2)  # var(atan t) = var(t) / (1 + t^2)^2
         floor = cfg.fit_min_sigma if cfg.fit_min_sigma is not None else math.radians(1.0)
-        return -math.atan(t), max(var, floor**2)
+        f = a / (1.0 + t * t)  # the foot of the perpendicular from the robot: (-f t, f)
+        return -math.atan(t), max(var, floor**2), -f * t, f
 
 
 @dataclass(frozen=True, slots=True)
@@ -540,7 +587,8 @@ class HeadingCorrector:
             for side, phi in walls[::-1] if self._turn else walls:
                 got = fit.fit(ranges, side, phi)
                 if got is not None:
-                    self.observe_wall(got[0], got[1] * (1.0 + (got[0] / cfg.fit_phi) ** 6))
+                    var = got[1] * (1.0 + (got[0] / cfg.fit_phi) ** 6)
+                    self.observe_wall(got[0], var, (got[2], got[3]))
                     return
             front = self.front_fit
             if front is not None and (got := front.fit(ranges, -1, 0.0)) is not None:
@@ -550,11 +598,14 @@ class HeadingCorrector:
         if walls:
             self.observe_wall(sum(p for _, p in walls) / len(walls))
 
-    def observe_wall(self, phi: float, var: float | None = None) -> None:
+    def observe_wall(
+        self, phi: float, var: float | None = None, foot: tuple[float, float] | None = None
+    ) -> None:
         """A straight wall at heading phi relative to the robot (phi > 0: robot turned left of
         the wall direction). A wall along an established building direction pulls the heading
         towards it; otherwise the fit is evidence for a candidate direction.
-        ``var``: the measurement's variance (rad^2; default wall_sigma^2)."""
+        ``var``: the measurement's variance (rad^2; default wall_sigma^2). ``foot``: the
+        wall's point nearest the robot (robot frame), which places the wall as a line."""
         cfg = self.cfg
         if not cfg.enabled:
             return
@@ -566,10 +617,18 @@ class HeadingCorrector:
         for d in self.dirs:
             if d.established and abs(e := _wrap_grid(psi - d.beta, grid)) <= err:
                 ref, err = d, abs(e)
+        z = 0.0 if ref is None else _wrap_grid(psi - ref.beta, grid)  # estimate - reference
+        if ref is not None and z * z > cfg.new_dir_k**2 * (self._P[0][0] + r + ref.var):
+            ref = None  # another direction near this one, not a fix
         if ref is None:
-            self._candidate(psi, th, r)
+            line = None
+            if foot is not None:  # the wall as a line in the estimate frame
+                c, s = math.cos(th), math.sin(th)
+                fx, fy = x + c * foot[0] - s * foot[1], y + s * foot[0] + c * foot[1]
+                a = psi % math.pi
+                line = (a, math.cos(a) * fy - math.sin(a) * fx, self.travel)
+            self._candidate(psi, th, r, line)
             return
-        z = _wrap_grid(psi - ref.beta, grid)  # heading error: estimate minus the reference
         if not self._plausible(th - z):
             self.rejected += 1
             return
@@ -600,26 +659,31 @@ class HeadingCorrector:
         k = self.cfg.guard_k
         return _wrap(th - odo) ** 2 <= k * k * self.odometry_heading_var()
 
-    def _candidate(self, psi: float, th: float, r: float) -> None:
+    def _candidate(self, psi: float, th: float, r: float, line: _Line | None = None) -> None:
         """Evidence for a building direction that is not yet a reference (dir_* settings)."""
         cfg = self.cfg
         s, grid, hh = self.travel, cfg.grid, self._P[0][0]
         self.dirs = [d for d in self.dirs if d.established or s - d.s0 <= cfg.dir_expire]
         tol = self._dir_tol
         near = [d for d in self.dirs if abs(_wrap_grid(psi - d.beta, grid)) <= tol]
+        if any(d.established for d in near):
+            return  # a reference's own wall, too far off to be a fix: nothing to learn
         if not near:
-            self.dirs.append(_Direction(psi, r, hh, s, th))
+            self.dirs.append(_Direction(psi, r, hh, s, th, line))
             return
         d = near[0]
-        if d.established:
-            return  # within dir_tol but past snap_tol cannot happen; nothing to learn
-        d.add(psi, r, hh, s, th, grid)
+        d.add(psi, r, hh, s, th, grid, line)
         if len(d.fits) < cfg.dir_fits or (d.s1 - d.s0 < cfg.dir_travel and d.turn < cfg.dir_turn):
             return
         if d.prune(tol):
             return  # not yet consistent: outliers dropped, the rest wait for more
         if sum(1.0 / r for _, r, _ in d.fits) < cfg.dir_info**-2:
             return  # not yet precise enough
+        lt = cfg.dir_line_tol  # (only fits placed as lines count: WallFit's, not the pairs')
+        if (lt is not None and d.lines) and (
+            line is None or d.line_support(line, tol, lt) < cfg.dir_travel
+        ):
+            return  # no one straight wall seen over dir_travel yet (a corner's chord)
         if sum(e.established for e in self.dirs) < cfg.dir_max:
             d.establish()
 

@@ -213,10 +213,28 @@ def test_off_axis_start_in_a_rotated_building_is_never_worse_than_odometry(seed:
     assert nav.localizer.dirs and any(dd.established for dd in nav.localizer.dirs)
 
 
+@pytest.mark.parametrize(("creep", "learned"), [(0.0, True), (0.25, False)])
+def test_a_direction_is_learned_from_one_straight_wall_not_a_corner_chord(
+    creep: float, learned: bool
+) -> None:
+    """1.2 m along a wall whose fits agree on the angle (1 deg, parallel). On a straight
+    wall the fitted line keeps its offset and the direction becomes a reference; across
+    the two walls of an obtuse corner the chord's angle holds but its offset creeps with
+    the robot (here 0.25 m per metre), so no reference is set from it."""
+    hc = HeadingCorrector()
+    hc.update((0.0, 0.0, 0.0))
+    for i in range(1, 40):
+        x = 0.03 * i
+        hc.update((x, 0.0, 0.0))
+        hc.observe_wall(0.0, math.radians(1.0) ** 2, (0.0, 1.0 + creep * x))
+    assert [d.established for d in hc.dirs] == [learned]
+
+
 def test_the_guard_refuses_a_fix_odometry_calls_implausible() -> None:
     """A reference is learned from consistent fixes near the start; after 2 m straight (odometry
-    heading sd well under a degree) a wall 8 deg off every reference is not a fix but a new
-    candidate, and one that would turn the heading 11 deg from odometry's is refused."""
+    heading sd about 1.3 deg) a wall 11 deg off the reference is not a fix but evidence for
+    another direction, and a 5 deg one measured at 3 deg sd (inside the 2-sigma association
+    window) would turn the heading 5 deg from odometry's: the guard refuses it."""
     hc = HeadingCorrector()
     hc.update((0.0, 0.0, 0.0))
     for i in range(1, 40):
@@ -227,6 +245,9 @@ def test_the_guard_refuses_a_fix_odometry_calls_implausible() -> None:
         hc.update((0.03 * i, 0.0, 0.0))
     before = hc.pose[2]
     hc.observe_wall(math.radians(11.0), math.radians(0.5) ** 2)  # within snap_tol of the ref
+    assert hc.pose[2] == before and hc.rejected == 0
+    assert [d.established for d in hc.dirs] == [True, False]  # a candidate of its own
+    hc.observe_wall(math.radians(5.0), math.radians(3.0) ** 2)
     assert hc.pose[2] == before
     assert hc.rejected == 1
 

@@ -197,7 +197,8 @@ def test_readme_figures_are_quoted_with_date_and_command() -> None:
     control = (ROOT / "control" / "README.md").read_text()
     nav_rows = [ln for ln in sec.splitlines() if "bench.table1" in ln and ln.startswith("|")]
     assert len(nav_rows) == 2
-    assert "2026-12-17" in nav_rows[1] and "Fifth round (lead, 2026-12-17)" in control
+    date = re.search(r"20\d\d-\d\d-\d\d", nav_rows[1])
+    assert date and re.search(rf"^## \w+ round \(lead, {date.group(0)}", control, re.M)
     for row in nav_rows:
         measured = row.split("|")[2]
         for num in re.findall(r"\d+\.\d+", measured):
