@@ -11,6 +11,7 @@ import itertools
 import json
 import math
 import queue
+import re
 import statistics
 import subprocess
 import sys
@@ -204,15 +205,22 @@ def test_unknown_goal_names_and_bad_goals_are_refused_clearly(mapd: MapDaemon) -
     both = GoalReply.model_validate_json(mapd.query("goal", {"name": "Goal1", "x": 1, "y": 2}))
     assert not both.accepted and both.reason is not None and "not both" in both.reason
     # pioneer-goal --goal NAME, from home, at the default 0.25 m tolerance: follows the named
-    # goal to the end (exit 0: reached). The goal is passed at an angle a few cm outside the
-    # arrival radius; the final approach turns the robot into it (control/README.md, round 6)
+    # goal to the end, arriving. The goal is passed at an angle a few cm outside the arrival
+    # radius; the final approach turns the robot into it (control/README.md, round 6). The
+    # claim is the honest one for MCL's sigma at that moment (about 0.07 m): "reached" (exit
+    # 0), or, when distance + 3 sigma lands a few mm past 0.25 m (1 run in 8, the daemon in
+    # real time), "reached_uncertain" (exit 1); anything else (timeout, unreachable) fails
     ep = mapd.daemon.cfg.zenoh.listen[0]
     cli = subprocess.run(
         [sys.executable, "-m", "bridge.goal_cli", "--goal", "Corridor", "--name", "t1",
          "--connect", ep, "--wait", str(60 / K + 10)],
         capture_output=True, text=True, timeout=60 / K + 30,
     )  # fmt: skip
-    assert cli.returncode == 0, cli.stdout + cli.stderr
+    end = re.search(r"goal \w+: (\w+)", cli.stdout)
+    assert end is not None, cli.stdout + cli.stderr
+    assert (cli.returncode, end.group(1)) in {(0, "reached"), (1, "reached_uncertain")}, (
+        cli.stdout + cli.stderr
+    )
     assert "accepted: 'Corridor' (1.5, 0.3) tolerance 0.25 m" in cli.stdout
     # a goal in map coordinates still works beside the names
     ok = GoalReply.model_validate_json(mapd.query("goal", {"x": 1.0, "y": 0.0}))
