@@ -5,11 +5,12 @@ Fig. 10). Here the odometry increments are re-integrated with a heading correcte
 directions of straight walls: indoor walls mostly run along a few directions (a "Manhattan
 world", modulo ``grid`` = 90 deg). Nothing is assumed about the start heading: the building's
 directions are *learned* as landmarks (``_Direction``): a direction is established only after
-``dir_fits`` consistent wall fits over ``dir_travel`` metres, and its reference value carries
-the heading uncertainty of the moment it was established. Later fits of a wall within
-``snap_tol`` of an established direction correct the heading through a 2-state Kalman filter
-(heading error, drift per metre) with an innovation gate against odometry's own uncertainty
-(the guard: a correction the odometry model calls implausible is dropped). The wall angle
+``dir_fits`` consistent wall fits over ``dir_travel`` metres, one straight wall among them, and
+its reference value carries the heading uncertainty of the moment it was established. Later
+fits of a wall within ``snap_tol`` and ``new_dir_k`` sigma of an established direction correct
+the heading through a Kalman filter (heading error, drift per metre, rotation scale), checked
+against odometry's own uncertainty (the guard: a correction the odometry model calls
+implausible is dropped); a fit further off is evidence for another direction. The wall angle
 comes from every disc that sees the wall (``WallFit``); the distance scale from straight runs
 towards or away from a square surface (the +-10 and +-170 deg disc pairs). Every correction
 has a switch in ``HeadingFixConfig``; the pose covariance (x, y, theta) is carried throughout.
@@ -95,7 +96,7 @@ class HeadingFixConfig:
     # a straight wall at 0-40 deg: cone 0.7-2 deg, ray 0.02 deg, polaroid 5 deg)
     fit_min_sigma: float | None = None
     fit_min_discs: int | None = None  # discs that must see the wall; None: per sonar model
-    innovation_gate: float = 3.0  # a fix further than this many std from the estimate is dropped
+    innovation_gate: float = 3.0  # a scale run further than this many std is dropped
     # a wall further than new_dir_k std from its nearest reference is evidence for another
     # direction, not a fix: diagonal buildings have directions 7-11 deg apart, and the first
     # one learned captured its neighbour's walls (control/README, ninth round)
@@ -605,7 +606,8 @@ class HeadingCorrector:
         the wall direction). A wall along an established building direction pulls the heading
         towards it; otherwise the fit is evidence for a candidate direction.
         ``var``: the measurement's variance (rad^2; default wall_sigma^2). ``foot``: the
-        wall's point nearest the robot (robot frame), which places the wall as a line."""
+        wall's point nearest the robot (robot frame), which places the wall as a line. A wall
+        near a reference but beyond ``new_dir_k`` sigma of it is a candidate's, not a fix."""
         cfg = self.cfg
         if not cfg.enabled:
             return
@@ -704,11 +706,10 @@ class HeadingCorrector:
         """Wall fix z = heading error (estimate - reference direction): returns the heading
         error to remove; the drift and rotation-scale estimates take their share (Kalman
         gain of the 3-state filter). ``floor``: the reference's own heading variance, which
-        every fix against it shares, so the heading variance never falls below it."""
+        every fix against it shares, so the heading variance never falls below it. (No gate
+        here: observe_wall sends a wall beyond new_dir_k sigma to the candidates.)"""
         P = self._P
         sv = P[0][0] + r
-        if z * z > self.cfg.innovation_gate**2 * sv:
-            return 0.0
         p0, p1, p2 = P
         c0, c1, c2 = p0[0], p1[0], p2[0]
         k0, k1, k2 = c0 / sv, c1 / sv, c2 / sv  # the gain
