@@ -317,10 +317,11 @@ def suites(
     else:
         rows = [_suite_run(j) for j in work]
     wall = time.perf_counter() - t0
+    odometry = "perfect" if perfect_odometry else "realistic"
     seeds_txt = "; ".join(f"{p} suites {','.join(map(str, s))}" for p, s in parts.items())
     print(
         f"\n== Generated suites: {n} worlds per suite and family ({seeds_txt}), sonar noise on, "
-        f"odometry {'perfect' if perfect_odometry else 'realistic'}, "
+        f"odometry {odometry}, "
         f"time limit {max_time:g} s, judged by the true pose; {len(rows)} runs, "
         f"{wall:.1f} s wall =="
     )
@@ -374,7 +375,7 @@ def suites(
         "families": list(families),
         "models": list(models),
         "max_time": max_time,
-        "odometry": "perfect" if perfect_odometry else "realistic",
+        "odometry": odometry,
         "wall_s": wall,
         "summary": summ,
         "runs": rows,

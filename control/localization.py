@@ -19,6 +19,7 @@ has a switch in ``HeadingFixConfig``; the pose covariance (x, y, theta) is carri
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -170,7 +171,9 @@ class _Direction:
     def __init__(
         self, psi: float, r: float, hh: float, s: float, th: float, line: _Line | None = None
     ) -> None:
-        self.lines: list[_Line] = [] if line is None else [line]  # the fits' walls
+        self.lines: deque[_Line] = deque(maxlen=_MAX_LINES)  # the fits' walls (the newest)
+        if line is not None:
+            self.lines.append(line)
         # (direction, fit variance, heading variance at the fit)
         self.fits: list[tuple[float, float, float]] = [(psi, r, hh)]
         self.beta = psi
@@ -193,8 +196,6 @@ class _Direction:
     ) -> None:
         if line is not None:
             self.lines.append(line)
-            if len(self.lines) > _MAX_LINES:
-                del self.lines[0]
         # unwrap next to the current mean, then the inverse-variance weighted mean
         self.fits.append((self.beta + _wrap_grid(psi - self.beta, grid), r, hh))
         self._mean()
@@ -226,7 +227,7 @@ class _Direction:
         self.var = 1.0 / sum(1.0 / r for _, r, _ in self.fits) + self.shared
         self.established = True
         self.fits = []
-        self.lines = []
+        self.lines.clear()
 
     def prune(self, tol: float) -> bool:
         """Drop fits further than ``tol`` from the mean; True if any were dropped."""
