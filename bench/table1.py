@@ -7,7 +7,8 @@ python -m bench.table1 [--seeds 20] [--office-models cone,polaroid]
                        [--models cone,ray,polaroid] [--navs fused,paper,planned,planned-map]
                        [--no-baselines]
                        [--dev 17] [--held 59] [--held-out] [--jobs 2] [--max-time 120]
-                       [--odometry realistic|perfect] [--json FILE] [--plots DIR]
+                       [--odometry realistic|perfect|heading-perfect|no-rotation]
+                       [--calibrate] [--json FILE] [--plots DIR]
 
 Office world (sonar + odometry noise on, one run per seed): for each office sonar model, the
 Table I indexes (median [min-max] over the truly successful runs) beside the paper's, success,
@@ -23,12 +24,15 @@ with ``--held-out`` (for reports: do not look at it while tuning). "paper" is
 localisation switches of docs/localization.md). ``--odometry perfect`` turns the odometry
 error off in the suites (sonar noise stays on): with a ``-raw`` navigator that is navigation
 with the true pose (its ceiling); beside the corrected navigator it is what the corrections
-cost when there is nothing to correct (control/README, ninth round).
+cost when there is nothing to correct (control/README, ninth round). ``heading-perfect`` keeps
+only the distance errors (wheel scale, distance walk) and ``no-rotation`` drops only the
+wheelbase error: they split what the heading and the turns cost (control/README, tenth round).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import statistics
@@ -40,11 +44,17 @@ from dataclasses import replace
 from functools import lru_cache
 from typing import Any
 
+from control.calibration import CalibrationError
 from control.navigator import FusedNavigator, NavigatorConfig
 from control.planned import PlannedNavigator
 from protocol import params_for
 from sim_firmware.lab.baselines import LowestCovarianceNavigator, PriorityNavigator, SchemaNavigator
-from sim_firmware.lab.harness import Episode, run_episode, sonar_model_available
+from sim_firmware.lab.harness import (
+    Episode,
+    run_episode,
+    sonar_model_available,
+    spin_calibration,
+)
 from sim_firmware.lab.metrics import HIGHER_IS_BETTER, PAPER_TABLE_I, RunMetrics
 from sim_firmware.lab.plots import format_table_i
 from sim_firmware.odometry import OdometryNoise
@@ -57,13 +67,17 @@ Factory = Callable[[Any], Any]  # world -> navigator (only planned-map reads the
 Record = dict[str, Any]
 
 
-def navigators(sonar_model: str = "cone") -> dict[str, Factory]:
+def navigators(
+    sonar_model: str = "cone", rotation_factor: float | None = None
+) -> dict[str, Factory]:
     """The navigators, each told the ring's physics as a user tells the daemon
-    (``nav.sonar_model``): the sonar model of the run is a property of the robot.
+    (``nav.sonar_model``): the sonar model of the run is a property of the robot, and so is
+    ``rotation_factor`` (``nav.rotation_factor``: a spin calibration's result, or None).
     ``planned-map`` is given the world as its map and its start as the initial pose, as
     ``pioneer-bridge run --map`` gives them (MCL against the map; issue 11)."""
     poses = params_for("p2dx").sonars
     cfg = NavigatorConfig(sonar_model=sonar_model)
+    cfg = replace(cfg, heading_fix=replace(cfg.heading_fix, rotation_factor=rotation_factor))
     raw = replace(cfg, heading_fix=replace(cfg.heading_fix, enabled=False, scale_fix=False))
     paper = replace(NavigatorConfig.paper(), sonar_model=sonar_model)
     return {
@@ -257,22 +271,39 @@ def _world(family: str, seed: int) -> Any:
     return generate_world(seed, None, None, family=family)
 
 
-# part, family, model, nav, suite, i, max_time, perfect odometry
-Job = tuple[str, str, str, str, int, int, float, bool]
+# The suites' odometry error (``--odometry``): which parts of the realistic model stay on. The
+# emulator draws its systematic factors and walk samples the same way in every mode, so a
+# world's run differs between modes only by the parts turned off (paired comparisons).
+_REAL = OdometryNoise.realistic()
+ODOMETRY: dict[str, OdometryNoise] = {
+    "realistic": _REAL,
+    "perfect": OdometryNoise(),
+    "heading-perfect": replace(_REAL, rotation_scale=0.0, rotation_walk=0.0, drift=0.0),
+    "no-rotation": replace(_REAL, rotation_scale=0.0, rotation_walk=0.0),
+}
+
+# part, family, model, nav, suite, i, max_time, odometry mode, spin calibration first
+Job = tuple[str, str, str, str, int, int, float, str, bool]
 
 
 def _suite_run(job: Job) -> Record:
-    part, family, model, nav, suite, i, max_time, perfect = job
+    part, family, model, nav, suite, i, max_time, odometry, calibrate = job
     world = _world(family, suite * 1000 + i)
+    factor = None
+    if calibrate:  # the run's own robot, spun in place at its start (a user's calibration)
+        with contextlib.suppress(CalibrationError):  # failed: uncalibrated, as its user
+            factor = spin_calibration(
+                world, seed=i, noise=True, sonar_model=model, odometry=ODOMETRY[odometry]
+            ).factor
     ep = run_episode(
         world,
-        navigators(model)[nav](world),
+        navigators(model, factor)[nav](world),
         seed=i,
         noise=True,
         max_time=max_time,
         record_diagnostics=False,
         sonar_model=model,
-        odometry=OdometryNoise() if perfect else None,
+        odometry=ODOMETRY[odometry],
     )
     return record(
         ep,
@@ -284,6 +315,7 @@ def _suite_run(job: Job) -> Record:
         world=i,
         world_seed=suite * 1000 + i,
         shortest_path=world.shortest_path,
+        rotation_factor=factor,
     )
 
 
@@ -297,7 +329,8 @@ def suites(
     max_time: float,
     jobs: int,
     out: dict[str, Any],
-    perfect_odometry: bool = False,
+    odometry: str = "realistic",
+    calibrate: bool = False,
 ) -> None:
     work: list[Job] = []
     for part, seeds in parts.items():
@@ -307,7 +340,7 @@ def suites(
                 for nav in names:
                     for sd in seeds:
                         work += [
-                            (part, fam, model, nav, sd, i, max_time, perfect_odometry)
+                            (part, fam, model, nav, sd, i, max_time, odometry, calibrate)
                             for i in range(n)
                         ]
     t0 = time.perf_counter()
@@ -317,11 +350,10 @@ def suites(
     else:
         rows = [_suite_run(j) for j in work]
     wall = time.perf_counter() - t0
-    odometry = "perfect" if perfect_odometry else "realistic"
     seeds_txt = "; ".join(f"{p} suites {','.join(map(str, s))}" for p, s in parts.items())
     print(
         f"\n== Generated suites: {n} worlds per suite and family ({seeds_txt}), sonar noise on, "
-        f"odometry {odometry}, "
+        f"odometry {odometry}{' (spin-calibrated turns)' if calibrate else ''}, "
         f"time limit {max_time:g} s, judged by the true pose; {len(rows)} runs, "
         f"{wall:.1f} s wall =="
     )
@@ -376,6 +408,7 @@ def suites(
         "models": list(models),
         "max_time": max_time,
         "odometry": odometry,
+        "calibrate": calibrate,
         "wall_s": wall,
         "summary": summ,
         "runs": rows,
@@ -417,9 +450,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--max-time", type=float, default=120.0)
     ap.add_argument(
         "--odometry",
-        choices=("realistic", "perfect"),
+        choices=tuple(ODOMETRY),
         default="realistic",
-        help="suites' odometry error (perfect: none; sonar noise stays on)",
+        help="suites' odometry error (perfect: none; heading-perfect: distance errors only; "
+        "no-rotation: no wheelbase error; sonar noise stays on)",
+    )
+    ap.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="suites: spin each run's robot in place at its start first and give the navigators "
+        "the measured rotation factor (nav.rotation_factor; control/calibration.py)",
     )
     ap.add_argument("--json", default=None, help="write every figure (and every run) here")
     ap.add_argument("--plots", default=None, help="directory for Figs. 8-10 (needs matplotlib)")
@@ -464,7 +504,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             a.max_time * 2,
             a.jobs,
             out,
-            perfect_odometry=a.odometry == "perfect",
+            odometry=a.odometry,
+            calibrate=a.calibrate,
         )
     out["notes"] = notes
     out["wall_s"] = time.perf_counter() - t0

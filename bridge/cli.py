@@ -1,4 +1,4 @@
-"""`pioneer-bridge run|demo|plot|schema|check-config`."""
+"""`pioneer-bridge run|calibrate|demo|plot|schema|check-config`."""
 
 from __future__ import annotations
 
@@ -133,6 +133,36 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from control.calibration import CalibrationError
+
+    from .calibrate import calibrate
+
+    cfg = load_config(args.config, cli=_cli_overrides(args))
+    setup_logging(cfg.log.level)
+    stop = __import__("threading").Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    print(
+        f"spinning the robot on {cfg.robot.port} in place: {args.turns:g} turns at "
+        f"{args.turn_rate:g} rad/s (Ctrl-C stops it)",
+        file=sys.stderr,
+    )
+    try:
+        c = calibrate(cfg, rate=args.turn_rate, turns=args.turns, timeout=args.timeout, stop=stop)
+    except CalibrationError as e:
+        print(f"pioneer-bridge calibrate: {e}", file=sys.stderr)
+        return 1
+    print(
+        f"rotation factor {c.factor:.4f} (odometry reports {100 * c.wheelbase_error:+.2f} % of "
+        f"every turn; {c.turns:.2f} turns, {c.samples} sweeps compared, residual "
+        f"{c.residual:.3f} m, contrast {c.contrast:.1f}x)",
+        file=sys.stderr,
+    )
+    print(f"[nav]\nrotation_factor = {c.factor:.4f}")
+    return 0
+
+
 def cmd_schema(args: argparse.Namespace) -> int:
     from .messages import all_schemas
 
@@ -224,6 +254,15 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run the daemon")
     _add_run_flags(run)
     run.set_defaults(func=cmd_run)
+    cal = sub.add_parser(
+        "calibrate",
+        help="spin the robot in place and print its nav.rotation_factor (wheelbase calibration)",
+    )
+    _add_run_flags(cal)
+    cal.add_argument("--turn-rate", type=float, default=0.5, help="rad/s (default 0.5)")
+    cal.add_argument("--turns", type=float, default=2.2, help="odometric turns (default 2.2)")
+    cal.add_argument("--timeout", type=float, default=90.0, help="give up after (s, simulated)")
+    cal.set_defaults(func=cmd_calibrate)
     sch = sub.add_parser("schema", help="print the JSON Schemas of every message")
     sch.set_defaults(func=cmd_schema)
     chk = sub.add_parser("check-config", help="validate a TOML file (no FILE: print defaults)")

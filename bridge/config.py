@@ -212,6 +212,14 @@ class NavSection(_Section):
     )
     drift_cal: bool = _loc("drift_cal", True, "localisation: heading drift per m estimated")
     scale_fix: bool = _loc("scale_fix", True, "localisation: wheel scale estimated on walls")
+    rotation_factor: float | None = Field(
+        default=None,
+        ge=0.9,
+        le=1.1,
+        description="odometric / true rotation, measured by `pioneer-bridge calibrate` (a spin "
+        "in place; docs/localization.md); unset: uncalibrated",
+        json_schema_extra={"heading_fix": "rotation_factor"},
+    )
 
     @model_validator(mode="before")
     @classmethod

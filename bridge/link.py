@@ -39,7 +39,7 @@ from protocol.session import (
     SwitchBaud,
 )
 
-from .config import LAB_HANDLERS, LAB_SCHEMES
+from .config import LAB_HANDLERS, LAB_SCHEMES, BridgeConfig
 
 log = logging.getLogger(__name__)
 
@@ -78,6 +78,24 @@ class LinkSettings:
     reconnect_max: float = 5.0
     model: str = "auto"  # "auto" or a protocol.ROBOT_PARAMS name (forced geometry)
     refresh: float = 0.5  # s, re-send motion commands at least this often (§2.4)
+
+    @classmethod
+    def from_config(cls, cfg: BridgeConfig) -> LinkSettings:
+        """The link of ``cfg``'s ``[robot]`` and ``[link]`` sections."""
+        r, lk = cfg.robot, cfg.link
+        return cls(
+            url=r.port,
+            baud=r.baud,
+            switch_baud=r.switch_baud,
+            enable_motors=r.enable_motors,
+            sonar=r.sonar,
+            handshake_timeout=lk.handshake_timeout,
+            sip_timeout=lk.sip_timeout,
+            reconnect_min=lk.reconnect_min,
+            reconnect_max=lk.reconnect_max,
+            model=r.model,
+            refresh=lk.refresh,
+        )
 
     @property
     def is_serial(self) -> bool:

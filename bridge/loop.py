@@ -132,23 +132,7 @@ class Daemon:
         self._last_pose: tuple[float, float, float] | None = None
         self._before_loss: tuple[tuple[float, float, float] | None, str, bool] | None = None
         self._await_restore = False
-        r, lk = cfg.robot, cfg.link
-        self.link = RobotLink(
-            LinkSettings(
-                url=r.port,
-                baud=r.baud,
-                switch_baud=r.switch_baud,
-                enable_motors=r.enable_motors,
-                sonar=r.sonar,
-                handshake_timeout=lk.handshake_timeout,
-                sip_timeout=lk.sip_timeout,
-                reconnect_min=lk.reconnect_min,
-                reconnect_max=lk.reconnect_max,
-                model=r.model,
-                refresh=lk.refresh,
-            ),
-            self.clock,
-        )
+        self.link = RobotLink(LinkSettings.from_config(cfg), self.clock)
         self.session = self.link.session
         self.api: ZenohApi | None = None
         self._last_out = Output(0.0, 0.0, motion=False)

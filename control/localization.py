@@ -64,6 +64,11 @@ class HeadingFixConfig:
     # rotation scale (wheelbase error): every turn dth adds k * dth to the heading error; k is
     # a third state of the heading filter (prior sd rot_sigma), learned from the fixes
     rot_sigma: float = 0.025
+    # a measured rotation factor (odometric / true rotation, control/calibration.py: a spin in
+    # place) divides every odometric turn; the filter's rotation state then holds only the
+    # calibration's residual, prior sd rot_sigma_calibrated (measured: within 0.3 %)
+    rotation_factor: float | None = None
+    rot_sigma_calibrated: float = 0.004
     rot_bounds: float = 0.08
     drift_bounds: float = math.radians(3.0)  # rad/m
     grid: float = 0.5 * math.pi
@@ -420,12 +425,18 @@ class HeadingCorrector:
                 self.front_fit = WallFit(_turned_left(sonar_poses), self.cfg)
         self.reset()
 
+    @property
+    def _rot_var(self) -> float:
+        """Prior variance of the rotation-scale error (calibrated or not)."""
+        cfg = self.cfg
+        return (cfg.rot_sigma if cfg.rotation_factor is None else cfg.rot_sigma_calibrated) ** 2
+
     def reset(self) -> None:
         self.prev: Pose | None = None
         self.pose: Pose = (0.0, 0.0, 0.0)
         self.dirs: list[_Direction] = []  # learned building directions (observe_wall)
         self.travel = 0.0  # m, odometric path length
-        self.odom_th = 0.0  # rad, raw odometry's heading change since the start (unwrapped)
+        self.odom_th = 0.0  # rad, odometry's (calibrated) heading change since the start, unwrapped
         self.start_th = 0.0
         self._turned = 0.0  # rad, sum of |dth|
         self.rejected = 0  # fixes the guard refused
@@ -436,7 +447,7 @@ class HeadingCorrector:
         self.drift = 0.0  # estimated heading drift, rad per metre (removed from each step)
         # heading filter (h: heading error, d: drift per metre, k: rotation scale error)
         cfg = self.cfg
-        self._P = [[1e-6, 0.0, 0.0], [0.0, cfg.drift_sigma**2, 0.0], [0.0, 0.0, cfg.rot_sigma**2]]
+        self._P = [[1e-6, 0.0, 0.0], [0.0, cfg.drift_sigma**2, 0.0], [0.0, 0.0, self._rot_var]]
         self.rot = 0.0  # estimated rotation scale error (removed from each turn)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
@@ -520,6 +531,8 @@ class HeadingCorrector:
         c, s = math.cos(pth), math.sin(pth)
         fwd, lat = c * dx + s * dy, -s * dx + c * dy  # increment in the odometry robot frame
         dth = _wrap(odom[2] - pth)
+        if self.cfg.rotation_factor is not None:
+            dth /= self.cfg.rotation_factor  # the calibrated turn
         self.last_fwd, self.last_dth = fwd, dth
         self.travel += math.hypot(fwd, lat)
         self.odom_th += dth
@@ -651,7 +664,7 @@ class HeadingCorrector:
         return (
             cfg.heading_q * self.travel
             + cfg.turn_q * self._turned
-            + (cfg.rot_sigma * self.odom_th) ** 2
+            + self._rot_var * self.odom_th**2
             + (cfg.drift_sigma * self.travel) ** 2
             + 1e-6
         )

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from control.calibration import SpinCalibration, spin_rotation_factor
 from control.navigator import Navigator
 from control.outcome import ArrivalConfig, ArrivalJudgement, judge_arrival
 from control.perception import PAPER_SONARS
@@ -100,6 +101,59 @@ def sonar_model_available(sonar_model: str) -> bool:
     return True
 
 
+def _sim_robot(
+    world: Any,
+    seed: int,
+    noise: bool,
+    robot: str,
+    sonar_model: str,
+    odometry: OdometryNoise | None,
+) -> Any:
+    """The emulated robot of a run: its odometry's systematic errors follow from ``seed``, so
+    two robots made with one seed are the same robot (``spin_calibration``)."""
+    from protocol import params_for
+    from sim_firmware.robot import SimRobot
+
+    _check_sonar_model(sonar_model)
+    extra: dict[str, Any] = {} if sonar_model == "cone" else {"sonar_model": sonar_model}
+    if odometry is not None:
+        extra["odometry_noise"] = odometry
+    return SimRobot(world, params_for(robot), seed=seed, noise=noise, **extra)
+
+
+def spin_calibration(
+    world: Any,
+    *,
+    seed: int,
+    noise: bool,
+    robot: str = "p2dx",
+    sonar_model: str = "cone",
+    odometry: OdometryNoise | None = None,
+    rate: float = 0.5,
+    turns: float = 2.2,
+    dt: float = 0.1,
+) -> SpinCalibration:
+    """The robot of ``run_episode(..., seed=seed)`` spun in place at its start (``rate``
+    rad/s, ``turns`` odometric turns), calibrated as ``pioneer-bridge calibrate`` does it
+    (``control.calibration``): a user calibrating once before the run."""
+    sim = _sim_robot(world, seed, noise, robot, sonar_model, odometry)
+    headings: list[float] = []
+    ranges: list[list[float]] = []
+    unwrapped, prev = 0.0, float(sim.odom_pose[2])
+    while unwrapped < turns * 2.0 * math.pi:
+        th = float(sim.odom_pose[2])
+        unwrapped += math.remainder(th - prev, 2.0 * math.pi)
+        prev = th
+        headings.append(unwrapped)
+        ranges.append([float(r) for r in sim.sonar_ranges()])
+        sim.command(0.0, rate)
+        sim.step(dt)
+    # the first sweeps, while the robot accelerates to ``rate``, are kept: only their
+    # headings must increase
+    keep = [0] + [i for i in range(1, len(headings)) if headings[i] > headings[i - 1]]
+    return spin_rotation_factor([headings[i] for i in keep], [ranges[i] for i in keep])
+
+
 def run_episode(
     world: Any,
     navigator: Navigator,
@@ -124,18 +178,11 @@ def run_episode(
     "polaroid"). ``odometry``: the odometry error model (default: realistic with ``noise``;
     ``OdometryNoise()`` is perfect odometry, which measures navigation with a right pose).
     The robot is not commanded after the step that ends the run."""
-    from protocol import params_for
-    from sim_firmware.robot import SimRobot
-
     g = goal if goal is not None else world.goal
     if g is None:
         raise ValueError(f"world {world.name!r} has no goal")
     gx, gy = float(g[0]), float(g[1])
-    _check_sonar_model(sonar_model)
-    extra: dict[str, Any] = {} if sonar_model == "cone" else {"sonar_model": sonar_model}
-    if odometry is not None:
-        extra["odometry_noise"] = odometry
-    sim = SimRobot(world, params_for(robot), seed=seed, noise=noise, **extra)
+    sim = _sim_robot(world, seed, noise, robot, sonar_model, odometry)
     navigator.reset()
     tr = Trace()
     t = 0.0

@@ -63,3 +63,18 @@ def test_perfect_odometry_leaves_the_raw_navigators_on_the_true_pose(tmp_path: P
         assert r["odom_error"] < 1e-9 and r["est_error"] < 1e-6
     for r in runs["realistic"]:
         assert r["odom_error"] > 1e-3 and r["est_error"] == pytest.approx(r["odom_error"])
+
+
+def test_heading_perfect_odometry_keeps_only_the_distance_errors(tmp_path: Path) -> None:
+    """``--odometry heading-perfect``: the end heading of raw odometry is the true one, its
+    position is not (the wheel-scale error stays); ``no-rotation`` keeps the drift."""
+    for odo, heading_exact in (("heading-perfect", True), ("no-rotation", False)):
+        out = tmp_path / f"{odo}.json"
+        main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
+              "--navs", "fused-raw", "--no-baselines", "--jobs", "1",
+              "--max-time", "15", "--odometry", odo, "--json", str(out)])  # fmt: skip
+        data = json.loads(out.read_text())
+        assert data["suites"]["odometry"] == odo
+        (r,) = data["suites"]["runs"]
+        assert r["odom_error"] > 1e-3
+        assert (r["odom_heading_error"] < 1e-9) is heading_exact
