@@ -426,10 +426,10 @@ class HeadingCorrector:
         self.reset()
 
     @property
-    def _rot_var(self) -> float:
-        """Prior variance of the rotation-scale error (calibrated or not)."""
+    def _rot_sigma(self) -> float:
+        """Prior sd of the rotation-scale error (calibrated or not)."""
         cfg = self.cfg
-        return (cfg.rot_sigma if cfg.rotation_factor is None else cfg.rot_sigma_calibrated) ** 2
+        return cfg.rot_sigma if cfg.rotation_factor is None else cfg.rot_sigma_calibrated
 
     def reset(self) -> None:
         self.prev: Pose | None = None
@@ -447,7 +447,7 @@ class HeadingCorrector:
         self.drift = 0.0  # estimated heading drift, rad per metre (removed from each step)
         # heading filter (h: heading error, d: drift per metre, k: rotation scale error)
         cfg = self.cfg
-        self._P = [[1e-6, 0.0, 0.0], [0.0, cfg.drift_sigma**2, 0.0], [0.0, 0.0, self._rot_var]]
+        self._P = [[1e-6, 0.0, 0.0], [0.0, cfg.drift_sigma**2, 0.0], [0.0, 0.0, self._rot_sigma**2]]
         self.rot = 0.0  # estimated rotation scale error (removed from each turn)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
@@ -664,7 +664,7 @@ class HeadingCorrector:
         return (
             cfg.heading_q * self.travel
             + cfg.turn_q * self._turned
-            + self._rot_var * self.odom_th**2
+            + (self._rot_sigma * self.odom_th) ** 2
             + (cfg.drift_sigma * self.travel) ** 2
             + 1e-6
         )
