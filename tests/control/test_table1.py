@@ -46,18 +46,25 @@ def test_one_world_per_family_and_model_to_json(tmp_path: Path, capsys) -> None:
             assert s["reached_precision"] is None  # no claim, no precision (not 0, not 100)
 
 
+def _one_suite_run(tmp_path: Path, odometry: str, navs: str) -> list[dict]:
+    """One classic world, cone, 15 s, on ``odometry``: the runs of ``navs`` from the JSON."""
+    out = tmp_path / f"{odometry}.json"
+    main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
+          "--navs", navs, "--no-baselines", "--jobs", "1",
+          "--max-time", "15", "--odometry", odometry, "--json", str(out)])  # fmt: skip
+    data = json.loads(out.read_text())
+    assert data["suites"]["odometry"] == odometry
+    runs: list[dict] = data["suites"]["runs"]
+    return runs
+
+
 def test_perfect_odometry_leaves_the_raw_navigators_on_the_true_pose(tmp_path: Path) -> None:
     """``--odometry perfect``: the suites' odometry is the true motion, so a navigator with
     every correction off (``-raw``) ends on the true pose; realistic odometry does not."""
-    runs = {}
-    for odo in ("perfect", "realistic"):
-        out = tmp_path / f"{odo}.json"
-        main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
-              "--navs", "fused-raw,planned-raw", "--no-baselines", "--jobs", "1",
-              "--max-time", "15", "--odometry", odo, "--json", str(out)])  # fmt: skip
-        data = json.loads(out.read_text())
-        assert data["suites"]["odometry"] == odo
-        runs[odo] = data["suites"]["runs"]
+    runs = {
+        odo: _one_suite_run(tmp_path, odo, "fused-raw,planned-raw")
+        for odo in ("perfect", "realistic")
+    }
     assert {r["nav"] for r in runs["perfect"]} == {"fused-raw", "planned-raw"}
     for r in runs["perfect"]:
         assert r["odom_error"] < 1e-9 and r["est_error"] < 1e-6
@@ -69,12 +76,6 @@ def test_heading_perfect_odometry_keeps_only_the_distance_errors(tmp_path: Path)
     """``--odometry heading-perfect``: the end heading of raw odometry is the true one, its
     position is not (the wheel-scale error stays); ``no-rotation`` keeps the drift."""
     for odo, heading_exact in (("heading-perfect", True), ("no-rotation", False)):
-        out = tmp_path / f"{odo}.json"
-        main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
-              "--navs", "fused-raw", "--no-baselines", "--jobs", "1",
-              "--max-time", "15", "--odometry", odo, "--json", str(out)])  # fmt: skip
-        data = json.loads(out.read_text())
-        assert data["suites"]["odometry"] == odo
-        (r,) = data["suites"]["runs"]
+        (r,) = _one_suite_run(tmp_path, odo, "fused-raw")
         assert r["odom_error"] > 1e-3
         assert (r["odom_heading_error"] < 1e-9) is heading_exact
