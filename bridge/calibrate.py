@@ -93,9 +93,4 @@ def calibrate(
     clock = ScaledClock(cfg.loop.time_scale)
     link = RobotLink(LinkSettings.from_config(cfg), clock)
     spin = record_spin(link, clock, rate, turns, timeout, stop)
-    # sweeps while the robot speeds up repeat a heading: only increasing ones are compared
-    keep = [0]
-    for i in range(1, len(spin.headings)):
-        if abs(spin.headings[i]) > abs(spin.headings[keep[-1]]):
-            keep.append(i)
-    return spin_rotation_factor([spin.headings[i] for i in keep], [spin.ranges[i] for i in keep])
+    return spin_rotation_factor(spin.headings, spin.ranges)

@@ -9,6 +9,7 @@ import logging
 import os
 import signal
 import sys
+import threading
 from collections.abc import Sequence
 from types import FrameType
 from typing import Any
@@ -140,7 +141,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config, cli=_cli_overrides(args))
     setup_logging(cfg.log.level)
-    stop = __import__("threading").Event()
+    stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     print(

@@ -40,6 +40,7 @@ class SpinConfig:
     clip: float = 0.3  # m: a range difference counts at most this much (dropouts, echoes)
     max_range: float = 4.95  # m: readings at or beyond carry no echo (excluded when both are)
     min_rms_gain: float = 1.3  # the minimum's residual must be this much below the median's
+    max_back: float = 0.05  # rad: a heading this far below the highest so far is a reversal
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,7 +63,8 @@ def spin_rotation_factor(
     config: SpinConfig | None = None,
 ) -> SpinCalibration:
     """The rotation factor from a spin in place: ``headings`` (rad, odometric, *unwrapped*,
-    one per sweep, monotonic) and ``ranges`` (m, one row of every disc per sweep)."""
+    one per sweep, in one direction; sweeps that do not advance it are skipped) and
+    ``ranges`` (m, one row of every disc per sweep)."""
     cfg = config or SpinConfig()
     th = np.asarray(headings, dtype=np.float64)
     rs = np.asarray(ranges, dtype=np.float64)
@@ -74,8 +76,13 @@ def spin_rotation_factor(
     if th.size and th[-1] < th[0]:  # a clockwise spin: the same periods, mirrored
         th = -th
     th = th - th[0]
-    if th.size < 3 or np.any(np.diff(th) <= 0.0):
-        raise CalibrationError("the headings must increase at every sweep (spin in one direction)")
+    high = np.maximum.accumulate(th) if th.size else th
+    if np.any(high - th > cfg.max_back):
+        raise CalibrationError("the heading went back during the spin (spin in one direction)")
+    keep = np.r_[True, th[1:] > high[:-1]] if th.size else th.astype(bool)
+    th, rs = th[keep], rs[keep]  # sweeps that repeat a heading (speeding up) are not compared
+    if th.size < 3:
+        raise CalibrationError(f"{th.size} sweeps with a new heading: the robot did not turn")
     turns = float(th[-1] / (2.0 * math.pi))
     if turns < cfg.min_turns:
         raise CalibrationError(f"spin of {turns:.2f} turns; need at least {cfg.min_turns:g}")

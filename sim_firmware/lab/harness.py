@@ -148,10 +148,7 @@ def spin_calibration(
         ranges.append([float(r) for r in sim.sonar_ranges()])
         sim.command(0.0, rate)
         sim.step(dt)
-    # the first sweeps, while the robot accelerates to ``rate``, are kept: only their
-    # headings must increase
-    keep = [0] + [i for i in range(1, len(headings)) if headings[i] > headings[i - 1]]
-    return spin_rotation_factor([headings[i] for i in keep], [ranges[i] for i in keep])
+    return spin_rotation_factor(headings, ranges)
 
 
 def run_episode(

@@ -76,7 +76,8 @@ def test_the_emulated_robot_is_calibrated_to_its_own_wheelbase_error() -> None:
     ("headings", "ranges", "message"),
     [
         (np.linspace(0, 6.0, 100), np.ones((100, 16)), "need at least 1.3"),
-        (np.r_[np.linspace(0, 9, 50), np.linspace(8.9, 14, 50)], np.ones((100, 16)), "increase"),
+        (np.r_[np.linspace(0, 9, 50), np.linspace(8.0, 14, 50)], np.ones((100, 16)), "went back"),
+        (np.zeros(100), np.ones((100, 16)), "did not turn"),
         (np.linspace(0, 14, 100), np.full((100, 16), 5.0), "no echo"),
         (np.linspace(0, 14, 100), np.ones((99, 16)), "one heading per sweep"),
     ],
