@@ -73,13 +73,15 @@ def spin_rotation_factor(
             f"need one heading per sweep and one row of ranges per sweep, got {th.shape} "
             f"headings and {rs.shape} ranges"
         )
-    if th.size and th[-1] < th[0]:  # a clockwise spin: the same periods, mirrored
+    if th.size < 3:
+        raise CalibrationError(f"{th.size} sweeps: the robot did not turn")
+    if th[-1] < th[0]:  # a clockwise spin: the same periods, mirrored
         th = -th
     th = th - th[0]
-    high = np.maximum.accumulate(th) if th.size else th
+    high = np.maximum.accumulate(th)
     if np.any(high - th > cfg.max_back):
         raise CalibrationError("the heading went back during the spin (spin in one direction)")
-    keep = np.r_[True, th[1:] > high[:-1]] if th.size else th.astype(bool)
+    keep = np.r_[True, th[1:] > high[:-1]]
     th, rs = th[keep], rs[keep]  # sweeps that repeat a heading (speeding up) are not compared
     if th.size < 3:
         raise CalibrationError(f"{th.size} sweeps with a new heading: the robot did not turn")
