@@ -209,7 +209,9 @@ class _Direction:
 
     def _mean(self) -> None:
         w = [1.0 / (r + h) for _, r, h in self.fits]
-        self.beta = sum(p * wi for (p, _, _), wi in zip(self.fits, w, strict=True)) / sum(w)
+        self.beta = sum((p * wi for (p, _, _), wi in zip(self.fits, w, strict=True)), 0.0) / sum(
+            w, 0.0
+        )
 
     def line_support(self, line: _Line, tol: float, offset_tol: float) -> float:
         """Travel (m) between the first and the last fit on ``line``'s wall: direction (mod
@@ -229,7 +231,7 @@ class _Direction:
         """Fix the reference. Its variance: the fits' noise averages out, the heading error
         they share does not (the smallest heading variance among them stays)."""
         self.shared = min(h for _, _, h in self.fits)
-        self.var = 1.0 / sum(1.0 / r for _, r, _ in self.fits) + self.shared
+        self.var = 1.0 / sum((1.0 / r for _, r, _ in self.fits), 0.0) + self.shared
         self.established = True
         self.fits = []
         self.lines.clear()
@@ -393,10 +395,10 @@ class _ScaleRun:
         if len(run) < 8 or run[-1][0] - run[0][0] < self.cfg.scale_min_run:
             return None
         n = len(run)
-        ms = sum(p[0] for p in run) / n
-        mr = sum(p[1] for p in run) / n
-        sxx = sum((p[0] - ms) ** 2 for p in run)
-        sxy = sum((p[0] - ms) * (p[1] - mr) for p in run)
+        ms = sum((p[0] for p in run), 0.0) / n
+        mr = sum((p[1] for p in run), 0.0) / n
+        sxx = sum(((p[0] - ms) ** 2 for p in run), 0.0)
+        sxy = sum(((p[0] - ms) * (p[1] - mr) for p in run), 0.0)
         return sxy, sxx
 
 
@@ -611,7 +613,7 @@ class HeadingCorrector:
                     self.observe_wall(got[0], got[1] * (1.0 + (got[0] / cfg.fit_phi) ** 6))
                 return
         if walls:
-            self.observe_wall(sum(p for _, p in walls) / len(walls))
+            self.observe_wall(sum((p for _, p in walls), 0.0) / len(walls))
 
     def observe_wall(
         self, phi: float, var: float | None = None, foot: tuple[float, float] | None = None
@@ -693,7 +695,7 @@ class HeadingCorrector:
             return
         if d.prune(tol):
             return  # not yet consistent: outliers dropped, the rest wait for more
-        if sum(1.0 / r for _, r, _ in d.fits) < cfg.dir_info**-2:
+        if sum((1.0 / r for _, r, _ in d.fits), 0.0) < cfg.dir_info**-2:
             return  # not yet precise enough
         lt = cfg.dir_line_tol  # (only fits placed as lines count: WallFit's, not the pairs')
         if (lt is not None and d.lines) and (

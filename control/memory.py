@@ -56,7 +56,7 @@ class DeadEndMemory:
         if abs(math.atan2(math.sin(th - th0), math.cos(th - th0))) < cfg.turn:
             return False
         pts = list(h)
-        dist = sum(math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in itertools.pairwise(pts))
+        dist = sum((math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in itertools.pairwise(pts)), 0.0)
         kmin = min(range(len(pts)), key=lambda i: pts[i][4])
         if dist > cfg.travel or h[kmin][4] > cfg.blocked:
             return False

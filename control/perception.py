@@ -164,8 +164,8 @@ class Perception:
     def freer_side(self, r: list[float]) -> float:
         """+1 if the left half of the used ring sees more range than the right, else -1."""
         ring = self.ring
-        left = sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] > 0.1)
-        right = -sum(r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] < -0.1)
+        left = sum((r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] > 0.1), 0.0)
+        right = -sum((r[k] * ring.s[k] for k in range(len(r)) if ring.s[k] < -0.1), 0.0)
         return 1.0 if left >= right else -1.0
 
     def reset(self) -> None:

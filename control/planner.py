@@ -77,7 +77,7 @@ def remaining_length(path: Sequence[tuple[float, float]], xy: tuple[float, float
         if d < best:
             best, seg, near = d, i, q
     rest = math.dist(near, path[seg + 1])
-    rest += sum(math.dist(path[k], path[k + 1]) for k in range(seg + 1, len(path) - 1))
+    rest += sum((math.dist(path[k], path[k + 1]) for k in range(seg + 1, len(path) - 1)), 0.0)
     return best + rest
 
 

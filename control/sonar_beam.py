@@ -200,7 +200,7 @@ class BeamModel:
         rng: np.random.Generator,
         multipath: MultipathFn | None,
     ) -> FloatArray:
-        n = r.shape[0]
+        n = int(r.shape[0])
         # Fixed draws per call (the cone's order: normals, then dropouts, as it always was).
         gauss = rng.standard_normal(n)
         drop = rng.random(n) < nz.dropout

@@ -123,7 +123,7 @@ class Supervisor:
             raw, avg = raws[k], avgs[k]
             if in_context[k]:
                 raw.append(energies[k])
-                avg.append(sum(raw) / len(raw))
+                avg.append(sum(raw, 0.0) / len(raw))
             else:
                 raw.clear()
                 avg.clear()
@@ -149,5 +149,5 @@ class Supervisor:
             active[k] = a = (state[k] and in_context[k]) or k in always
             if a:
                 on.append(energies[k])
-        v = sum(on)  # eq. 9
+        v = sum(on, 0.0)  # eq. 9
         return SupervisorOutput(active, dict(self.state), v, phase)
