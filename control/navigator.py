@@ -283,6 +283,7 @@ class FusedNavigator:
         self.safety.observe(f.r, odom, dt)  # raw odometry: locally consistent
         u_fused = u
         u = self.safety.limit(odom, u, w)  # stop within the free arc (control/safety.py)
+        w = self.safety.steer(odom, u, w)  # no turning into a surface while stopping
         if cfg.goal_tolerance > 0.0 and rho < cfg.goal_tolerance:
             u = w = 0.0
         per_ctrl: dict[str, ControllerDiag] = {}

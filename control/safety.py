@@ -3,9 +3,11 @@
 Bounds the speed u so that the robot can always stop before the first echo point it would
 touch while following the commanded arc (curvature w/u): with decel a and one control period
 of latency tau, the stop distance u tau + u^2 / 2a must not exceed the free arc length s,
-i.e. u <= a (sqrt(tau^2 + 2 s / a) - tau). w is left alone: the robot is a disc, so turning in
-place never makes contact. Echo points of the last ``keep`` s (a robot turning in place
-ages them slowly) are remembered in the odometry frame, so a box corner that leaves the
+i.e. u <= a (sqrt(tau^2 + 2 s / a) - tau). w is left alone (the robot is a disc, so turning in
+place never makes contact) except while the robot rolls to a stop: then its path bends ever
+tighter, and a turn into a surface waits until it has stopped (``steer``). Echo points of
+the last ``keep`` s (a robot turning in place ages them slowly) are remembered in the
+odometry frame, so a box corner that leaves the
 front discs and falls into the sonar gaps between the 50 and 90 deg discs (or a surface
 lost to specular reflection) still bounds the speed. A surface seen only abeam is
 extrapolated into the 50-90 deg gap (its end is invisible there), and once the free arc is
@@ -52,6 +54,10 @@ class GovernorConfig:
     # exceeds creep_go (echo points are a few cm off the surface; inching on them touches)
     creep_stop: float = 0.06  # m (0 = off)
     creep_go: float = 0.12  # m
+    # no curling in: while the robot rolls to a stop its path bends ever tighter (w / v with v
+    # falling), so a turn towards a surface abeam touches it on the last few cm; the turn waits
+    # until the robot has stopped when that bent stop path touches and a straight one does not
+    curl: bool = True
 
 
 class SafetyGovernor:
@@ -228,3 +234,19 @@ class SafetyGovernor:
         if s <= 0.0:
             return 0.0
         return min(u, a * (math.sqrt(tau * tau + 2.0 * s / a) - tau))
+
+    def steer(self, pose: Pose, u: float, w: float) -> float:
+        """The turn rate to command with speed ``u`` (after ``limit``). Told to stop (u = 0)
+        at the measured speed v, the robot rolls d = v tau + v^2 / 2a more while turning for
+        tau + v / a: along the mean curvature of that stop, not w / v. If that path touches an
+        echo within d and a straight stop does not, w = 0 until the robot has stopped."""
+        cfg, v = self.cfg, self.v
+        if not (cfg.enabled and cfg.curl) or u > 0.0 or w == 0.0 or v < cfg.still_speed:
+            return w
+        a, tau = cfg.decel, cfg.latency
+        d = v * tau + v * v / (2.0 * a)
+        kappa = w * (tau + v / a) / d  # heading turned during the stop over its length
+        bent = self.free_arc(pose, 1.0, kappa, d)
+        if bent >= d:
+            return w
+        return 0.0 if self.free_arc(pose, 1.0, 0.0, d) >= d else w

@@ -139,3 +139,28 @@ def test_a_corner_left_in_the_sonar_gap_is_not_forgotten_while_turning(poses) ->
     for k in range(1, 11):  # drive 0.5 m on: out of blind_reach, dropped
         on.observe(p.features([3.0] * 16).r, (0.05 * k, 0.0, 0.0), 0.1)
     assert on.free_arc((0.5, 0.0, 0.0), 0.3, -0.6) == math.inf
+
+
+def test_no_curling_into_a_surface_while_rolling_to_a_stop(poses) -> None:  # type: ignore[no-untyped-def]
+    """Held at u = 0 while still rolling at 0.2 m/s, a left turn would bend the last ~9 cm of
+    the stop into an echo 0.15 m ahead of the 50 deg disc (trap17-7, ray, planned: turned into
+    a box corner on the rolling stop): the turn waits (w = 0). Turning away, stopped, or with
+    the check off, w is left alone."""
+    p = Perception(poses, PerceptionConfig())
+    r = [3.0] * 16
+    r[1] = 0.15  # the 50 deg disc: an echo 0.31 m from the centre, 5 cm off the body
+
+    def rolling(cfg: GovernorConfig | None = None, v: float = 0.2) -> SafetyGovernor:
+        g = SafetyGovernor(p, cfg)
+        g.observe(p.features([3.0] * 16).r, (0.0, 0.0, 0.0), 0.1)
+        g.observe(p.features(r).r, (0.1 * v, 0.0, 0.0), 0.1)  # speed from odometry: v
+        return g
+
+    pose = (0.02, 0.0, 0.0)
+    g = rolling()
+    assert g.steer(pose, 0.0, 0.6) == 0.0  # the rolling stop would curl into it
+    assert g.steer(pose, 0.0, -0.6) == -0.6  # turning away bends the stop away from it
+    still = rolling(v=0.0)
+    assert still.steer((0.0, 0.0, 0.0), 0.0, 0.6) == 0.6  # stopped: turning in place is free
+    off = rolling(GovernorConfig(curl=False))
+    assert off.steer(pose, 0.0, 0.6) == 0.6
