@@ -139,6 +139,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     from .calibrate import calibrate
 
+    if args.save and args.config is None:
+        print("pioneer-bridge calibrate: --save needs --config FILE", file=sys.stderr)
+        return 2
     cfg = load_config(args.config, cli=_cli_overrides(args))
     setup_logging(cfg.log.level)
     stop = threading.Event()
@@ -160,7 +163,18 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         f"{c.residual:.3f} m, contrast {c.contrast:.1f}x)",
         file=sys.stderr,
     )
-    print(f"[nav]\nrotation_factor = {c.factor:.4f}")
+    literal = f"{c.factor:.4f}"
+    if args.save:
+        from .tomledit import save_value
+
+        try:
+            save_value(args.config, "nav", "rotation_factor", literal)
+        except ConfigError as e:
+            print(f"pioneer-bridge calibrate: not saved: {e}", file=sys.stderr)
+            print(f"[nav]\nrotation_factor = {literal}")
+            return 1
+        print(f"saved nav.rotation_factor = {literal} in {args.config}", file=sys.stderr)
+    print(f"[nav]\nrotation_factor = {literal}")
     return 0
 
 
@@ -263,6 +277,12 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--turn-rate", type=float, default=0.5, help="rad/s (default 0.5)")
     cal.add_argument("--turns", type=float, default=2.2, help="odometric turns (default 2.2)")
     cal.add_argument("--timeout", type=float, default=90.0, help="give up after (s, simulated)")
+    cal.add_argument(
+        "--save",
+        action="store_true",
+        help="also write the factor into the --config file ([nav] rotation_factor; other lines "
+        "and comments kept)",
+    )
     cal.set_defaults(func=cmd_calibrate)
     sch = sub.add_parser("schema", help="print the JSON Schemas of every message")
     sch.set_defaults(func=cmd_schema)
