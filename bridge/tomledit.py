@@ -1,8 +1,9 @@
 """Set one key in a config file in place, keeping every other line and comment
 (`pioneer-bridge calibrate --save`). Python's tomllib only reads, so this edits lines: the
 key's own line in its ``[section]`` is replaced, or the key is added under the section's
-header, or the section is appended. The result must still load (``load_config``) with the
-new value, else nothing is written; the file is replaced atomically."""
+header, or the section is appended. The result must still load (``load_config``: the
+value in range, the file valid TOML), else nothing is written; the file is replaced
+atomically."""
 
 from __future__ import annotations
 
