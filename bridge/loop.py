@@ -46,6 +46,7 @@ log = logging.getLogger(__name__)
 SIP_LEAD = 0.002  # s, fixed schedule: tick this long after the (phase-locked) SIP arrival
 SIP_FALLBACK = 0.005  # s, SIP-triggered: wait this long for a late SIP before ticking without it
 GAP_WINDOW = 30  # SIP intervals used to spot a time-scale mismatch
+OVERRUN_LOG = 10.0  # s (simulated): at most one overrun warning this often
 
 
 def navigator_config(nav: NavSection) -> NavigatorConfig:
@@ -121,6 +122,7 @@ class Daemon:
         self._sip_trigger = cfg.loop.sip_trigger
         lead = min(SIP_FALLBACK, self.period / 20) if self._sip_trigger else SIP_LEAD
         self.schedule = Schedule(self.period, lead=lead)
+        self._overrun_logged = -math.inf
         self.counters = LoopCounters()
         self.robot: RobotState | None = None
         self._sip_t = -math.inf
@@ -186,6 +188,7 @@ class Daemon:
         self.limiter.reset()
         self.robot = None
         self._sip_t = -math.inf
+        self.schedule.resync(self.clock.now())  # building a navigator is not a missed tick
         self._gaps.clear()
         self._new_gaps.clear()
         self._await_restore = self._before_loss is not None
@@ -454,13 +457,32 @@ class Daemon:
             last_tick = now
             self.cycle(now, min(dt, 5 * self.period))
             self.counters.cycles += 1
-            self.schedule.advance(self.clock.now())
+            overruns, done = self.schedule.overruns, self.clock.now()
+            self.schedule.advance(done)
+            if self.schedule.overruns != overruns:
+                self._log_overrun(max(0.0, now - target), done - now, done)
             self.notifier.tick()
             if not ready:
                 self.notifier.ready(f"running; link {self.link.state}")
                 ready = True
             else:
                 self.notifier.status(self._status_line())
+
+    def _log_overrun(self, late: float, took: float, now: float) -> None:
+        """A tick ran more than one period past its slot (``Schedule.advance``): say when and
+        why, at most every OVERRUN_LOG s (the count is in status.loop.overruns)."""
+        if now - self._overrun_logged < OVERRUN_LOG:
+            return
+        self._overrun_logged = now
+        log.warning(
+            "loop overrun #%d: the tick started %.1f ms after its slot and its cycle took %.1f ms "
+            "(period %.0f ms, simulated time x%g); the missed ticks are skipped",
+            self.schedule.overruns,
+            1e3 * late,
+            1e3 * took,
+            1e3 * self.period,
+            self.cfg.loop.time_scale,
+        )
 
     def _status_line(self) -> str:
         st = self.robot

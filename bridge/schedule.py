@@ -34,6 +34,11 @@ class Schedule:
             target = self.next_tick()
         return target
 
+    def resync(self, now: float) -> None:
+        """Skip the slots already past without counting them: work that is not the loop's
+        (the set-up after a (re)connect) is not a missed tick."""
+        self.k = max(self.k, math.ceil((now - self.origin) / self.period))
+
     def align(self, sip_time: float) -> None:
         """Phase-lock: move ticks towards ``sip_time + lead`` (modulo the period)."""
         target = self.next_tick()

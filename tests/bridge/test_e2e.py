@@ -362,6 +362,25 @@ def test_time_scale_mismatch_is_reported(caplog: pytest.LogCaptureFixture) -> No
     assert any("does --time-scale 4 match" in r.getMessage() for r in caplog.records)
 
 
+def test_an_overrun_is_logged_with_what_the_cycle_took(caplog: pytest.LogCaptureFixture) -> None:
+    """50 Hz at 50x real time is a 0.4 ms period: cycles overrun. Each overrun is counted in
+    status and the first is logged with how late the tick was and what its cycle took."""
+    caplog.set_level(logging.WARNING, logger="bridge.loop")
+    url = "sim://office?seed=1&time_scale=50&sip_period=0.02"
+    with run_inproc(url, scale=50.0, cli={"loop": {"rate": 50.0}}) as ip:
+        ip.w.wait_for(
+            lambda _: any("loop overrun #" in r.getMessage() for r in caplog.records),
+            15,
+            "overrun warning",
+        )
+        ip.w.wait_for(lambda w: w.status.loop.overruns >= 1, 15, "overruns in status")
+    recs = [r for r in caplog.records if "loop overrun #" in r.getMessage()]
+    assert "its cycle took" in recs[0].getMessage()
+    assert "(period 20 ms, simulated time x50)" in recs[0].getMessage()
+    # at most one per 10 simulated s: 0.2 s of wall time apart at x50
+    assert all(b.created - a.created > 0.18 for a, b in itertools.pairwise(recs))
+
+
 @pytest.mark.parametrize("rate", [10.0, 50.0])
 def test_status_loop_rate_matches_target(rig_factory, rate: float) -> None:  # type: ignore[no-untyped-def]
     """In real seconds (time scale 1): status.loop.rate_hz (the daemon's own measurement) within

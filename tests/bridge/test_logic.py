@@ -157,6 +157,10 @@ def test_schedule_drift_free_overruns_and_alignment() -> None:
     assert s.overruns == 0
     t = s.advance(5.0 + 0.35)  # next slot was 5.0; we are 3.5 periods late
     assert s.overruns == 1 and math.isclose(t, 5.4)
+    s.resync(6.03)  # set-up work (a reconnect) ran past two slots: skipped, not counted
+    assert s.overruns == 1 and math.isclose(s.next_tick(), 6.1)
+    s.resync(6.05)  # the next slot is still ahead: nothing changes
+    assert math.isclose(s.next_tick(), 6.1)
     s2 = Schedule(0.1, origin=0.0, lead=0.002, gain=0.5)
     for k in range(30):  # SIPs arrive 40 ms after each slot -> ticks move towards them
         s2.align(k * 0.1 + 0.04 + (s2.origin - s2.origin % 0.1))
