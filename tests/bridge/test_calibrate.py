@@ -17,6 +17,14 @@ from sim_firmware.world import load_world
 URL = "sim://office?seed={seed}&time_scale=20"
 
 
+@pytest.fixture(autouse=True)
+def _patient_link(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The firmware thread, the spin and the other test workers share this box: at 20x real
+    time the default 1 s SIP timeout is 50 ms of wall time, and a stall that long under load
+    would read as a lost link (tests/bridge/inproc.py does the same for its robots)."""
+    monkeypatch.setenv("PIONEER_BRIDGE_LINK_SIP_TIMEOUT", "10")
+
+
 @pytest.mark.parametrize("seed", [3, 5])
 def test_calibrate_prints_the_robots_rotation_factor_as_config(
     seed: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
