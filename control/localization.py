@@ -451,6 +451,7 @@ class HeadingCorrector:
         cfg = self.cfg
         self._P = [[1e-6, 0.0, 0.0], [0.0, cfg.drift_sigma**2, 0.0], [0.0, 0.0, self._rot_sigma**2]]
         self.rot = 0.0  # estimated rotation scale error (removed from each turn)
+        self._floor = 0.0  # heading variance the reference last used inherited (_hvar)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
         # the scale pairs' discs (``pair_offsets``: rad off straight ahead / behind) range a
@@ -551,6 +552,12 @@ class HeadingCorrector:
         self.prev = odom
         return self._scaled()
 
+    @property
+    def _hvar(self) -> float:
+        """Variance of the heading against the start frame: the filter's (the heading against
+        the references) or, if larger, the variance the reference last used inherited."""
+        return max(self._P[0][0], self._floor)
+
     def _propagate(self, gx: float, gy: float, ds: float) -> None:
         """EKF prediction of the random covariance for a step (gx, gy) in the world frame:
         F = d(pose')/d(pose) carries the heading variance into position; Q adds the odometry
@@ -564,7 +571,7 @@ class HeadingCorrector:
         x2 = c02 - gy * c22
         y2 = c12 + gx * c22
         q = self.cfg.walk_var * ds
-        h = self._P[0][0]
+        h = self._hvar
         self._cov = [[xx + q, xy, x2], [xy, yy + q, y2], [x2, y2, h]]
 
     def _heading_fixed(self, r: float) -> None:
@@ -576,7 +583,7 @@ class HeadingCorrector:
         self._cov = [
             [r0[0] - c0 * c0 / s, r0[1] - c0 * c1 / s, r0[2] - c0 * c2 / s],
             [r1[0] - c1 * c0 / s, r1[1] - c1 * c1 / s, r1[2] - c1 * c2 / s],
-            [r2[0] - c2 * c0 / s, r2[1] - c2 * c1 / s, self._P[0][0]],
+            [r2[0] - c2 * c0 / s, r2[1] - c2 * c1 / s, self._hvar],
         ]
 
     def _scaled(self) -> Pose:
@@ -636,7 +643,10 @@ class HeadingCorrector:
             if d.established and abs(e := _wrap_grid(psi - d.beta, grid)) <= err:
                 ref, err = d, abs(e)
         z = 0.0 if ref is None else _wrap_grid(psi - ref.beta, grid)  # estimate - reference
-        if ref is not None and z * z > cfg.new_dir_k**2 * (self._P[0][0] + r + ref.var):
+        # the reference's own noise: the heading error it inherited (shared) is common to every
+        # fix against it, so it is no fix's noise; it bounds the heading's variance instead
+        own = 0.0 if ref is None else ref.var - ref.shared
+        if ref is not None and z * z > cfg.new_dir_k**2 * (self._P[0][0] + r + own):
             ref = None  # another direction near this one, not a fix
         if ref is None:
             line = None
@@ -651,9 +661,9 @@ class HeadingCorrector:
             self.rejected += 1
             return
         if cfg.drift_cal:
-            e = -self._update(z, r + ref.var, ref.shared)
+            e = -self._update(z, r + own, ref.shared)
             if e:
-                self._heading_fixed(r + ref.var)
+                self._heading_fixed(r + own)
         else:
             e = -cfg.gain * z
         self.raw = (x, y, _wrap(th + e))
@@ -680,7 +690,7 @@ class HeadingCorrector:
     def _candidate(self, psi: float, th: float, r: float, line: _Line | None = None) -> None:
         """Evidence for a building direction that is not yet a reference (dir_* settings)."""
         cfg = self.cfg
-        s, grid, hh = self.travel, cfg.grid, self._P[0][0]
+        s, grid, hh = self.travel, cfg.grid, self._hvar
         self.dirs = [d for d in self.dirs if d.established or s - d.s0 <= cfg.dir_expire]
         tol = self._dir_tol
         near = [d for d in self.dirs if abs(_wrap_grid(psi - d.beta, grid)) <= tol]
@@ -721,8 +731,9 @@ class HeadingCorrector:
     def _update(self, z: float, r: float, floor: float = 0.0) -> float:
         """Wall fix z = heading error (estimate - reference direction): returns the heading
         error to remove; the drift and rotation-scale estimates take their share (Kalman
-        gain of the 3-state filter). ``floor``: the reference's own heading variance, which
-        every fix against it shares, so the heading variance never falls below it. (No gate
+        gain of the 3-state filter). ``floor``: the heading variance the reference inherited,
+        which every fix against it shares: the filter's own variance is the heading against
+        the references and may fall below it, the absolute one (``_hvar``) does not. (No gate
         here: observe_wall sends a wall beyond new_dir_k sigma to the candidates.)"""
         P = self._P
         sv = P[0][0] + r
@@ -730,10 +741,11 @@ class HeadingCorrector:
         c0, c1, c2 = p0[0], p1[0], p2[0]
         k0, k1, k2 = c0 / sv, c1 / sv, c2 / sv  # the gain
         self._P = [  # P - k col^T, unrolled (per-step path)
-            [max(p0[0] - k0 * c0, floor), p0[1] - k0 * c1, p0[2] - k0 * c2],
+            [p0[0] - k0 * c0, p0[1] - k0 * c1, p0[2] - k0 * c2],
             [p1[0] - k1 * c0, p1[1] - k1 * c1, p1[2] - k1 * c2],
             [p2[0] - k2 * c0, p2[1] - k2 * c1, p2[2] - k2 * c2],
         ]
+        self._floor = floor
         cfg = self.cfg
         lim = cfg.drift_bounds
         self.drift = min(max(self.drift + k1 * z, -lim), lim)
