@@ -260,3 +260,31 @@ def test_an_odometry_jump_is_a_new_frame_not_motion() -> None:
     hc.update((30.0, 4.0, 1.0))  # the robot was power-cycled or replaced
     assert hc.travel == 0.0
     assert hc.pose == (30.0, 4.0, 1.0)
+
+
+def test_a_reference_set_after_a_turn_bounds_the_covariance_not_each_fix() -> None:
+    """A half turn in place first (2.5 % wheelbase prior: heading sd about 4.5 deg), then a
+    reference is learned along a wall. That inherited error is common to every fix against the
+    reference: it stays in the pose covariance, but the fixes, 1 deg each, soon agree to well
+    under it, so one 2 deg fix moves the heading a little (not by half), and a wall 9 deg off
+    (a neighbouring building direction) is not taken for a fix."""
+    hc = HeadingCorrector()
+    hc.update((0.0, 0.0, 0.0))
+    th = 0.0
+    while th < math.pi:
+        th += 0.05
+        hc.update((0.0, 0.0, th))
+    inherited = hc.covariance[2][2]
+    assert math.radians(4.0) < math.sqrt(inherited) < math.radians(5.0)
+    rng = random.Random(5)
+    for i in range(1, 60):
+        hc.update((-0.03 * i, 0.0, th))  # straight on, along the wall
+        hc.observe_wall(rng.gauss(0.0, math.radians(1.0)), math.radians(1.0) ** 2, (0.0, 1.0))
+    assert [d.established for d in hc.dirs] == [True]
+    assert hc.covariance[2][2] >= 0.99 * inherited  # the start-frame heading is no surer
+    before = hc.pose[2]
+    hc.observe_wall(math.radians(2.0), math.radians(1.0) ** 2, (0.0, 1.0))
+    assert 0.0 < abs(math.remainder(hc.pose[2] - before, 2 * math.pi)) < math.radians(0.5)
+    before = hc.pose[2]
+    hc.observe_wall(math.radians(9.0), math.radians(1.0) ** 2, (0.0, 1.0))
+    assert hc.pose[2] == before and len(hc.dirs) == 2
