@@ -129,6 +129,11 @@ def _drain(q: queue.SimpleQueue[bytes]) -> list[bytes]:
             return out
 
 
+# not beside another worker's robots: this in-process daemon runs MCL at 5x real time, and
+# starved of CPU it integrates longer odometry steps between updates, so MCL's particle cloud
+# ends wider (sd 0.040-0.055 m alone, up to 0.068 m with two busy cores beside it) and the
+# claim's 3-sigma bound crosses the 0.25 m tolerance: "reached_uncertain", an honest answer
+@pytest.mark.serial
 def test_goal_by_cairn_name_is_reached_on_the_true_pose_with_map_and_path(
     mapd: MapDaemon,
 ) -> None:
