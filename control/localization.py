@@ -209,9 +209,8 @@ class _Direction:
 
     def _mean(self) -> None:
         w = [1.0 / (r + h) for _, r, h in self.fits]
-        self.beta = sum((p * wi for (p, _, _), wi in zip(self.fits, w, strict=True)), 0.0) / sum(
-            w, 0.0
-        )
+        num = sum((p * wi for (p, _, _), wi in zip(self.fits, w, strict=True)), 0.0)
+        self.beta = num / sum(w, 0.0)
 
     def line_support(self, line: _Line, tol: float, offset_tol: float) -> float:
         """Travel (m) between the first and the last fit on ``line``'s wall: direction (mod
@@ -661,7 +660,8 @@ class HeadingCorrector:
             self.rejected += 1
             return
         if cfg.drift_cal:
-            e = -self._update(z, r + own, ref.shared)
+            self._floor = ref.shared
+            e = -self._update(z, r + own)
             if e:
                 self._heading_fixed(r + own)
         else:
@@ -728,13 +728,12 @@ class HeadingCorrector:
         P[0][1] = P[1][0] = r0[1]
         P[0][2] = P[2][0] = r0[2]
 
-    def _update(self, z: float, r: float, floor: float = 0.0) -> float:
+    def _update(self, z: float, r: float) -> float:
         """Wall fix z = heading error (estimate - reference direction): returns the heading
         error to remove; the drift and rotation-scale estimates take their share (Kalman
-        gain of the 3-state filter). ``floor``: the heading variance the reference inherited,
-        which every fix against it shares: the filter's own variance is the heading against
-        the references and may fall below it, the absolute one (``_hvar``) does not. (No gate
-        here: observe_wall sends a wall beyond new_dir_k sigma to the candidates.)"""
+        gain of the 3-state filter). The filter's variance is the heading against the
+        references: it may fall below what the reference inherited (``_hvar`` keeps that). (No
+        gate here: observe_wall sends a wall beyond new_dir_k sigma to the candidates.)"""
         P = self._P
         sv = P[0][0] + r
         p0, p1, p2 = P
@@ -745,7 +744,6 @@ class HeadingCorrector:
             [p1[0] - k1 * c0, p1[1] - k1 * c1, p1[2] - k1 * c2],
             [p2[0] - k2 * c0, p2[1] - k2 * c1, p2[2] - k2 * c2],
         ]
-        self._floor = floor
         cfg = self.cfg
         lim = cfg.drift_bounds
         self.drift = min(max(self.drift + k1 * z, -lim), lim)

@@ -363,7 +363,7 @@ def test_time_scale_mismatch_is_reported(caplog: pytest.LogCaptureFixture) -> No
 
 
 # a load test (it overloads the daemon on purpose): beside other workers the firmware thread
-# at 50x starved the daemon's for seconds, and its shutdown outlived the 10 s join (1 full run)
+# at 50x starved the daemon's thread for seconds; its shutdown outlived the 10 s join (1 run)
 @pytest.mark.serial
 def test_an_overrun_is_logged_with_what_the_cycle_took(caplog: pytest.LogCaptureFixture) -> None:
     """50 Hz at 50x real time is a 0.4 ms period: cycles overrun. Each overrun is counted in

@@ -134,9 +134,10 @@ def test_goal_by_cairn_name_is_reached_on_the_true_pose_with_map_and_path(
 ) -> None:
     w = mapd.w
     # a 0.30 m tolerance for the claim (the true pose is still held to 0.25 m below): in this
-    # daemon MCL's cloud ends with an sd of 0.040-0.069 m (the bench's runs: 0.022-0.048 m), so
-    # at 0.25 m the 3-sigma bound (0.05 m + 3 sd) crosses the tolerance in some runs and the
-    # honest outcome is reached_uncertain; the claim's rule has tests of its own
+    # daemon MCL's cloud ends with an sd of 0.040-0.069 m (the lab harness, same map and goal:
+    # 0.033-0.039 m; left open), so at 0.25 m the 3-sigma bound (0.05 m + 3 sd) crosses the
+    # tolerance in some runs and the honest outcome is reached_uncertain; the claim's rule has
+    # tests of its own
     rep = GoalReply.model_validate_json(mapd.query("goal", {"name": "Goal1", "tolerance": 0.3}))
     assert rep.accepted and rep.id and rep.name == "Goal1"
     assert (rep.x, rep.y) == (5.0, 5.5)  # the Cairn's pose, mm -> m
