@@ -1,33 +1,34 @@
-"""Would a compiled core pay? The control step, pure Python vs compiled by mypyc, same source.
+"""The compiled install against the pure one: the control step, same source, both builds.
 
     python -m bench.compiled [--quick] [--steps N] [--rounds R]
 
-Issue 13 asks to cut the cold control step with tables, fewer allocations, "or a compiled core
-if one clearly pays". mypyc (shipped with mypy, a dev dependency) compiles the type-annotated
-modules as they are, so there is no second implementation to keep in step. This copies
-``protocol/``, ``control/``, ``sim_firmware/`` and ``bench/`` to a temporary directory,
-compiles ``control/`` there (about 90 s, needs a C compiler and the Python headers), then runs
+``HATCH_BUILD_HOOK_ENABLE_MYPYC=1 pip install .`` compiles ``control/`` with mypyc (the
+pyproject's build hook, docs/compiled.md); this builds exactly that wheel into a temporary
+directory (about 90 s, needs a C compiler and the Python headers), unpacks it beside a copy of
+``bench/``, checks that the compiled navigator's outputs are bit-identical to the pure one's
+(``bench.step_digest``: u, w, pose and covariance of every step of two office runs), then runs
 ``bench.control_duty`` in the repository and in the copy, alternately (``--rounds`` times each),
 and prints each figure side by side with the ratio of the medians. Nothing in the repository is
-compiled or changed; the compiled copy is deleted at the end.
+compiled or changed; the build is deleted at the end.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 
 from .figures import JSON_TAG, Figure, emit
 from .machine import base_parser, print_header
 
 ROOT = Path(__file__).resolve().parent.parent
-TREES = ("protocol", "control", "sim_firmware", "bench")
 KEYS = {
     "control.step.hot": "back to back",
     "control.step.50hz": "one per 20 ms",
@@ -36,25 +37,53 @@ KEYS = {
 }
 
 
+SOURCES = ("pyproject.toml", "README.md", "protocol", "sim_firmware", "control", "bridge")
+
+
 def compiled_copy(dest: Path) -> float:
-    """Copy the sources to ``dest`` and compile ``control/`` there; returns the build seconds."""
+    """Build the compiled wheel from a copy of the sources (the mypyc hook moves the project's
+    pyproject.toml aside while it runs) and unpack it, with ``bench/``, in ``dest/built``;
+    returns the build seconds."""
+    src, wheels = dest / "src", dest / "wheel"
     skip = shutil.ignore_patterns("__pycache__", "*.so", "build")
-    for name in TREES:
-        shutil.copytree(ROOT / name, dest / name, ignore=skip)
+    src.mkdir()
+    for name in SOURCES:
+        if (ROOT / name).is_dir():
+            shutil.copytree(ROOT / name, src / name, ignore=skip)
+        else:
+            shutil.copy2(ROOT / name, src / name)
     t0 = time.perf_counter()
-    # no pyproject.toml in dest: mypyc type-checks with mypy's defaults, then builds in place
     r = subprocess.run(
-        [sys.executable, "-m", "mypyc", "control/"],
-        cwd=dest,
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(wheels), str(src)],
+        env={**os.environ, "HATCH_BUILD_HOOK_ENABLE_MYPYC": "1"},
         capture_output=True,
         text=True,
         check=False,
     )
+    took = time.perf_counter() - t0
     if r.returncode != 0:
-        raise RuntimeError(f"mypyc failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}")
-    if not list((dest / "control").glob("navigator.*.so")):
-        raise RuntimeError("mypyc built no control/navigator extension")
-    return time.perf_counter() - t0
+        raise RuntimeError(f"compiled build failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}")
+    (whl,) = wheels.glob("*.whl")
+    built = dest / "built"
+    with zipfile.ZipFile(whl) as z:
+        z.extractall(built)
+    if not list((built / "control").glob("navigator.*.so")):
+        raise RuntimeError("the compiled wheel holds no control/navigator extension")
+    shutil.copytree(ROOT / "bench", built / "bench", ignore=skip)
+    return took
+
+
+def digest(cwd: Path) -> str:
+    """``bench.step_digest`` run in ``cwd`` (the build found first on the path there)."""
+    r = subprocess.run(
+        [sys.executable, "-m", "bench.step_digest"],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, "PYTHONPATH": str(cwd)},
+    )
+    return r.stdout.strip()
 
 
 def duty(cwd: Path, steps: int) -> dict[str, float]:
@@ -85,11 +114,18 @@ def main(argv: list[str] | None = None) -> int:
     print_header(f"control step, pure Python vs mypyc, {steps} steps per mode, {rounds} round(s)")
     with tempfile.TemporaryDirectory(prefix="pioneer-compiled-") as tmp:
         build = compiled_copy(Path(tmp))
-        print(f"mypyc build of control/: {build:.0f} s")
+        built = Path(tmp) / "built"
+        print(f"compiled wheel (mypyc, control/): built in {build:.0f} s")
+        pure_d, comp_d = digest(ROOT), digest(built)
+        same = pure_d == comp_d
+        print(f"step outputs, pure vs compiled: {'bit-identical' if same else 'DIFFER'} ({pure_d})")
+        if not same:
+            print(f"  compiled: {comp_d}")
+            return 1
         runs: dict[str, list[dict[str, float]]] = {"pure": [], "compiled": []}
         for _ in range(rounds):  # alternate, so drift in the machine's load hits both alike
             runs["pure"].append(duty(ROOT, steps))
-            runs["compiled"].append(duty(Path(tmp), steps))
+            runs["compiled"].append(duty(built, steps))
     for key, what in KEYS.items():
         pure = statistics.median(r[key] for r in runs["pure"])
         comp = statistics.median(r[key] for r in runs["compiled"])

@@ -17,6 +17,7 @@ from typing import Any
 from .access import access_json5, exposure_warning
 from .config import BridgeConfig, ConfigError, example_toml, load_config
 from .logsetup import setup_logging
+from .version import control_build
 
 log = logging.getLogger("bridge")
 DEMO_MODULE = "sim_firmware.lab.demo"  # the lab, not installed on a robot
@@ -108,7 +109,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     log.info(
-        "pioneer-bridge on %s, key prefix %s, zenoh %s listen=%s connect=%s, %g Hz, time x%g",
+        "pioneer-bridge on %s, key prefix %s, zenoh %s listen=%s connect=%s, %g Hz, time x%g, "
+        "control %s",
         cfg.robot.port,
         cfg.key_prefix,
         cfg.zenoh.mode,
@@ -116,6 +118,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         cfg.zenoh.connect,
         cfg.loop.rate,
         cfg.loop.time_scale,
+        control_build(),
     )
     if cfg.access.enabled:
         log.info(

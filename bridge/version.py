@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from importlib import metadata
+from importlib import metadata, util
 
 from .messages import SCHEMA_VERSION
 
@@ -13,7 +13,15 @@ def version_text() -> str:
         v = metadata.version("pioneer-bridge")
     except metadata.PackageNotFoundError:
         v = "unknown (not installed)"
-    return f"pioneer-bridge {v} (Zenoh API schema {SCHEMA_VERSION})"
+    return f"pioneer-bridge {v} (Zenoh API schema {SCHEMA_VERSION}, control: {control_build()})"
+
+
+def control_build(module: str = "control.navigator") -> str:
+    """Which build of control/ this process would import: ``pure`` (the source) or ``mypyc``
+    (the compiled install's extension modules, docs/compiled.md); found without importing it."""
+    spec = util.find_spec(module)
+    origin = spec.origin if spec is not None else None
+    return "pure" if origin is None or origin.endswith(".py") else "mypyc"
 
 
 def add_version_flag(ap: argparse.ArgumentParser) -> None:

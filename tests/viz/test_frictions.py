@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import configparser
 import importlib
+import importlib.machinery
 import re
 import shlex
 import socket
@@ -15,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from bridge.cli import main as bridge_main
+from bridge.version import control_build
 from sim_firmware.launch import PY
 from tests.bridge.conftest import free_port
 from tests.bridge.procs import start_daemon, watcher
@@ -139,7 +141,7 @@ def test_second_daemon_on_the_same_endpoint_says_what_to_do(tmp_path: Path) -> N
     assert "--listen" in r.stderr and ".rs" not in r.stderr and "/root/" not in r.stderr
 
 
-VERSION = r"pioneer-bridge \d+\.\d+\.\d+ \(Zenoh API schema \d+\.\d+\)"
+VERSION = r"pioneer-bridge \d+\.\d+\.\d+ \(Zenoh API schema \d+\.\d+, control: pure\)"
 
 
 def test_version() -> None:
@@ -148,6 +150,23 @@ def test_version() -> None:
     argv = [PY, "-m", "bridge", "--version"]
     r = subprocess.run(argv, capture_output=True, text=True, timeout=30)
     assert r.returncode == 0 and re.search(VERSION, r.stdout)
+
+
+def test_version_says_which_build_of_control_runs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`--version` names the control build: the source tree is pure; a package whose module is
+    an extension (as the compiled install lays it out, docs/compiled.md) reads as mypyc."""
+    assert control_build() == "pure"
+    pkg = tmp_path / "built_ctl"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    (pkg / f"navigator{suffix}").write_bytes(b"")  # found, never loaded
+    (pkg / "plain.py").write_text("")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert control_build("built_ctl.navigator") == "mypyc"
+    assert control_build("built_ctl.plain") == "pure"
 
 
 @pytest.mark.parametrize(
