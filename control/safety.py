@@ -12,7 +12,8 @@ front discs and falls into the sonar gaps between the 50 and 90 deg discs (or a 
 lost to specular reflection) still bounds the speed. A surface seen only abeam is
 extrapolated into the 50-90 deg gap (its end is invisible there), and once the free arc is
 nearly used up the robot only turns until it opens up again (no creeping on echo points
-that lie a few cm off the real surface).
+that lie a few cm off the real surface). An echo point the disc already touches blocks only
+a motion towards it: a robot that ended up against a wall may always drive away from it.
 """
 
 from __future__ import annotations
@@ -208,6 +209,8 @@ class SafetyGovernor:
                 if rc * psi + h <= 0.0:
                     continue
                 sh = rc * psi - h
+            if sh < 0.0 and px <= 0.0:
+                continue  # touched already, and the motion starts away from it (no deeper)
             if sh < best:
                 best = sh
         return max(best, 0.0)

@@ -50,6 +50,24 @@ def test_stops_before_a_wall_ahead(poses) -> None:  # type: ignore[no-untyped-de
     assert g.limit((0.0, 0.0, 0.0), 0.0, 1.0) == 0.0  # turning in place is not limited
 
 
+def test_a_robot_touching_a_wall_may_drive_away_from_it(poses) -> None:  # type: ignore[no-untyped-def]
+    """Echo points inside the disc (a wall 1 cm from the body, sonar noise) block only a motion
+    towards them: facing away, straight or turning, the arc is free; facing the wall it is
+    not. (Before: every motion was blocked, and the robot spun in place until its time ran out,
+    seen on classic polaroid runs.)"""
+    p = Perception(poses, PerceptionConfig())
+    g = SafetyGovernor(p)
+    ranges = [3.0] * 16
+    ranges[7] = ranges[8] = 0.109  # the two right discs: the wall at y = -0.245, rm = 0.26
+    g.observe(p.features(ranges).r, (0.0, 0.0, 0.0), 0.1)
+    assert g.free_arc((0.0, 0.0, -0.5 * math.pi), 0.3, 0.0) == 0.0  # into the wall
+    assert g.free_arc((0.0, 0.0, 0.5 * math.pi), 0.3, 0.0) == math.inf  # away from it
+    assert g.free_arc((0.0, 0.0, 0.5 * math.pi), 0.3, 0.5) == math.inf  # away, curving
+    assert g.free_arc((0.0, 0.0, 0.5 * math.pi), 0.3, -0.5) == math.inf
+    assert g.limit((0.0, 0.0, 0.5 * math.pi), 0.3, 0.0) == pytest.approx(0.3)
+    assert g.limit((0.0, 0.0, -0.5 * math.pi), 0.3, 0.0) == 0.0
+
+
 def test_parallel_corridor_walls_do_not_brake(poses) -> None:  # type: ignore[no-untyped-def]
     p = Perception(poses, PerceptionConfig())
     g = SafetyGovernor(p, GovernorConfig())
