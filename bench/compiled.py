@@ -7,9 +7,10 @@ pyproject's build hook, docs/compiled.md); this builds exactly that wheel into a
 directory (about 90 s, needs a C compiler and the Python headers), unpacks it beside a copy of
 ``bench/``, checks that the compiled navigator's outputs are bit-identical to the pure one's
 (``bench.step_digest``: u, w, pose and covariance of every step of two office runs), then runs
-``bench.control_duty`` in the repository and in the copy, alternately (``--rounds`` times each),
-and prints each figure side by side with the ratio of the medians. Nothing in the repository is
-compiled or changed; the build is deleted at the end.
+``bench.control_duty`` and ``bench.bench_control``'s step figure in the repository and in the
+copy, alternately (``--rounds`` times each), and prints each figure side by side with the
+ratio of the medians. Nothing in the repository is compiled or changed; the build is deleted
+at the end.
 """
 
 from __future__ import annotations
@@ -29,7 +30,9 @@ from .figures import JSON_TAG, Figure, emit
 from .machine import base_parser, print_header
 
 ROOT = Path(__file__).resolve().parent.parent
+OFFICE = "control.step.office"
 KEYS = {
+    OFFICE: "back to back on the office sweeps (bench_control, 20000 steps)",
     "control.step.hot": "back to back",
     "control.step.50hz": "one per 20 ms",
     "control.step.10hz": "one per 100 ms (the daemon's pace)",
@@ -104,6 +107,16 @@ def duty(cwd: Path, steps: int) -> dict[str, float]:
     return out
 
 
+def office_step(cwd: Path) -> float:
+    """``bench.bench_control``'s step figure in ``cwd``: median us of 20000 back-to-back steps
+    on the recorded office sweeps."""
+    code = "from bench.bench_control import bench_step; print(bench_step(20000)[0])"
+    r = subprocess.run(
+        [sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, check=True
+    )
+    return float(r.stdout.strip().splitlines()[-1])
+
+
 def main(argv: list[str] | None = None) -> int:
     p = base_parser(__doc__)
     p.add_argument("--steps", type=int, default=None, help="steps per mode (default 300)")
@@ -124,8 +137,10 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         runs: dict[str, list[dict[str, float]]] = {"pure": [], "compiled": []}
         for _ in range(rounds):  # alternate, so drift in the machine's load hits both alike
-            runs["pure"].append(duty(ROOT, steps))
-            runs["compiled"].append(duty(built, steps))
+            for name, tree in (("pure", ROOT), ("compiled", built)):
+                figures = duty(tree, steps)
+                figures[OFFICE] = office_step(tree)
+                runs[name].append(figures)
     for key, what in KEYS.items():
         pure = statistics.median(r[key] for r in runs["pure"])
         comp = statistics.median(r[key] for r in runs["compiled"])
