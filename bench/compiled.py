@@ -2,15 +2,15 @@
 
     python -m bench.compiled [--quick] [--steps N] [--rounds R]
 
-``HATCH_BUILD_HOOK_ENABLE_MYPYC=1 pip install .`` compiles ``control/`` with mypyc (the
-pyproject's build hook, docs/compiled.md); this builds exactly that wheel into a temporary
-directory (about 90 s, needs a C compiler and the Python headers), unpacks it beside a copy of
-``bench/``, checks that the compiled navigator's outputs are bit-identical to the pure one's
-(``bench.step_digest``: u, w, pose and covariance of every step of two office runs), then runs
-``bench.control_duty`` and ``bench.bench_control``'s step figure in the repository and in the
-copy, alternately (``--rounds`` times each), and prints each figure side by side with the
-ratio of the medians. Nothing in the repository is compiled or changed; the build is deleted
-at the end.
+``HATCH_BUILD_HOOK_ENABLE_MYPYC=1 HATCH_BUILD_CLEAN_HOOKS_AFTER=1 pip install .`` compiles
+``control/`` with mypyc (the pyproject's build hook, docs/compiled.md); this builds that wheel
+from a copy of the sources into a temporary directory (about 90 s, needs a C compiler and the
+Python headers), unpacks it beside a copy of ``bench/``, checks that the compiled navigator's
+outputs are bit-identical to the pure one's (``bench.step_digest``: u, w, pose and covariance
+of every step of two office runs), then runs ``bench.control_duty`` and ``bench.bench_control``'s
+step figure in the repository and in the copy, alternately (``--rounds`` times each), and prints
+each figure side by side with the ratio of the medians. Nothing in the repository is compiled
+or changed; the build is deleted at the end.
 """
 
 from __future__ import annotations
