@@ -76,30 +76,22 @@ def compiled_copy(dest: Path) -> float:
     return took
 
 
+def python_in(cwd: Path, *args: str) -> str:
+    """stdout of ``python *args`` run in ``cwd``: ``-m`` and ``-c`` put ``cwd`` first on the
+    path, so the build found there (the source tree or the unpacked wheel) is the one timed."""
+    r = subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True, check=True)
+    return r.stdout
+
+
 def digest(cwd: Path) -> str:
-    """``bench.step_digest`` run in ``cwd`` (the build found first on the path there)."""
-    r = subprocess.run(
-        [sys.executable, "-m", "bench.step_digest"],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        check=True,
-        env={**os.environ, "PYTHONPATH": str(cwd)},
-    )
-    return r.stdout.strip()
+    """``bench.step_digest`` of the build in ``cwd``."""
+    return python_in(cwd, "-m", "bench.step_digest").strip()
 
 
 def duty(cwd: Path, steps: int) -> dict[str, float]:
     """One ``bench.control_duty`` run in ``cwd``: figure key -> median (us)."""
-    r = subprocess.run(
-        [sys.executable, "-m", "bench.control_duty", "--steps", str(steps)],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
     out: dict[str, float] = {}
-    for line in r.stdout.splitlines():
+    for line in python_in(cwd, "-m", "bench.control_duty", "--steps", str(steps)).splitlines():
         if line.startswith(JSON_TAG):
             d = json.loads(line[len(JSON_TAG) :])
             if d.get("key") in KEYS and d.get("stats"):
@@ -111,10 +103,7 @@ def office_step(cwd: Path) -> float:
     """``bench.bench_control``'s step figure in ``cwd``: median us of 20000 back-to-back steps
     on the recorded office sweeps."""
     code = "from bench.bench_control import bench_step; print(bench_step(20000)[0])"
-    r = subprocess.run(
-        [sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, check=True
-    )
-    return float(r.stdout.strip().splitlines()[-1])
+    return float(python_in(cwd, "-c", code).strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:
