@@ -210,6 +210,11 @@ class NavSection(_Section):
     wall_fit: bool | None = _loc(
         "wall_fit", None, "localisation: wall angle fitted on all discs (unset: per sonar_model)"
     )
+    side_fit: bool | None = _loc(
+        "side_fit",
+        None,
+        "localisation: wall angle from side discs along runs (unset: per sonar_model)",
+    )
     drift_cal: bool = _loc("drift_cal", True, "localisation: heading drift per m estimated")
     scale_fix: bool = _loc("scale_fix", True, "localisation: wheel scale estimated on walls")
     rotation_factor: float | None = Field(

@@ -126,6 +126,16 @@ class HeadingFixConfig:
     # grows with the displacement from the start, shrunk by the scale fix's evidence)
     walk_var: float = 0.003**2
     scale_sigma: float = 0.015
+    # wall angle from a side disc's range along a straight run (PROPOSAL, docs/localization.md):
+    # a straight wall at phi to the motion changes the +-90 deg disc's range by sin(phi) per
+    # metre (the perpendicular distance, whatever the lobe: the normal is inside it), so the
+    # slope of range against odometric travel over side_window m gives phi with ~0.5 deg sd
+    # (range noise over a metre) where one sweep's fit gives 1-5 deg
+    side_fit: bool | None = None  # None: per sonar model (_MODEL_FIT)
+    side_window: float = 1.0
+    side_turn: float = math.radians(10.0)  # heading change that ends a run
+    side_jump: tuple[float, float] = (0.08, 0.03)  # m + fraction of range: another surface
+    side_min_sigma: float = math.radians(0.3)  # floor on the fit's sd (wall, odometry)
 
 
 _Disc = tuple[int, float, float, float, tuple[float, float], tuple[float, float]]
@@ -138,18 +148,21 @@ _Line = tuple[float, float, float]  # a fit's wall: direction mod pi, offset, tr
 _MODEL_FIT: dict[str, dict[str, Any]] = {
     "cone": {
         "wall_fit": True,
+        "side_fit": False,
         "fit_min_sigma": math.radians(1.0),
         "fit_min_discs": 3,
         "dir_tol": math.radians(4.0),
     },
     "ray": {
         "wall_fit": True,
+        "side_fit": False,
         "fit_min_sigma": math.radians(0.5),
         "fit_min_discs": 3,
         "dir_tol": math.radians(4.0),
     },
     "polaroid": {
         "wall_fit": True,
+        "side_fit": True,
         "fit_min_sigma": math.radians(5.0),
         "fit_min_discs": 2,
         "dir_tol": math.radians(8.0),
@@ -401,6 +414,84 @@ class _ScaleRun:
         return sxy, sxx
 
 
+class SideRun:
+    """One side disc's range against the odometric travel of a straight run (``side_*``
+    settings); ``add`` returns (phi, variance) each time side_window m of one wall are in.
+
+    A wall at phi to the motion (left side: side = +1) is at r = d - side (x_d sin phi +
+    y_d cos phi) from the disc at (x_d, y_d), while the centre's distance d falls by side sin
+    phi per metre. Turning by D from the run's start heading (phi = phi0 + D) adds side (A +
+    x_d D) to the range (A: the integral of D over the travel, to first order), which is
+    taken out, so the slope of the corrected range against travel is -side sin phi0."""
+
+    __slots__ = ("active", "area", "cfg", "last", "n", "s", "s0", "side", "sums", "th", "x")
+
+    def __init__(self, cfg: HeadingFixConfig, side: int, x: float) -> None:
+        self.cfg, self.side, self.x = cfg, side, x
+        self.active = False  # a run is on (it spans windows)
+        self.s = self.th = self.area = 0.0  # since the run's start: travel, turn, its integral
+        self.last = 0.0  # the run's last corrected range
+        self.n = 0  # readings in the current window, from travel s0
+        self.s0 = 0.0
+        self.sums = [0.0, 0.0, 0.0, 0.0, 0.0]  # of s, r, s^2, s r, r^2 (corrected ranges)
+
+    def _start(self) -> None:
+        self.active = True
+        self.s = self.th = self.area = 0.0
+        self.n = 0
+
+    def add(self, ds: float, dth: float, r: float | None) -> tuple[float, float] | None:
+        cfg = self.cfg
+        if self.active:
+            if ds < 0.0 or abs(self.th + dth) > cfg.side_turn:
+                self.active = False  # reversing or turning: the run ends
+            else:
+                self.area += (self.th + 0.5 * dth) * ds
+                self.s += ds
+                self.th += dth
+        if r is None or r >= cfg.fit_range:
+            return None  # stale, no echo or too far
+        if not self.active:
+            self._start()
+        rc = r + self.side * (self.area + self.x * self.th)
+        n, (ss, sr, sss, ssr, srr) = self.n, self.sums
+        pred = self.last
+        if n >= 2:  # along the window's line
+            den = n * sss - ss * ss
+            t = (n * ssr - ss * sr) / den if den > 1e-12 else 0.0
+            pred = (sr - t * ss) / n + t * self.s
+        if self.s > 0.0 and abs(rc - pred) > cfg.side_jump[0] + cfg.side_jump[1] * r:
+            self._start()  # a door, a corner, a box: another surface, a new run from here
+            rc, n = r, 0
+        self.last = rc
+        if n == 0:
+            self.s0 = self.s
+            self.sums = [0.0, 0.0, 0.0, 0.0, 0.0]
+        s = self.s
+        sums = self.sums
+        sums[0] += s
+        sums[1] += rc
+        sums[2] += s * s
+        sums[3] += s * rc
+        sums[4] += rc * rc
+        self.n = n = n + 1
+        if n < 8 or s - self.s0 < cfg.side_window:
+            return None
+        ss, sr, sss, ssr, srr = sums
+        sxx = sss - ss * ss / n
+        sxy = ssr - ss * sr / n
+        syy = srr - sr * sr / n
+        t = sxy / sxx
+        res = max(syy - t * sxy, 0.0)
+        self.n = 0  # the next window shares no reading with this one (the run goes on)
+        sigma = cfg.range_sigma[0] + cfg.range_sigma[1] * sr / n  # sonar noise at the wall
+        sig2 = max(res / (n - 2), sigma * sigma)
+        if sig2 > (2.0 * sigma) ** 2 + 1e-4 or abs(t) >= 0.5:
+            return None  # not one straight surface
+        phi = -self.side * math.asin(t) + self.th  # at the run's end
+        return phi, sig2 / sxx / (1.0 - t * t) + cfg.side_min_sigma**2
+
+
 class HeadingCorrector:
     def __init__(
         self,
@@ -420,6 +511,12 @@ class HeadingCorrector:
         self._pair_offsets = pair_offsets
         self.wall_fit: WallFit | None = None
         self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)
+        # the +-90 deg discs: (index, side, x, y) for the side runs
+        self._side_discs: list[tuple[int, int, float, float]] = [
+            (i, 1 if p.heading > 0 else -1, p.x, p.y)
+            for i, p in enumerate(sonar_poses or ())
+            if abs(abs(p.heading) - 0.5 * math.pi) < math.radians(5.0)
+        ]
         if self.cfg.wall_fit and sonar_poses is not None:
             self.wall_fit = WallFit(sonar_poses, self.cfg)
             if self.cfg.front_fit:
@@ -453,6 +550,8 @@ class HeadingCorrector:
         self._floor = 0.0  # heading variance the reference last used inherited (_hvar)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
+        self._side_runs = [SideRun(self.cfg, d[1], d[2]) for d in self._side_discs]
+        self._side_last = [math.nan] * len(self._side_discs)  # a repeated value is stale
         # the scale pairs' discs (``pair_offsets``: rad off straight ahead / behind) range a
         # square surface along the lobe ray nearest its normal: r = d / cos(max(0, off -
         # half-angle)), so r changes by that factor times the true distance (ray: 1.5 %)
@@ -601,6 +700,8 @@ class HeadingCorrector:
         ~30x a lateral pair's information), else from the lateral pairs' mean. ``turn_rate``
         (rad/s): no fix while turning faster than ``fit_turn``."""
         cfg = self.cfg
+        if cfg.side_fit:
+            self._observe_sides(ranges)
         if abs(turn_rate) > cfg.fit_turn:
             return
         walls = [w for w in walls if abs(w[1]) <= cfg.fit_phi_max]
@@ -620,6 +721,16 @@ class HeadingCorrector:
                 return
         if walls:
             self.observe_wall(sum((p for _, p in walls), 0.0) / len(walls))
+
+    def _observe_sides(self, ranges: Sequence[float]) -> None:
+        """The side runs (``side_window``): a fix from each run that completes a window."""
+        for k, (i, side, x, y) in enumerate(self._side_discs):
+            r = float(ranges[i])
+            fresh = r != self._side_last[k]  # a repeated value is no new reading
+            self._side_last[k] = r
+            got = self._side_runs[k].add(self.last_fwd, self.last_dth, r if fresh else None)
+            if got is not None:
+                self.observe_wall(got[0], got[1], (x, y + side * r))
 
     def observe_wall(
         self, phi: float, var: float | None = None, foot: tuple[float, float] | None = None

@@ -9,9 +9,10 @@ from collections.abc import Sequence
 import numpy as np
 import pytest
 
-from control.localization import HeadingCorrector, HeadingFixConfig, WallFit
+from control.localization import HeadingCorrector, HeadingFixConfig, SideRun, WallFit
 from control.perception import Perception, PerceptionConfig
 from protocol import params_for
+from sim_firmware.sonar import SonarModel, SonarNoise
 from sim_firmware.world import World
 
 from .conftest import Segment, emulator_sonar, walls_world
@@ -288,3 +289,41 @@ def test_a_reference_set_after_a_turn_bounds_the_covariance_not_each_fix() -> No
     before = hc.pose[2]
     hc.observe_wall(math.radians(9.0), math.radians(1.0) ** 2, (0.0, 1.0))
     assert hc.pose[2] == before and len(hc.dirs) == 2
+
+
+@pytest.mark.parametrize("model", ["cone", "ray", "polaroid"])
+def test_a_side_disc_run_gives_the_wall_angle_on_every_sonar_model(model: str) -> None:
+    """Driving 1.25 m between two straight walls, weaving +-3 deg about a heading 4 deg
+    towards the left one (realistic noise of each model, 10 seeds): the four 90 deg discs'
+    ranges against the travel (``SideRun``, the turns taken out) give the angle to the wall
+    unbiased, rms under 1 deg on every model, with an honest sd (a single sweep's fit on
+    polaroid: ~5 deg)."""
+    p = params_for("p3dx-sh")
+    world = walls_world([(-5.0, 0.8, 10.0, 0.8), (-5.0, -0.9, 10.0, -0.9)])
+    cfg = HeadingFixConfig()
+    discs = [
+        (i, 1 if s.heading > 0 else -1, s.x)
+        for i, s in enumerate(p.sonars)
+        if abs(abs(s.heading) - 0.5 * math.pi) < 0.01
+    ]
+    errs: list[float] = []
+    sds: list[float] = []
+    for seed in range(10):
+        sonar = SonarModel(p, SonarNoise.realistic(model), np.random.default_rng(seed), model=model)
+        runs = [SideRun(cfg, side, x) for _, side, x in discs]
+        x = y = s = 0.0
+        th = math.radians(4.0)
+        while s < 1.25:
+            x, y, s = x + 0.03 * math.cos(th), y + 0.03 * math.sin(th), s + 0.03
+            th_prev, th = th, math.radians(4.0 + 3.0 * math.sin(2.0 * math.pi * s / 1.2 + seed))
+            r = sonar.sweep(world, x, y, th)
+            for (i, _, _), run in zip(discs, runs, strict=True):
+                if (got := run.add(0.03, th - th_prev, float(r[i]))) is not None:
+                    errs.append(got[0] - th)
+                    sds.append(math.sqrt(got[1]))
+    assert len(errs) >= 30  # most windows give an angle
+    mean = sum(errs) / len(errs)
+    rms = math.sqrt(sum(e * e for e in errs) / len(errs))
+    assert abs(mean) < math.radians(0.3), math.degrees(mean)
+    assert rms < math.radians(1.0), math.degrees(rms)
+    assert rms < 1.5 * sorted(sds)[len(sds) // 2]  # the claimed sd is honest
