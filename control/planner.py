@@ -52,6 +52,9 @@ class PlannerConfig:
     min_period: float = 0.5  # s, ... and not more often than this
     off_path: float = 0.6  # m, replan when the robot is this far from the path
     lookahead: float = 1.2  # m, waypoint distance along the path
+    # a periodic replan keeps the path in hand unless the new one is cheaper (both priced on
+    # the new cost grid) by this fraction: near-equal routes must not take turns (None: off)
+    hysteresis: float | None = 0.2
 
 
 @dataclass(slots=True)
@@ -144,6 +147,28 @@ class CostGrid:
         c = np.floor((a[0] + t * (b[0] - a[0]) - self.x0) / self.cell).astype(np.int64)
         ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
         return not bool(self.lethal[r[ok], c[ok]].any())
+
+    def path_cost(self, path: Sequence[Point], start: Point) -> float:
+        """Cost of following ``path`` (world points) on this grid, as ``Search`` prices a
+        step; lethal cells within ``lethal`` + a cell of ``start`` cost 20 (the robot may sit
+        in the inflation), elsewhere they make it infinite; cells outside cost as unknown."""
+        if len(path) < 2:
+            return 0.0
+        near = self.cfg.lethal + self.cell
+        prices = []
+        for p in path:
+            r, c = self.rc(p)
+            v = float(self.cost[r, c]) if self.inside(r, c) else self.cfg.unknown_cost
+            if v == math.inf and math.dist(p, start) <= near:
+                v = 20.0
+            prices.append(v)
+        return sum(
+            (
+                math.dist(path[i], path[i + 1]) / self.cell * 0.5 * (prices[i] + prices[i + 1])
+                for i in range(len(path) - 1)
+            ),
+            0.0,
+        )
 
     def astar(self, start: Point, goal: Point, weight: float = 1.0) -> Plan:
         """A* from start to goal to completion (see ``Search``)."""
@@ -346,6 +371,8 @@ class Replanner:
         self.search: Search | None = None
         self.fallback_used = 0  # retries of the current plan (no path found)
         self._cycle = 0
+        self._from: Point = (0.0, 0.0)  # where the search in progress started
+        self.kept = 0  # replans that kept the path in hand (hysteresis)
 
     def _due(self, pos: Point, goal: Point, blocked: bool) -> bool:
         cfg = self.cfg
@@ -416,6 +443,7 @@ class Replanner:
         box = (min(xs) - cfg.pad, min(ys) - cfg.pad, max(xs) + cfg.pad, max(ys) + cfg.pad)
         self._pending = cost_grid(grids, cfg, box)
         self.search = Search(self._pending, pos, goal, cfg.weight)
+        self._from = pos
         self.goal = goal
         self.t_plan = self.t
 
@@ -429,7 +457,10 @@ class Replanner:
     def _finish(self, keep_old: bool = False) -> None:
         assert self.search is not None
         res = self.search.result()
-        if res.found or not keep_old:
+        if res.found and self._keeps(res.path):
+            self.costs = self._pending  # the path in hand, checked on the new grid
+            self.kept += 1
+        elif res.found or not keep_old:
             self.costs = self._pending
             self.path = res.path
             self._xy = np.asarray(res.path, dtype=np.float64).reshape(-1, 2)
@@ -437,6 +468,22 @@ class Replanner:
         self.plans += 1
         self.last_expanded = res.expanded
         self.search = None
+
+    def _keeps(self, new: list[Point]) -> bool:
+        """The path in hand stays (``hysteresis``) if it still leads to this goal, the robot
+        is on it, and on the new cost grid it costs at most (1 + hysteresis) x the new path."""
+        h, old = self.cfg.hysteresis, self.path
+        if h is None or len(old) < 2 or old[-1] != new[-1]:
+            return False
+        pos = self._from
+        p = self._xy
+        near = np.hypot(p[:, 0] - pos[0], p[:, 1] - pos[1])
+        k = int(np.argmin(near))
+        if float(near[k]) > self.cfg.off_path:
+            return False
+        grid = self._pending
+        rest = [pos, *old[k + 1 :]]
+        return grid.path_cost(rest, pos) <= (1.0 + h) * grid.path_cost(new, pos)
 
     def _path_blocked(self, grids: list[OccupancyGrid], pos: Point) -> bool:
         """An obstacle appeared near the path ahead, within ``check_range`` of the robot (only

@@ -126,3 +126,44 @@ def test_remaining_length_follows_the_path_from_the_nearest_point() -> None:
     assert remaining_length(path, (4.0, 3.0)) == pytest.approx(0.0)
     assert remaining_length([(1.0, 1.0)], (1.0, 2.0)) == pytest.approx(1.0)
     assert remaining_length([], (1.0, 2.0)) == 0.0
+
+
+def _replan_from(
+    rp: Replanner, g: OccupancyGrid, pos: tuple[float, float], goal: tuple[float, float]
+) -> None:
+    """Step until the next periodic plan (``period`` s) is over."""
+    plans = rp.plans
+    for _ in range(round(rp.cfg.period / 0.1) + 200):
+        rp.step([g], pos, goal, 0.1)
+        if rp.plans > plans and rp.search is None:
+            return
+    raise AssertionError("no replan")
+
+
+@pytest.mark.parametrize("hysteresis", [0.2, None])
+def test_a_replan_keeps_the_route_in_hand_unless_it_is_clearly_worse(
+    hysteresis: float | None,
+) -> None:
+    """A pillar between start and goal, the way above it a little shorter. A box seen later
+    beside the way above makes it slightly dearer than the way below: with hysteresis the
+    periodic replan keeps the way above (near-equal routes must not take turns: on the
+    generated suites robots shuttled between two), without it switches. A wall that closes
+    the way above switches in both cases."""
+    goal = (6.0, 0.0)
+    pillar = [
+        (2.0, -1.2, 4.0, -1.2),
+        (4.0, -1.2, 4.0, 0.8),
+        (4.0, 0.8, 2.0, 0.8),
+        (2.0, 0.8, 2.0, -1.2),
+    ]
+    g = _grid(np.array(pillar))
+    rp = Replanner(PlannerConfig(hysteresis=hysteresis))
+    rp.plan([g], (0.0, 0.0), goal)
+    assert rp.found and max(y for _, y in rp.path) > 0.8  # above: the shorter way
+    g.add_segments(np.array([(2.6, 1.95, 3.4, 1.95)]))  # a box beside the way above
+    _replan_from(rp, g, (0.3, 0.2), goal)
+    above = max(y for _, y in rp.path) > 0.8
+    assert above == (hysteresis is not None), rp.path
+    g.add_segments(np.array([(3.0, 0.8, 3.0, 4.0)]))  # the way above closed
+    _replan_from(rp, g, (0.3, 0.2), goal)
+    assert rp.found and min(y for _, y in rp.path) < -1.2  # below
