@@ -2,7 +2,9 @@
 
 Decodes a SIP-heavy stream (MobileSim-style SIPs with 16 sonar readings, 89 bytes each, plus an
 occasional ENCODERpac) fed in 1-byte, 64-byte and 4 KiB chunks, and times encoders. Prints
-min / median / max over repeated runs, and the machine it ran on.
+min / median / max over repeated runs, and the machine it ran on. Last, one SIP through a
+connected ``RobotSession.receive`` (the daemon's decode), back to back and at the daemon's pace
+(one per 100 ms, sleeping between): what the caches cost at 10 Hz (bench/README.md, Findings).
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from protocol import (
     commands_si,
     params_for,
 )
+from protocol.framing import Packet
+from protocol.session import RobotSession
 from protocol.sip import SIP_IDS
 
 
@@ -73,6 +77,25 @@ def decode_job(stream: bytes, chunk: int, full: bool) -> Callable[[], int]:
     return job
 
 
+def paced_receive(sip: bytes, pause: float, n: int) -> list[float]:
+    """Microseconds of ``RobotSession.receive`` for one SIP, ``n`` times, ``pause`` s apart."""
+    session = RobotSession()
+    session.open(0.0)
+    for reply in (Packet(0), Packet(1), Packet(2, b"MobileSim\x00Pioneer\x00p3dx-sh\x00")):
+        session.receive(reply.to_bytes(), 0.0)
+    assert session.connected
+    out = []
+    for i in range(n):
+        if pause:
+            time.sleep(pause)
+        now = 1.0 + 0.1 * i
+        t0 = time.perf_counter()
+        session.receive(sip, now)
+        out.append(1e6 * (time.perf_counter() - t0))
+        session.tick(now)
+    return out[n // 10 :]  # the first calls warm up
+
+
 def report(label: str, times: list[float], items: int, nbytes: int | None) -> None:
     rates = sorted(items / t for t in times)
     lo, med, hi = rates[0], statistics.median(rates), rates[-1]
@@ -120,6 +143,12 @@ def main(argv: list[str] | None = None) -> int:
 
     report("Sip.to_bytes (16 sonar, MobileSim tail)", run(enc_sip, a.repeat), items, None)
     report("commands_si.vel", run(enc_cmd, a.repeat), items, None)
+    paced = 30 if a.quick else 150
+    for pause, what in ((0.0, "back to back"), (0.1, "one per 100 ms")):
+        us = sorted(paced_receive(stream[:89], pause, paced))
+        mid = statistics.median(us)
+        label = f"RobotSession.receive, one SIP, {what}"
+        print(f"{label:<44} {us[0]:9.1f} {mid:9.1f} {us[-1]:9.1f} us")
     return 0
 
 
