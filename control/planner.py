@@ -30,6 +30,7 @@ BoolArray = NDArray[np.bool_]
 FloatArray = NDArray[np.float64]
 Point = tuple[float, float]
 _SQ2 = math.sqrt(2.0)
+ESCAPE_COST = 20.0  # per planning cell: a lethal cell next to the robot (it may sit there)
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,8 +151,9 @@ class CostGrid:
 
     def path_cost(self, path: Sequence[Point], start: Point) -> float:
         """Cost of following ``path`` (world points) on this grid, as ``Search`` prices a
-        step; lethal cells within ``lethal`` + a cell of ``start`` cost 20 (the robot may sit
-        in the inflation), elsewhere they make it infinite; cells outside cost as unknown."""
+        step; lethal cells within ``lethal`` + a cell of ``start`` cost ``ESCAPE_COST`` (the
+        robot may sit in the inflation), elsewhere they make it infinite; cells outside cost as
+        unknown."""
         if len(path) < 2:
             return 0.0
         near = self.cfg.lethal + self.cell
@@ -160,7 +162,7 @@ class CostGrid:
             r, c = self.rc(p)
             v = float(self.cost[r, c]) if self.inside(r, c) else self.cfg.unknown_cost
             if v == math.inf and math.dist(p, start) <= near:
-                v = 20.0
+                v = ESCAPE_COST
             prices.append(v)
         return sum(
             (
@@ -211,9 +213,9 @@ class Search:
         cost = grid.cost.copy()
         rad = math.ceil(grid.cfg.lethal / grid.cell) + 1  # escape from a lethal start
         sub = cost[max(s[0] - rad, 0) : s[0] + rad + 1, max(s[1] - rad, 0) : s[1] + rad + 1]
-        sub[~np.isfinite(sub)] = 20.0
+        sub[~np.isfinite(sub)] = ESCAPE_COST
         if not math.isfinite(cost[g]):
-            cost[g] = 20.0
+            cost[g] = ESCAPE_COST
         self._w = w
         self._h = h
         self._flat = cost.ravel().tolist()
@@ -372,7 +374,6 @@ class Replanner:
         self.fallback_used = 0  # retries of the current plan (no path found)
         self._cycle = 0
         self._from: Point = (0.0, 0.0)  # where the search in progress started
-        self.kept = 0  # replans that kept the path in hand (hysteresis)
 
     def _due(self, pos: Point, goal: Point, blocked: bool) -> bool:
         cfg = self.cfg
@@ -459,7 +460,6 @@ class Replanner:
         res = self.search.result()
         if res.found and self._keeps(res.path):
             self.costs = self._pending  # the path in hand, checked on the new grid
-            self.kept += 1
         elif res.found or not keep_old:
             self.costs = self._pending
             self.path = res.path
