@@ -27,6 +27,7 @@ from protocol import (
     params_for,
 )
 from protocol.framing import Packet
+from protocol.packets import SyncReply
 from protocol.session import RobotSession
 from protocol.sip import SIP_IDS
 
@@ -81,8 +82,9 @@ def paced_receive(sip: bytes, pause: float, n: int) -> list[float]:
     """Microseconds of ``RobotSession.receive`` for one SIP, ``n`` times, ``pause`` s apart."""
     session = RobotSession()
     session.open(0.0)
-    for reply in (Packet(0), Packet(1), Packet(2, b"MobileSim\x00Pioneer\x00p3dx-sh\x00")):
-        session.receive(reply.to_bytes(), 0.0)
+    ident = SyncReply("MobileSim", "Pioneer", "p3dx-sh")
+    for reply in (Packet(0).to_bytes(), Packet(1).to_bytes(), ident.to_bytes()):  # SYNC0/1/2
+        session.receive(reply, 0.0)
     assert session.connected
     out = []
     for i in range(n):

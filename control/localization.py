@@ -414,6 +414,15 @@ class _ScaleRun:
         return sxy, sxx
 
 
+def side_discs(sonar_poses: Sequence[SonarPoseLike]) -> list[tuple[int, int, float, float]]:
+    """The +-90 deg discs (within 5 deg), as (index, side: +1 left / -1 right, x, y)."""
+    return [
+        (i, 1 if p.heading > 0 else -1, p.x, p.y)
+        for i, p in enumerate(sonar_poses)
+        if abs(abs(p.heading) - 0.5 * math.pi) < math.radians(5.0)
+    ]
+
+
 class SideRun:
     """One side disc's range against the odometric travel of a straight run (``side_*``
     settings); ``add`` returns (phi, variance) each time side_window m of one wall are in.
@@ -511,12 +520,7 @@ class HeadingCorrector:
         self._pair_offsets = pair_offsets
         self.wall_fit: WallFit | None = None
         self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)
-        # the +-90 deg discs: (index, side, x, y) for the side runs
-        self._side_discs: list[tuple[int, int, float, float]] = [
-            (i, 1 if p.heading > 0 else -1, p.x, p.y)
-            for i, p in enumerate(sonar_poses or ())
-            if abs(abs(p.heading) - 0.5 * math.pi) < math.radians(5.0)
-        ]
+        self._side_discs = side_discs(sonar_poses or ())  # for the side runs
         if self.cfg.wall_fit and sonar_poses is not None:
             self.wall_fit = WallFit(sonar_poses, self.cfg)
             if self.cfg.front_fit:
@@ -723,7 +727,7 @@ class HeadingCorrector:
             self.observe_wall(sum((p for _, p in walls), 0.0) / len(walls))
 
     def _observe_sides(self, ranges: Sequence[float]) -> None:
-        """The side runs (``side_window``): a fix from each run that completes a window."""
+        """The side runs (``side_fit``): a fix from each run that completes a window."""
         for k, (i, side, x, y) in enumerate(self._side_discs):
             r = float(ranges[i])
             fresh = r != self._side_last[k]  # a repeated value is no new reading

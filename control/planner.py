@@ -388,9 +388,15 @@ class Replanner:
             return True
         return self._off_path(pos) > cfg.off_path
 
-    def _off_path(self, pos: Point) -> float:
+    def _nearest(self, pos: Point) -> tuple[int, float]:
+        """Index of the path point nearest ``pos``, and its distance."""
         p = self._xy
-        return float(np.hypot(p[:, 0] - pos[0], p[:, 1] - pos[1]).min())
+        near = np.hypot(p[:, 0] - pos[0], p[:, 1] - pos[1])
+        k = int(np.argmin(near))
+        return k, float(near[k])
+
+    def _off_path(self, pos: Point) -> float:
+        return self._nearest(pos)[1]
 
     def step(
         self,
@@ -476,10 +482,8 @@ class Replanner:
         if h is None or len(old) < 2 or old[-1] != new[-1]:
             return False
         pos = self._from
-        p = self._xy
-        near = np.hypot(p[:, 0] - pos[0], p[:, 1] - pos[1])
-        k = int(np.argmin(near))
-        if float(near[k]) > self.cfg.off_path:
+        k, off = self._nearest(pos)
+        if off > self.cfg.off_path:
             return False
         grid = self._pending
         rest = [pos, *old[k + 1 :]]
@@ -513,7 +517,7 @@ class Replanner:
         if not self.path or self.costs is None:
             return goal
         p = self._xy
-        k = int(np.argmin(np.hypot(p[:, 0] - pos[0], p[:, 1] - pos[1])))
+        k = self._nearest(pos)[0]
         seg = np.hypot(np.diff(p[k:, 0]), np.diff(p[k:, 1]))
         along = np.r_[0.0, np.cumsum(seg)]
         last = k + int(np.searchsorted(along, self.cfg.lookahead, side="right")) - 1

@@ -9,7 +9,13 @@ from collections.abc import Sequence
 import numpy as np
 import pytest
 
-from control.localization import HeadingCorrector, HeadingFixConfig, SideRun, WallFit
+from control.localization import (
+    HeadingCorrector,
+    HeadingFixConfig,
+    SideRun,
+    WallFit,
+    side_discs,
+)
 from control.perception import Perception, PerceptionConfig
 from protocol import params_for
 from sim_firmware.sonar import SonarModel, SonarNoise
@@ -301,23 +307,19 @@ def test_a_side_disc_run_gives_the_wall_angle_on_every_sonar_model(model: str) -
     p = params_for("p3dx-sh")
     world = walls_world([(-5.0, 0.8, 10.0, 0.8), (-5.0, -0.9, 10.0, -0.9)])
     cfg = HeadingFixConfig()
-    discs = [
-        (i, 1 if s.heading > 0 else -1, s.x)
-        for i, s in enumerate(p.sonars)
-        if abs(abs(s.heading) - 0.5 * math.pi) < 0.01
-    ]
+    discs = side_discs(p.sonars)
     errs: list[float] = []
     sds: list[float] = []
     for seed in range(10):
         sonar = SonarModel(p, SonarNoise.realistic(model), np.random.default_rng(seed), model=model)
-        runs = [SideRun(cfg, side, x) for _, side, x in discs]
+        runs = [SideRun(cfg, side, x) for _, side, x, _ in discs]
         x = y = s = 0.0
         th = math.radians(4.0)
         while s < 1.25:
             x, y, s = x + 0.03 * math.cos(th), y + 0.03 * math.sin(th), s + 0.03
             th_prev, th = th, math.radians(4.0 + 3.0 * math.sin(2.0 * math.pi * s / 1.2 + seed))
             r = sonar.sweep(world, x, y, th)
-            for (i, _, _), run in zip(discs, runs, strict=True):
+            for (i, _, _, _), run in zip(discs, runs, strict=True):
                 if (got := run.add(0.03, th - th_prev, float(r[i]))) is not None:
                     errs.append(got[0] - th)
                     sds.append(math.sqrt(got[1]))
