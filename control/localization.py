@@ -552,6 +552,7 @@ class HeadingCorrector:
         self._P = [[1e-6, 0.0, 0.0], [0.0, cfg.drift_sigma**2, 0.0], [0.0, 0.0, self._rot_sigma**2]]
         self.rot = 0.0  # estimated rotation scale error (removed from each turn)
         self._floor = 0.0  # heading variance the reference last used inherited (_hvar)
+        self._ref_var = 0.0  # that reference's whole variance (inherited + its fits')
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
         self._side_runs = [SideRun(self.cfg, d[1], d[2]) for d in self._side_discs]
@@ -569,17 +570,20 @@ class HeadingCorrector:
     @property
     def covariance(self) -> tuple[tuple[float, float, float], ...]:
         """3x3 covariance of the pose estimate (x, y, theta): the random part carried by
-        ``update``/``observe_wall`` plus the systematic wheel-scale part, which grows with the
-        displacement from the start (the scale is one factor for the whole path)."""
+        ``update``/``observe_wall`` plus two systematic parts of the displacement d from the
+        start: the wheel scale along d (one factor for the whole path) and, across d, the
+        error of the reference the heading is held to (no fix against it measures it: it
+        turns the path about the start; docs/localization.md, "Covariance")."""
         c = self._cov
         x0, y0 = self.start
         dx, dy = self.pose[0] - x0, self.pose[1] - y0
         p = self.cfg.scale_prior
         vs = self.cfg.scale_sigma**2 * (p / (self._den + p) if self.cfg.scale_fix else 1.0)
         vs = max(vs, self.cfg.scale_floor**2)
+        vr = self._ref_var  # the holding reference's error: the path rotated about the start
         return (
-            (c[0][0] + vs * dx * dx, c[0][1] + vs * dx * dy, c[0][2]),
-            (c[1][0] + vs * dx * dy, c[1][1] + vs * dy * dy, c[1][2]),
+            (c[0][0] + vs * dx * dx + vr * dy * dy, c[0][1] + (vs - vr) * dx * dy, c[0][2]),
+            (c[1][0] + (vs - vr) * dx * dy, c[1][1] + vs * dy * dy + vr * dx * dx, c[1][2]),
             (c[2][0], c[2][1], c[2][2]),
         )
 
@@ -774,6 +778,7 @@ class HeadingCorrector:
         if not self._plausible(th - z):
             self.rejected += 1
             return
+        self._ref_var = ref.var
         if cfg.drift_cal:
             self._floor = ref.shared
             e = -self._update(z, r + own)

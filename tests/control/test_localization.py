@@ -329,3 +329,26 @@ def test_a_side_disc_run_gives_the_wall_angle_on_every_sonar_model(model: str) -
     assert abs(mean) < math.radians(0.3), math.degrees(mean)
     assert rms < math.radians(1.0), math.degrees(rms)
     assert rms < 1.5 * sorted(sds)[len(sds) // 2]  # the claimed sd is honest
+
+
+def test_the_claim_keeps_the_holding_reference_error_however_many_fixes() -> None:
+    """Fixes against a reference say nothing about that reference's own error (here the 4-5
+    deg the heading had when the reference was learned after a half turn), and that error
+    turns the whole path about the start. However many fixes follow, the position's spread
+    across the displacement stays at least the reference's sd times the distance from the
+    start (docs/localization.md, "Covariance")."""
+    hc = HeadingCorrector()
+    hc.update((0.0, 0.0, 0.0))
+    th = 0.0
+    while th < math.pi:
+        th += 0.05
+        hc.update((0.0, 0.0, th))
+    rng = random.Random(5)
+    for i in range(1, 400):  # 12 m straight on, a wall fix every 3 cm
+        hc.update((-0.03 * i, 0.0, th))
+        hc.observe_wall(rng.gauss(0.0, math.radians(1.0)), math.radians(1.0) ** 2, (0.0, 1.0))
+    (ref,) = [d for d in hc.dirs if d.established]
+    dx = hc.pose[0] - hc.start[0]
+    assert abs(dx) > 11.0 and math.sqrt(ref.var) > math.radians(4.0)
+    across = math.sqrt(hc.covariance[1][1])  # displacement along x: the spread along y
+    assert across >= 0.99 * math.sqrt(ref.var) * abs(dx)
