@@ -76,9 +76,10 @@ def test_controller_reset_is_link_loss(tmp_path: Path, pid: int) -> None:
         with watcher(ep, "pioneer/t1") as w:
             w.wait_for(lambda w: w.status.link == "connected" and "odom" in w.latest, 20, "up")
             assert robot.fw.stats.sessions == 1
+            n0 = len(w.history["status"])  # the statuses before this include the first connect
             robot.inject(Packet(pid, b"").to_bytes())
             w.wait_for(lambda w: w.status.errors.link_losses == 1, 5, "loss counted")
-            lost = [s for s in w.history["status"] if s.link != "connected"]
+            lost = [s for s in w.history["status"][n0:] if s.link != "connected"]
             assert lost and "controller reset" in lost[0].link_detail, lost[:1]
             assert f"{pid:#04x}" in lost[0].link_detail
             w.wait_for(lambda w: w.status.link == "connected", 10, "resynced")
