@@ -269,24 +269,35 @@ def test_an_odometry_jump_is_a_new_frame_not_motion() -> None:
     assert hc.pose == (30.0, 4.0, 1.0)
 
 
-def test_a_reference_set_after_a_turn_bounds_the_covariance_not_each_fix() -> None:
-    """A half turn in place first (2.5 % wheelbase prior: heading sd about 4.5 deg), then a
-    reference is learned along a wall. That inherited error is common to every fix against the
-    reference: it stays in the pose covariance, but the fixes, 1 deg each, soon agree to well
-    under it, so one 2 deg fix moves the heading a little (not by half), and a wall 9 deg off
-    (a neighbouring building direction) is not taken for a fix."""
+def _after_a_half_turn() -> tuple[HeadingCorrector, float]:
+    """A corrector that has turned half a turn in place: (it, the odometric heading)."""
     hc = HeadingCorrector()
     hc.update((0.0, 0.0, 0.0))
     th = 0.0
     while th < math.pi:
         th += 0.05
         hc.update((0.0, 0.0, th))
+    return hc, th
+
+
+def _along_a_wall(hc: HeadingCorrector, th: float, steps: int) -> None:
+    """Straight on at heading th, 3 cm a step, a 1 deg wall fix at each (seeded)."""
+    rng = random.Random(5)
+    for i in range(1, steps):
+        hc.update((-0.03 * i, 0.0, th))
+        hc.observe_wall(rng.gauss(0.0, math.radians(1.0)), math.radians(1.0) ** 2, (0.0, 1.0))
+
+
+def test_a_reference_set_after_a_turn_bounds_the_covariance_not_each_fix() -> None:
+    """A half turn in place first (2.5 % wheelbase prior: heading sd about 4.5 deg), then a
+    reference is learned along a wall. That inherited error is common to every fix against the
+    reference: it stays in the pose covariance, but the fixes, 1 deg each, soon agree to well
+    under it, so one 2 deg fix moves the heading a little (not by half), and a wall 9 deg off
+    (a neighbouring building direction) is not taken for a fix."""
+    hc, th = _after_a_half_turn()
     inherited = hc.covariance[2][2]
     assert math.radians(4.0) < math.sqrt(inherited) < math.radians(5.0)
-    rng = random.Random(5)
-    for i in range(1, 60):
-        hc.update((-0.03 * i, 0.0, th))  # straight on, along the wall
-        hc.observe_wall(rng.gauss(0.0, math.radians(1.0)), math.radians(1.0) ** 2, (0.0, 1.0))
+    _along_a_wall(hc, th, 60)
     assert [d.established for d in hc.dirs] == [True]
     assert hc.covariance[2][2] >= 0.99 * inherited  # the start-frame heading is no surer
     before = hc.pose[2]
@@ -337,16 +348,8 @@ def test_the_claim_keeps_the_holding_reference_error_however_many_fixes() -> Non
     turns the whole path about the start. However many fixes follow, the position's spread
     across the displacement stays at least the reference's sd times the distance from the
     start (docs/localization.md, "Covariance")."""
-    hc = HeadingCorrector()
-    hc.update((0.0, 0.0, 0.0))
-    th = 0.0
-    while th < math.pi:
-        th += 0.05
-        hc.update((0.0, 0.0, th))
-    rng = random.Random(5)
-    for i in range(1, 400):  # 12 m straight on, a wall fix every 3 cm
-        hc.update((-0.03 * i, 0.0, th))
-        hc.observe_wall(rng.gauss(0.0, math.radians(1.0)), math.radians(1.0) ** 2, (0.0, 1.0))
+    hc, th = _after_a_half_turn()
+    _along_a_wall(hc, th, 400)  # 12 m
     (ref,) = [d for d in hc.dirs if d.established]
     dx = hc.pose[0] - hc.start[0]
     assert abs(dx) > 11.0 and math.sqrt(ref.var) > math.radians(4.0)
