@@ -551,8 +551,7 @@ class HeadingCorrector:
         cfg = self.cfg
         self._P = [[1e-6, 0.0, 0.0], [0.0, cfg.drift_sigma**2, 0.0], [0.0, 0.0, self._rot_sigma**2]]
         self.rot = 0.0  # estimated rotation scale error (removed from each turn)
-        self._floor = 0.0  # heading variance the reference last used inherited (_hvar)
-        self._ref_var = 0.0  # that reference's whole variance (inherited + its fits')
+        self._held: _Direction | None = None  # the reference the last fix was against
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
         self._side_runs = [SideRun(self.cfg, d[1], d[2]) for d in self._side_discs]
@@ -580,7 +579,8 @@ class HeadingCorrector:
         p = self.cfg.scale_prior
         vs = self.cfg.scale_sigma**2 * (p / (self._den + p) if self.cfg.scale_fix else 1.0)
         vs = max(vs, self.cfg.scale_floor**2)
-        vr = self._ref_var  # the holding reference's error: the path rotated about the start
+        # the held reference's whole error (inherited + its fits'): the path turned about the start
+        vr = 0.0 if self._held is None else self._held.var
         return (
             (c[0][0] + vs * dx * dx + vr * dy * dy, c[0][1] + (vs - vr) * dx * dy, c[0][2]),
             (c[1][0] + (vs - vr) * dx * dy, c[1][1] + vs * dy * dy + vr * dx * dx, c[1][2]),
@@ -662,7 +662,9 @@ class HeadingCorrector:
     def _hvar(self) -> float:
         """Variance of the heading against the start frame: the filter's (the heading against
         the references) or, if larger, the variance the reference last used inherited."""
-        return max(self._P[0][0], self._floor)
+        held = self._held
+        floor = held.shared if held is not None and self.cfg.drift_cal else 0.0
+        return max(self._P[0][0], floor)
 
     def _propagate(self, gx: float, gy: float, ds: float) -> None:
         """EKF prediction of the random covariance for a step (gx, gy) in the world frame:
@@ -778,9 +780,8 @@ class HeadingCorrector:
         if not self._plausible(th - z):
             self.rejected += 1
             return
-        self._ref_var = ref.var
+        self._held = ref
         if cfg.drift_cal:
-            self._floor = ref.shared
             e = -self._update(z, r + own)
             if e:
                 self._heading_fixed(r + own)
