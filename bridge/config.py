@@ -216,6 +216,12 @@ class NavSection(_Section):
         "localisation: wall angle from side discs along runs (unset: per sonar_model)",
     )
     drift_cal: bool = _loc("drift_cal", True, "localisation: heading drift per m estimated")
+    building_evidence: bool = _loc(
+        "building_evidence",
+        True,
+        "localisation: references and fixes only while the walls run mostly along a few "
+        "directions (not among an obstacle field's faces)",
+    )
     scale_fix: bool = _loc("scale_fix", True, "localisation: wheel scale estimated on walls")
     rotation_factor: float | None = Field(
         default=None,

@@ -47,6 +47,16 @@ class HeadingFixConfig:
     dir_turn: float = math.radians(20.0)  # ... or this much turning (the wall seen by other discs)
     dir_expire: float = 4.0  # m: a candidate not established within this is dropped
     dir_max: int = 4  # established directions kept (the first ones: smallest variance)
+    # building evidence (docs/localization.md, "Clutter"): a building's walls run along a few
+    # directions, an obstacle field's faces every way. A candidate becomes a reference only if
+    # it holds dir_share of the fits over the last dir_expire m, and fixes apply only while
+    # fix_share of the recent fits (an average over share_fits) lie along a reference
+    # (measured per run, cone: 0.80-0.94 in our buildings, 0.20-0.48 in clutter halls).
+    # None: per sonar model (_MODEL_FIT)
+    building_evidence: bool = True
+    dir_share: float | None = None
+    fix_share: float | None = None
+    share_fits: int = 30
     # ... and one straight wall among its fits seen over dir_travel: fits on one line (the
     # same direction mod 180 deg within dir_tol, offsets within dir_line_tol m). A fit across
     # two walls near an obtuse corner has a steady angle but a moving offset (control/README,
@@ -152,6 +162,8 @@ _MODEL_FIT: dict[str, dict[str, Any]] = {
         "fit_min_sigma": math.radians(1.0),
         "fit_min_discs": 3,
         "dir_tol": math.radians(4.0),
+        "dir_share": 0.5,
+        "fix_share": 0.7,
     },
     "ray": {
         "wall_fit": True,
@@ -159,6 +171,8 @@ _MODEL_FIT: dict[str, dict[str, Any]] = {
         "fit_min_sigma": math.radians(0.5),
         "fit_min_discs": 3,
         "dir_tol": math.radians(4.0),
+        "dir_share": 0.5,
+        "fix_share": 0.7,
     },
     "polaroid": {
         "wall_fit": True,
@@ -166,11 +180,16 @@ _MODEL_FIT: dict[str, dict[str, Any]] = {
         "fit_min_sigma": math.radians(5.0),
         "fit_min_discs": 2,
         "dir_tol": math.radians(8.0),
+        # about a quarter of the two-disc fits are gross outliers even along a wall: the
+        # shares scaled by the inliers' 0.7 (control/README, sixteenth round)
+        "dir_share": 0.35,
+        "fix_share": 0.5,
     },
 }
 
 
 _MAX_LINES = 64  # walls a candidate remembers (line_support: one pass per fit)
+_MAX_RECENT = 128  # fits the building evidence remembers (dir_share: dir_expire m at 10 Hz)
 
 
 def _wrap_grid(a: float, grid: float) -> float:
@@ -515,8 +534,11 @@ class HeadingCorrector:
         defaults = _MODEL_FIT.get(sonar_model, _MODEL_FIT["polaroid"])
         cfg = replace(cfg, **{k: v for k, v in defaults.items() if getattr(cfg, k) is None})
         self.cfg = cfg
-        assert cfg.dir_tol is not None  # every _MODEL_FIT entry sets it
+        assert cfg.dir_tol is not None  # every _MODEL_FIT entry sets it (and the shares)
+        assert cfg.dir_share is not None and cfg.fix_share is not None
         self._dir_tol: float = cfg.dir_tol
+        self._dir_share: float = cfg.dir_share
+        self._fix_share: float = cfg.fix_share
         self._pair_offsets = pair_offsets
         self.wall_fit: WallFit | None = None
         self.front_fit: WallFit | None = None  # a wall ahead (front_fit setting)
@@ -552,6 +574,10 @@ class HeadingCorrector:
         self._P = [[1e-6, 0.0, 0.0], [0.0, cfg.drift_sigma**2, 0.0], [0.0, 0.0, self._rot_sigma**2]]
         self.rot = 0.0  # estimated rotation scale error (removed from each turn)
         self._held: _Direction | None = None  # the reference the last fix was against
+        # building evidence: every fit's direction and travel (dir_share), and the running
+        # share of fits along a reference from the first reference on (fix_share)
+        self._recent: deque[tuple[float, float]] = deque(maxlen=_MAX_RECENT)
+        self.share = 1.0
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
         self._side_runs = [SideRun(self.cfg, d[1], d[2]) for d in self._side_discs]
@@ -768,6 +794,10 @@ class HeadingCorrector:
         own = 0.0 if ref is None else ref.var - ref.shared
         if ref is not None and z * z > cfg.new_dir_k**2 * (self._P[0][0] + r + own):
             ref = None  # another direction near this one, not a fix
+        if cfg.building_evidence:
+            self._recent.append((psi, self.travel))
+            if any(d.established for d in self.dirs):
+                self.share += ((ref is not None) - self.share) / cfg.share_fits
         if ref is None:
             line = None
             if foot is not None:  # the wall as a line in the estimate frame
@@ -780,6 +810,8 @@ class HeadingCorrector:
         if not self._plausible(th - z):
             self.rejected += 1
             return
+        if cfg.building_evidence and self.share < self._fix_share:
+            return  # walls every way: an obstacle's face, not the building's
         self._held = ref
         if cfg.drift_cal:
             e = -self._update(z, r + own)
@@ -833,8 +865,19 @@ class HeadingCorrector:
             line is None or d.line_support(line, tol, lt) < cfg.dir_travel
         ):
             return  # no one straight wall seen over dir_travel yet (a corner's chord)
+        if cfg.building_evidence and not self._dominant(d):
+            return  # the fits scatter: an obstacle field, not a building's direction
         if sum(e.established for e in self.dirs) < cfg.dir_max:
             d.establish()
+
+    def _dominant(self, d: _Direction) -> bool:
+        """Building evidence for ``d``: it holds dir_share of the fits of the last dir_expire
+        m (each within dir_tol of its direction, modulo the grid)."""
+        cfg = self.cfg
+        s, grid, tol = self.travel, cfg.grid, self._dir_tol
+        recent = [p for p, q in self._recent if s - q <= cfg.dir_expire]
+        near = sum(abs(_wrap_grid(p - d.beta, grid)) <= tol for p in recent)
+        return not recent or near >= self._dir_share * len(recent)
 
     def _predict(self, dth: float, ds: float) -> None:
         """The heading error h grows by d * ds + k * dth (the residual drift and rotation

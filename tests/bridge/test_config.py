@@ -182,12 +182,14 @@ def test_nav_keys_reach_the_navigator_and_the_arrival_rule(tmp_path: Path) -> No
     p = write(
         tmp_path,
         "[nav]\nheading_fix = false\ndrift_cal = false\nscale_fix = false\nside_fit = false\n"
+        "building_evidence = false\n"
         "odometry_error = 0.02\nk_sigma = 3\napproach = 0.8\nrotation_factor = 1.021\n",
     )
     cfg = load_config(p, environ={"PIONEER_BRIDGE_NAV_WALL_FIT": "false"})
     d = Daemon(cfg)
     hf = d.nav_config.heading_fix
-    assert (hf.enabled, hf.wall_fit, hf.drift_cal, hf.scale_fix, hf.side_fit) == (False,) * 5
+    switches = (hf.enabled, hf.wall_fit, hf.drift_cal, hf.scale_fix, hf.side_fit)
+    assert (*switches, hf.building_evidence) == (False,) * 6
     assert hf.rotation_factor == 1.021  # pioneer-bridge calibrate's result
     assert hf.gain == NavigatorConfig().heading_fix.gain  # the rest stays at its default
     a = d.machine.arrival

@@ -355,3 +355,84 @@ def test_the_claim_keeps_the_holding_reference_error_however_many_fixes() -> Non
     assert abs(dx) > 11.0 and math.sqrt(ref.var) > math.radians(4.0)
     across = math.sqrt(hc.covariance[1][1])  # displacement along x: the spread along y
     assert across >= 0.99 * math.sqrt(ref.var) * abs(dx)
+
+
+def _fits_every_way(hc: HeadingCorrector, along: float, steps: int, seed: int) -> None:
+    """Straight on along x, 3 cm a step, a 1 deg wall fit at each: a share ``along`` of them
+    on the building's direction (0 deg), the rest at random angles (an obstacle field's
+    faces), each on a line of its own."""
+    rng = random.Random(seed)
+    for i in range(1, steps):
+        x = 0.03 * i
+        hc.update((x, 0.0, 0.0))
+        on = rng.random() < along
+        phi = rng.gauss(0.0, math.radians(1.0)) if on else rng.uniform(-0.7, 0.7)
+        foot = (0.0, 1.0) if on else (0.0, rng.uniform(0.3, 2.0))
+        hc.observe_wall(phi, math.radians(1.0) ** 2, foot)
+
+
+@pytest.mark.parametrize(("along", "learned"), [(0.35, False), (0.8, True)])
+def test_a_reference_needs_the_fits_to_run_mostly_one_way(along: float, learned: bool) -> None:
+    """3 m of fits, a share of them on one straight wall: with 35 % along it (the others
+    every way, as among an obstacle field's faces) the wall's direction is no building's, and
+    no reference is set; with 80 % it is. Without the building evidence (dir_share off) the
+    35 % wall sets one too (docs/localization.md, "Clutter")."""
+    hc = HeadingCorrector()
+    hc.update((0.0, 0.0, 0.0))
+    _fits_every_way(hc, along, 100, seed=3)
+    assert any(d.established for d in hc.dirs) is learned
+    off = HeadingCorrector(HeadingFixConfig(building_evidence=False))
+    off.update((0.0, 0.0, 0.0))
+    _fits_every_way(off, along, 100, seed=3)
+    assert any(d.established for d in off.dirs)
+
+
+def test_fixes_pause_while_the_fits_scatter_and_resume_along_walls() -> None:
+    """A reference from a wall; then 2 m where three fits in four point every way and the
+    rest lie 2 deg off the reference (a box face near the building's direction): the running
+    share of fits along a reference falls under fix_share and the heading holds. Back along
+    a wall the share recovers and the fixes resume."""
+    hc = HeadingCorrector()
+    hc.update((0.0, 0.0, 0.0))
+    _along_a_wall(hc, 0.0, 40)  # (heading 0, moving backwards: the helper's convention)
+    assert [d.established for d in hc.dirs] == [True]
+    assert hc.share > 0.8
+    rng = random.Random(7)
+    paused = moved = 0  # 2 deg fits while the share is under fix_share; those that moved it
+    for i in range(40, 110):
+        hc.update((-0.03 * i, 0.0, 0.0))
+        phi = math.radians(2.0) if i % 4 == 0 else rng.uniform(0.3, 0.7) * rng.choice((-1, 1))
+        th0, low = hc.pose[2], hc.share < 0.7  # (cone's fix_share)
+        hc.observe_wall(phi, math.radians(1.0) ** 2, (0.0, 1.0))
+        if low and i % 4 == 0:
+            paused += 1
+            moved += hc.pose[2] != th0
+    assert hc.share < 0.5 and paused >= 10 and moved == 0
+    for i in range(110, 200):
+        hc.update((-0.03 * i, 0.0, 0.0))
+        hc.observe_wall(math.radians(2.0), math.radians(1.0) ** 2, (0.0, 1.0))
+    assert hc.share > 0.7
+    assert abs(hc.pose[2]) > math.radians(0.5)  # the 2 deg walls moved it again
+
+
+@pytest.mark.parametrize(("seed", "model"), [(5, "cone"), (49, "cone"), (21, "ray")])
+def test_in_an_obstacle_field_the_estimate_is_no_worse_than_odometry(seed: int, model: str) -> None:
+    """Clutter halls of the suites (lab.worldgen ``clutter``, development seeds), realistic
+    odometry: without the building evidence the corrections, pulled by box faces near the
+    hall's direction, ended these runs 1.1-2.6 m off where odometry was 0.05-1.3 m off; now
+    the estimate ends no further off than odometry, in position and heading. (On ``polaroid``
+    the shares are lower and the estimate's p90 stays 10 % over odometry's: docs/localization.md,
+    "Clutter".)"""
+    from bench.table1 import ODOMETRY, navigators
+    from sim_firmware.lab.harness import run_episode
+    from sim_firmware.lab.worldgen import generate_world
+
+    world = generate_world(17000 + seed, family="clutter")
+    nav = navigators(model)["fused"](world)
+    ep = run_episode(
+        world, nav, seed=seed, noise=True, sonar_model=model, odometry=ODOMETRY["realistic"]
+    )
+    est, odo = ep.estimate_error, ep.odometry_error
+    assert est is not None and odo is not None
+    assert est.position <= odo.position + 0.05, (est, odo)
+    assert est.heading <= odo.heading + math.radians(0.5), (est, odo)
