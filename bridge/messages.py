@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, Literal, get_type_hints
 
 from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
 
-from control.diag import ControllerDiag
+from control.diag import ControllerDiag, HeadingFixState
 
 # 1.1: link "refused", mode/nav "paused", "odometry_reset"
 # 1.2: honest goal outcomes: "reached_uncertain"; GoalResult sigma/error_bound/radius; Nav
@@ -137,22 +137,33 @@ class Status(_Msg):
     baud: int | None = None
 
 
-def _diag_fields() -> dict[str, Any]:
-    """The fields of ``control.navigator.ControllerDiag`` (the one definition), as pydantic
-    field definitions (type, required), in their order."""
-    hints = get_type_hints(ControllerDiag)
-    return {f.name: (hints[f.name], ...) for f in dataclasses.fields(ControllerDiag)}
+def _diag_fields(cls: type) -> dict[str, Any]:
+    """The fields of a control.diag dataclass (the one definition), as pydantic field
+    definitions (type, required), in their order."""
+    hints = get_type_hints(cls)
+    return {f.name: (hints[f.name], ...) for f in dataclasses.fields(cls)}
 
 
-if TYPE_CHECKING:  # mypy's view: the dataclass's attributes plus the name
+if TYPE_CHECKING:  # mypy's view: the dataclass's attributes (plus the name)
 
     class ControllerMsg(_Msg, ControllerDiag):
         name: str
 
+    class LocalizationMsg(_Msg, HeadingFixState):
+        pass
+
 else:
     # one controller's diagnostics on <p>/nav: its name and every field of ControllerDiag
     ControllerMsg = create_model(
-        "ControllerMsg", __base__=_Msg, __module__=__name__, name=(str, ...), **_diag_fields()
+        "ControllerMsg",
+        __base__=_Msg,
+        __module__=__name__,
+        name=(str, ...),
+        **_diag_fields(ControllerDiag),
+    )
+    # the heading corrections' footing on <p>/nav: every field of HeadingFixState
+    LocalizationMsg = create_model(
+        "LocalizationMsg", __base__=_Msg, __module__=__name__, **_diag_fields(HeadingFixState)
     )
 
 
@@ -201,6 +212,9 @@ class Nav(_Msg):
     # planned mode: "mcl" (localised on the given map; pose/pose_cov also between goals) or
     # "odometry" (the fused navigator's corrected odometry); None in paper mode
     localizer: Literal["odometry", "mcl"] | None = None
+    # while a goal runs: the heading corrections' footing (references learned, the share of
+    # wall fits along them, fixes paused among an obstacle field's faces, guard refusals)
+    localization: LocalizationMsg | None = None
     # planned mode, while a goal has a path: metres left along it (the pose to the path's
     # nearest point, then the path to the goal); None otherwise (the bar falls back to distance)
     path_remaining: float | None = None

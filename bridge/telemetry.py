@@ -13,7 +13,7 @@ import platform
 from importlib import metadata
 from typing import Any
 
-from control.diag import ControllerDiag
+from control.diag import ControllerDiag, HeadingFixState
 from control.outcome import position_sigma
 from protocol import RobotParams, RobotState, SyncReply
 from protocol.laser import DEFAULT_MOUNT, MAX_RANGE, LaserScan
@@ -30,6 +30,7 @@ from .messages import (
     GoalResult,
     Info,
     Laser,
+    LocalizationMsg,
     LoopStats,
     Nav,
     Odom,
@@ -159,6 +160,10 @@ def controller_msg(name: str, d: ControllerDiag) -> ControllerMsg:
     return ControllerMsg(name=name, **values)
 
 
+def localization_msg(s: HeadingFixState | None) -> LocalizationMsg | None:
+    return None if s is None else LocalizationMsg(**dataclasses.asdict(s))
+
+
 def nav_msg(now: float, m: ModeMachine, out: Output) -> Nav:
     g = m.goal
     diag = out.nav_diag if g is not None else None
@@ -188,6 +193,7 @@ def nav_msg(now: float, m: ModeMachine, out: Output) -> Nav:
         controllers=[controller_msg(n, d) for n, d in diag.controllers.items()] if diag else [],
         system_energy=_fin(diag.system_energy) if diag is not None else None,
         phase_change=bool(diag.phase_change) if diag is not None else False,
+        localization=localization_msg(diag.heading_fix) if diag is not None else None,
         elapsed=now - g.started if g else None,
         last_result=GoalResult(
             id=res.id,

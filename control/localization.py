@@ -26,6 +26,7 @@ from typing import Any
 
 from protocol.angles import wrap_angle as _wrap
 
+from .diag import HeadingFixState
 from .perception import SonarPoseLike
 from .sonar_beam import beam_model
 
@@ -578,6 +579,7 @@ class HeadingCorrector:
         # share of fits along a reference from the first reference on (fix_share)
         self._recent: deque[tuple[float, float]] = deque(maxlen=_MAX_RECENT)
         self.share = 1.0
+        self.references = 0  # established directions (in self.dirs)
         self._num = self._den = 0.0  # pooled sum(slope * Sxx), sum(Sxx)
         self._turn = False  # which side WallFit tries first (observe_walls)
         self._side_runs = [SideRun(self.cfg, d[1], d[2]) for d in self._side_discs]
@@ -612,6 +614,14 @@ class HeadingCorrector:
             (c[1][0] + (vs - vr) * dx * dy, c[1][1] + vs * dy * dy + vr * dx * dx, c[1][2]),
             (c[2][0], c[2][1], c[2][2]),
         )
+
+    @property
+    def state(self) -> HeadingFixState:
+        """The corrections' footing now (docs/localization.md, "Clutter")."""
+        cfg = self.cfg
+        refs = self.references
+        paused = cfg.enabled and cfg.building_evidence and refs > 0 and self.share < self._fix_share
+        return HeadingFixState(refs, self.share, paused, self.rejected)
 
     def observe_front(self, a: float, b: float) -> None:
         """Ranges of the +-10 deg discs after the last update() (see HeadingFixConfig)."""
@@ -796,7 +806,7 @@ class HeadingCorrector:
             ref = None  # another direction near this one, not a fix
         if cfg.building_evidence:
             self._recent.append((psi, self.travel))
-            if any(d.established for d in self.dirs):
+            if self.references:
                 self.share += ((ref is not None) - self.share) / cfg.share_fits
         if ref is None:
             line = None
@@ -867,8 +877,9 @@ class HeadingCorrector:
             return  # no one straight wall seen over dir_travel yet (a corner's chord)
         if cfg.building_evidence and not self._dominant(d):
             return  # the fits scatter: an obstacle field, not a building's direction
-        if sum(e.established for e in self.dirs) < cfg.dir_max:
+        if self.references < cfg.dir_max:
             d.establish()
+            self.references += 1
 
     def _dominant(self, d: _Direction) -> bool:
         """Building evidence for ``d``: it holds dir_share of the fits of the last dir_expire

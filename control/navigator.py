@@ -27,7 +27,7 @@ from .controllers import (
     goal_polar,
     sat,
 )
-from .diag import ControllerDiag
+from .diag import ControllerDiag, HeadingFixState
 from .dif import InformationFilter
 from .fuzzy import PAPER_RULES, FuzzyCovariance, RuleBase
 from .localization import HeadingCorrector, HeadingFixConfig
@@ -118,6 +118,7 @@ class StepDiagnostics:
     u_fused: float = 0.0  # u before the safety governor
     free_arc: float = math.inf  # m, governor's free arc length (minus stop margin)
     pose_cov: tuple[tuple[float, float, float], ...] | None = None  # 3x3 of pose (x, y, theta)
+    heading_fix: HeadingFixState | None = None  # the heading corrections' footing
 
 
 @runtime_checkable
@@ -305,6 +306,7 @@ class FusedNavigator:
             u_fused=u_fused,
             free_arc=self.safety.free,
             pose_cov=loc.covariance,
+            heading_fix=loc.state,
         )
         return u, w, diag
 

@@ -126,7 +126,7 @@ def test_schema_command_lists_every_message() -> None:
     assert doc["models"]["Odom"]["required"] == ["t", "x", "y", "theta", "v", "w"]
     # 1.2: honest goal outcomes and the pose estimate with its covariance
     nav = doc["models"]["Nav"]
-    assert {"pose", "pose_cov", "pose_sigma"} <= set(nav["properties"])
+    assert {"pose", "pose_cov", "pose_sigma", "localization"} <= set(nav["properties"])
     defs = nav["$defs"]
     assert "reached_uncertain" in defs["GoalResult"]["properties"]["outcome"]["enum"]
     assert {"sigma", "error_bound", "radius"} <= set(defs["GoalResult"]["properties"])

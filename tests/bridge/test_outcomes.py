@@ -63,6 +63,10 @@ def test_each_goal_outcome_through_the_daemon(caplog: pytest.LogCaptureFixture) 
         sig = navs[-1].pose_sigma
         assert sig is not None and max(c[0][0], c[1][1]) <= sig**2 + 1e-12
         assert all(n.goal.radius == 0.02 and n.goal.k_sigma == 3 for n in navs if n.goal)
+        # ... and the heading corrections' footing: along the corridor's walls, not paused
+        loc = navs[-1].localization
+        assert loc is not None and loc.references >= 1 and not loc.paused, loc
+        assert all(n.localization is not None for n in navs)
 
         # reached: a short goal further down the corridor, and it is true
         rep = w.goal(2.0, 0.0, tolerance=0.3)

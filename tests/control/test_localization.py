@@ -408,10 +408,12 @@ def test_fixes_pause_while_the_fits_scatter_and_resume_along_walls() -> None:
             paused += 1
             moved += hc.pose[2] != th0
     assert hc.share < 0.5 and paused >= 10 and moved == 0
+    st = hc.state  # what the daemon's <p>/nav reports (localization)
+    assert st.paused and st.references == 1 and st.share == hc.share
     for i in range(110, 200):
         hc.update((-0.03 * i, 0.0, 0.0))
         hc.observe_wall(math.radians(2.0), math.radians(1.0) ** 2, (0.0, 1.0))
-    assert hc.share > 0.7
+    assert hc.share > 0.7 and not hc.state.paused
     assert abs(hc.pose[2]) > math.radians(0.5)  # the 2 deg walls moved it again
 
 
