@@ -618,10 +618,14 @@ class HeadingCorrector:
     @property
     def state(self) -> HeadingFixState:
         """The corrections' footing now (docs/localization.md, "Clutter")."""
-        cfg = self.cfg
         refs = self.references
-        paused = cfg.enabled and cfg.building_evidence and refs > 0 and self.share < self._fix_share
+        paused = self.cfg.enabled and refs > 0 and self._paused
         return HeadingFixState(refs, self.share, paused, self.rejected)
+
+    @property
+    def _paused(self) -> bool:
+        """Fixes wait: too few of the recent wall fits lie along a reference (fix_share)."""
+        return self.cfg.building_evidence and self.share < self._fix_share
 
     def observe_front(self, a: float, b: float) -> None:
         """Ranges of the +-10 deg discs after the last update() (see HeadingFixConfig)."""
@@ -820,7 +824,7 @@ class HeadingCorrector:
         if not self._plausible(th - z):
             self.rejected += 1
             return
-        if cfg.building_evidence and self.share < self._fix_share:
+        if self._paused:
             return  # walls every way: an obstacle's face, not the building's
         self._held = ref
         if cfg.drift_cal:
