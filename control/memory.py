@@ -69,14 +69,15 @@ class DeadEndMemory:
         if self.cfg.enabled:
             self.points.append((x, y))
 
-    def blocks(self, pose: Pose, bearing: float) -> bool:
-        """Does the direction ``bearing`` (robot frame) lead towards a remembered dead end?"""
+    def blocks(self, pose: Pose, bearing: float, distance: float = math.inf) -> bool:
+        """Does the direction ``bearing`` (robot frame) lead towards a remembered dead end
+        before ``distance`` (the goal's)? A dead end beyond the goal is not in the way."""
         cfg = self.cfg
         x, y, th = pose
         for px, py in self.points:
             dx, dy = px - x, py - y
             d = math.hypot(dx, dy)
-            if d > cfg.reach:
+            if d > cfg.reach or d >= distance:
                 continue
             if d < cfg.radius:
                 continue  # still at the dead end: the U-turn is under way

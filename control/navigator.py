@@ -240,7 +240,7 @@ class FusedNavigator:
         # opening on the goal side stays "seen" while the robot turns into it (PROPOSAL)
         dg = self.perception.clearance_toward(f.r, alpha)
         self.memory.update(pose, f.d_path, dt)
-        blocked = bool(self.memory.points) and self.memory.blocks(pose, alpha)
+        blocked = bool(self.memory.points) and self.memory.blocks(pose, alpha, rho)
         if blocked:
             dg = self._d_goal = 0.0  # the goal side leads into a known dead end
         self._d_goal = max(dg, self._d_goal - cfg.goal_hold_rate * dt)

@@ -24,3 +24,14 @@ def test_no_dead_end_without_blocked_front() -> None:
     for k in range(40):
         m.update((0.0, 0.0, math.pi * k / 39), 3.0, 0.1)
     assert not m.points
+
+
+def test_a_dead_end_beyond_the_goal_is_not_in_the_way() -> None:
+    """A remembered dead end blocks a goal bearing only if it lies before the goal: in the
+    room behind a dead-end corridor the goal is nearer than the corridor's end beyond it."""
+    m = DeadEndMemory()
+    m.add(3.0, 0.0)
+    pose = (0.0, 0.0, 0.0)
+    assert m.blocks(pose, 0.0)  # no goal distance: the old question
+    assert m.blocks(pose, 0.0, 5.0)  # goal beyond the dead end: the way leads into it
+    assert not m.blocks(pose, 0.0, 2.0)  # goal before it: nothing in the way

@@ -5,8 +5,12 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from control.navigator import FusedNavigator, NavigatorConfig
 from protocol import params_for
+from sim_firmware.lab.harness import run_episode
+from sim_firmware.lab.worldgen import generate_world
 
 from .conftest import Segment, emulator_sonar, walls_world
 
@@ -40,6 +44,40 @@ def test_goal_seeker_leaves_the_fusion_toward_a_remembered_dead_end() -> None:
     off.memory.add(3.0, 0.0)
     _, _, diag = off.step(ranges, (0.0, 0.0, 0.0), (6.0, 0.0), 0.1)
     assert diag.controllers["GS"].active
+
+
+def test_a_dead_end_remembered_beyond_the_goal_leaves_the_goal_seeker_on() -> None:
+    """The same corridor, the goal 2 m ahead: a dead end remembered 3 m ahead is beyond the
+    goal and leaves GS in the fusion; one 1.5 m ahead is in the way and takes it out."""
+    ranges = _sweep(CORRIDOR)
+    active = {}
+    for spot in (3.0, 1.5):
+        nav = FusedNavigator(sonar_poses=POSES)
+        nav.reset()
+        nav.memory.add(spot, 0.0)
+        for _ in range(3):
+            _, _, diag = nav.step(ranges, (0.0, 0.0, 0.0), (2.0, 0.0), 0.1)
+        active[spot] = diag.controllers["GS"].active
+    assert active[3.0] and not active[1.5]
+
+
+@pytest.mark.parametrize("model", ["cone", "ray"])
+def test_the_goal_room_behind_a_dead_end_is_entered_and_the_goal_reached(model: str) -> None:
+    """A generated trap (goal in the room behind the dead end the start corridor points into):
+    the robot U-turns at the dead end, takes the detour into the room, and there, with the
+    dead end remembered just beyond the goal, still closes in (before: it circled the goal
+    0.2-0.3 m off until the time limit). Success is the true pose."""
+    world = generate_world(17003, family="trap")
+    ep = run_episode(
+        world,
+        FusedNavigator(NavigatorConfig(sonar_model=model), sonar_poses=POSES),
+        seed=3,
+        noise=True,
+        max_time=240.0,
+        record_diagnostics=False,
+        sonar_model=model,
+    )
+    assert ep.outcome != "timeout" and ep.metrics.success and ep.metrics.collisions == 0
 
 
 def test_stuck_again_at_the_same_spot_turns_longer_up_to_a_cap() -> None:
