@@ -203,17 +203,25 @@ class _Direction:
     consistent fits confirm it, then a fixed reference with the variance it was set with."""
 
     __slots__ = (
-        "beta", "established", "fits", "lines", "s0", "s1", "shared", "th0", "turn", "var"
+        "at", "beta", "established", "fits", "lines", "s0", "s1", "shared", "th0", "turn", "var"
     )  # fmt: skip
 
     def __init__(
-        self, psi: float, r: float, hh: float, s: float, th: float, line: _Line | None = None
+        self,
+        psi: float,
+        r: float,
+        hh: float,
+        s: float,
+        th: float,
+        line: _Line | None = None,
+        oth: float = 0.0,
     ) -> None:
         self.lines: deque[_Line] = deque(maxlen=_MAX_LINES)  # the fits' walls (the newest)
         if line is not None:
             self.lines.append(line)
         # (direction, fit variance, heading variance at the fit)
         self.fits: list[tuple[float, float, float]] = [(psi, r, hh)]
+        self.at: list[tuple[float, float]] = [(oth, s)]  # odometric turn, travel at each fit
         self.beta = psi
         self.var = r + hh
         self.shared = hh  # heading variance the reference inherits (a floor for the heading's)
@@ -231,11 +239,13 @@ class _Direction:
         th: float,
         grid: float,
         line: _Line | None = None,
+        oth: float = 0.0,
     ) -> None:
         if line is not None:
             self.lines.append(line)
         # unwrap next to the current mean, then the inverse-variance weighted mean
         self.fits.append((self.beta + _wrap_grid(psi - self.beta, grid), r, hh))
+        self.at.append((oth, s))
         self._mean()
         self.s1 = s
         self.turn = max(self.turn, abs(_wrap(th - self.th0)))
@@ -259,21 +269,35 @@ class _Direction:
                 lo, hi = min(lo, s), max(hi, s)
         return hi - lo
 
-    def establish(self) -> None:
+    def establish(self, systematic: tuple[float, float, float] | None = None) -> None:
         """Fix the reference. Its variance: the fits' noise averages out, the heading error
-        they share does not (the smallest heading variance among them stays)."""
+        they share does not: at least the smallest heading variance among them and, given
+        ``systematic`` (the variances of the rotation-scale and drift errors and their
+        covariance, since the start), those errors over the fits' weighted mean turn and
+        travel (a reference seen across a turn is partly fits in a frame the wheelbase error
+        has turned; docs/localization.md, "Building directions, learned")."""
         self.shared = min(h for _, _, h in self.fits)
+        if systematic is not None:
+            vk, vd, vkd = systematic
+            w = [1.0 / (r + h) for _, r, h in self.fits]
+            tw = sum(w, 0.0)
+            mt = sum((wi * a[0] for wi, a in zip(w, self.at, strict=True)), 0.0) / tw
+            ms = sum((wi * a[1] for wi, a in zip(w, self.at, strict=True)), 0.0) / tw
+            self.shared = max(self.shared, vk * mt * mt + vd * ms * ms + 2.0 * vkd * mt * ms)
         self.var = 1.0 / sum((1.0 / r for _, r, _ in self.fits), 0.0) + self.shared
         self.established = True
         self.fits = []
+        self.at = []
         self.lines.clear()
 
     def prune(self, tol: float) -> bool:
         """Drop fits further than ``tol`` from the mean; True if any were dropped."""
-        keep = [f for f in self.fits if abs(f[0] - self.beta) <= tol]
-        if len(keep) == len(self.fits):
+        ok = [abs(f[0] - self.beta) <= tol for f in self.fits]
+        if all(ok):
             return False
-        self.fits = keep or self.fits[-1:]
+        keep = [f for f, k in zip(self.fits, ok, strict=True) if k]
+        at = [a for a, k in zip(self.at, ok, strict=True) if k]
+        self.fits, self.at = (keep, at) if keep else (self.fits[-1:], self.at[-1:])
         self._mean()
         return True
 
@@ -864,10 +888,10 @@ class HeadingCorrector:
         if any(d.established for d in near):
             return  # a reference's own wall, too far off to be a fix: nothing to learn
         if not near:
-            self.dirs.append(_Direction(psi, r, hh, s, th, line))
+            self.dirs.append(_Direction(psi, r, hh, s, th, line, self.odom_th))
             return
         d = near[0]
-        d.add(psi, r, hh, s, th, grid, line)
+        d.add(psi, r, hh, s, th, grid, line, self.odom_th)
         if len(d.fits) < cfg.dir_fits or (d.s1 - d.s0 < cfg.dir_travel and d.turn < cfg.dir_turn):
             return
         if d.prune(tol):
@@ -882,7 +906,8 @@ class HeadingCorrector:
         if cfg.building_evidence and not self._dominant(d):
             return  # the fits scatter: an obstacle field, not a building's direction
         if self.references < cfg.dir_max:
-            d.establish()
+            P = self._P  # the first reference's fits' heading errors: all since the start
+            d.establish((P[2][2], P[1][1], P[1][2]) if self.references == 0 else None)
             self.references += 1
 
     def _dominant(self, d: _Direction) -> bool:

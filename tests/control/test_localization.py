@@ -308,6 +308,28 @@ def test_a_reference_set_after_a_turn_bounds_the_covariance_not_each_fix() -> No
     assert hc.pose[2] == before and len(hc.dirs) == 2
 
 
+def test_a_first_reference_seen_across_a_turn_keeps_the_turns_wheelbase_error() -> None:
+    """Two fits of a wall at the start, a half turn in place, then the wall seen from the
+    other side: much of the reference is the later fits, taken in a frame the wheelbase error
+    (2.5 % prior) may have turned by 4.5 deg, so it is uncertain by the mean turn of its
+    weighted fits (here 1.3 deg), not by the heading variance of its first fit (0.1 deg;
+    realistic suites: first references 2.2 deg rms off, claiming 0.24 deg)."""
+    hc = HeadingCorrector()
+    hc.update((0.0, 0.0, 0.0))
+    for i in (1, 2):
+        hc.update((0.03 * i, 0.0, 0.0))
+        hc.observe_wall(0.0, math.radians(1.0) ** 2, (0.0, 1.0))
+    th = 0.0
+    while th < math.pi:
+        th += 0.05
+        hc.update((0.06, 0.0, th))
+    _along_a_wall(hc, th, 60)
+    (ref,) = [d for d in hc.dirs if d.established]
+    sd = math.sqrt(ref.shared)
+    assert math.radians(1.0) < sd < math.radians(4.5)
+    assert math.sqrt(hc.covariance[2][2]) >= 0.99 * sd  # the pose covariance keeps it
+
+
 @pytest.mark.parametrize("model", ["cone", "ray", "polaroid"])
 def test_a_side_disc_run_gives_the_wall_angle_on_every_sonar_model(model: str) -> None:
     """Driving 1.25 m between two straight walls, weaving +-3 deg about a heading 4 deg
