@@ -44,6 +44,10 @@ class HeadingFixConfig:
     # side of the truth the first fit fell on: polaroid's two-disc fits (sd 4-5 deg, about a
     # quarter gross outliers) set references 2-3 deg off with 4 deg (control/README, round 8)
     dir_tol: float | None = None
+    # ... and a candidate's fit further from their mean than dir_clip of its own sd (fit and
+    # heading at the fit) is dropped as well: near a corner a few fits run 3-5 deg off the
+    # wall and pulled a first reference 1.5 deg off (control/README, seventeenth round)
+    dir_clip: float = 3.0
     dir_travel: float = 0.5  # m of odometric travel between the first and the last fit ...
     dir_turn: float = math.radians(20.0)  # ... or this much turning (the wall seen by other discs)
     dir_expire: float = 4.0  # m: a candidate not established within this is dropped
@@ -290,9 +294,11 @@ class _Direction:
         self.at = []
         self.lines.clear()
 
-    def prune(self, tol: float) -> bool:
-        """Drop fits further than ``tol`` from the mean; True if any were dropped."""
-        ok = [abs(f[0] - self.beta) <= tol for f in self.fits]
+    def prune(self, tol: float, clip: float = math.inf) -> bool:
+        """Drop fits further than ``tol``, or ``clip`` of their own sd, from the mean; True if
+        any were dropped."""
+        b = self.beta
+        ok = [abs(f[0] - b) <= min(tol, clip * math.sqrt(f[1] + f[2])) for f in self.fits]
         if all(ok):
             return False
         keep = [f for f, k in zip(self.fits, ok, strict=True) if k]
@@ -894,7 +900,7 @@ class HeadingCorrector:
         d.add(psi, r, hh, s, th, grid, line, self.odom_th)
         if len(d.fits) < cfg.dir_fits or (d.s1 - d.s0 < cfg.dir_travel and d.turn < cfg.dir_turn):
             return
-        if d.prune(tol):
+        if d.prune(tol, cfg.dir_clip):
             return  # not yet consistent: outliers dropped, the rest wait for more
         if sum((1.0 / r for _, r, _ in d.fits), 0.0) < cfg.dir_info**-2:
             return  # not yet precise enough

@@ -330,6 +330,23 @@ def test_a_first_reference_seen_across_a_turn_keeps_the_turns_wheelbase_error() 
     assert math.sqrt(hc.covariance[2][2]) >= 0.99 * sd  # the pose covariance keeps it
 
 
+def test_a_few_fits_off_by_several_sd_do_not_set_the_reference() -> None:
+    """Along one wall, the first three fits run 3.8 deg off (as near the corner at a
+    corridor's closed end), the rest within 0.2 deg, each claiming 1 deg: inside the 4 deg
+    window of the mean, but more than 3 sd off it, so they are dropped and the reference is
+    the wall's (with them it was 0.68 deg off)."""
+    hc = HeadingCorrector()
+    hc.update((0.0, 0.0, 0.0))
+    i = 0
+    while not any(d.established for d in hc.dirs) and i < 200:
+        i += 1
+        hc.update((0.03 * i, 0.0, 0.0))
+        z = 3.8 if i <= 3 else (0.2 if i % 2 else -0.2)
+        hc.observe_wall(math.radians(-z), math.radians(1.0) ** 2, (0.0, 1.0))
+    (ref,) = [d for d in hc.dirs if d.established]
+    assert abs(ref.beta) < math.radians(0.1)
+
+
 @pytest.mark.parametrize("model", ["cone", "ray", "polaroid"])
 def test_a_side_disc_run_gives_the_wall_angle_on_every_sonar_model(model: str) -> None:
     """Driving 1.25 m between two straight walls, weaving +-3 deg about a heading 4 deg
