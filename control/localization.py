@@ -207,7 +207,7 @@ class _Direction:
     consistent fits confirm it, then a fixed reference with the variance it was set with."""
 
     __slots__ = (
-        "at", "beta", "established", "fits", "lines", "s0", "s1", "shared", "th0", "turn", "var"
+        "beta", "established", "fits", "lines", "s0", "s1", "shared", "th0", "turn", "var"
     )  # fmt: skip
 
     def __init__(
@@ -223,9 +223,8 @@ class _Direction:
         self.lines: deque[_Line] = deque(maxlen=_MAX_LINES)  # the fits' walls (the newest)
         if line is not None:
             self.lines.append(line)
-        # (direction, fit variance, heading variance at the fit)
-        self.fits: list[tuple[float, float, float]] = [(psi, r, hh)]
-        self.at: list[tuple[float, float]] = [(oth, s)]  # odometric turn, travel at each fit
+        # (direction, fit variance, heading variance, odometric turn and travel at the fit)
+        self.fits: list[tuple[float, float, float, float, float]] = [(psi, r, hh, oth, s)]
         self.beta = psi
         self.var = r + hh
         self.shared = hh  # heading variance the reference inherits (a floor for the heading's)
@@ -248,15 +247,14 @@ class _Direction:
         if line is not None:
             self.lines.append(line)
         # unwrap next to the current mean, then the inverse-variance weighted mean
-        self.fits.append((self.beta + _wrap_grid(psi - self.beta, grid), r, hh))
-        self.at.append((oth, s))
+        self.fits.append((self.beta + _wrap_grid(psi - self.beta, grid), r, hh, oth, s))
         self._mean()
         self.s1 = s
         self.turn = max(self.turn, abs(_wrap(th - self.th0)))
 
     def _mean(self) -> None:
-        w = [1.0 / (r + h) for _, r, h in self.fits]
-        num = sum((p * wi for (p, _, _), wi in zip(self.fits, w, strict=True)), 0.0)
+        w = [1.0 / (f[1] + f[2]) for f in self.fits]
+        num = sum((f[0] * wi for f, wi in zip(self.fits, w, strict=True)), 0.0)
         self.beta = num / sum(w, 0.0)
 
     def line_support(self, line: _Line, tol: float, offset_tol: float) -> float:
@@ -280,30 +278,27 @@ class _Direction:
         covariance, since the start), those errors over the fits' weighted mean turn and
         travel (a reference seen across a turn is partly fits in a frame the wheelbase error
         has turned; docs/localization.md, "Building directions, learned")."""
-        self.shared = min(h for _, _, h in self.fits)
+        self.shared = min(f[2] for f in self.fits)
         if systematic is not None:
             vk, vd, vkd = systematic
-            w = [1.0 / (r + h) for _, r, h in self.fits]
+            w = [1.0 / (f[1] + f[2]) for f in self.fits]
             tw = sum(w, 0.0)
-            mt = sum((wi * a[0] for wi, a in zip(w, self.at, strict=True)), 0.0) / tw
-            ms = sum((wi * a[1] for wi, a in zip(w, self.at, strict=True)), 0.0) / tw
+            mt = sum((wi * f[3] for wi, f in zip(w, self.fits, strict=True)), 0.0) / tw
+            ms = sum((wi * f[4] for wi, f in zip(w, self.fits, strict=True)), 0.0) / tw
             self.shared = max(self.shared, vk * mt * mt + vd * ms * ms + 2.0 * vkd * mt * ms)
-        self.var = 1.0 / sum((1.0 / r for _, r, _ in self.fits), 0.0) + self.shared
+        self.var = 1.0 / sum((1.0 / f[1] for f in self.fits), 0.0) + self.shared
         self.established = True
         self.fits = []
-        self.at = []
         self.lines.clear()
 
     def prune(self, tol: float, clip: float = math.inf) -> bool:
         """Drop fits further than ``tol``, or ``clip`` of their own sd, from the mean; True if
         any were dropped."""
         b = self.beta
-        ok = [abs(f[0] - b) <= min(tol, clip * math.sqrt(f[1] + f[2])) for f in self.fits]
-        if all(ok):
+        keep = [f for f in self.fits if abs(f[0] - b) <= min(tol, clip * math.sqrt(f[1] + f[2]))]
+        if len(keep) == len(self.fits):
             return False
-        keep = [f for f, k in zip(self.fits, ok, strict=True) if k]
-        at = [a for a, k in zip(self.at, ok, strict=True) if k]
-        self.fits, self.at = (keep, at) if keep else (self.fits[-1:], self.at[-1:])
+        self.fits = keep or self.fits[-1:]
         self._mean()
         return True
 
@@ -902,7 +897,7 @@ class HeadingCorrector:
             return
         if d.prune(tol, cfg.dir_clip):
             return  # not yet consistent: outliers dropped, the rest wait for more
-        if sum((1.0 / r for _, r, _ in d.fits), 0.0) < cfg.dir_info**-2:
+        if sum((1.0 / f[1] for f in d.fits), 0.0) < cfg.dir_info**-2:
             return  # not yet precise enough
         lt = cfg.dir_line_tol  # (only fits placed as lines count: WallFit's, not the pairs')
         if (lt is not None and d.lines) and (
