@@ -252,8 +252,12 @@ class _Direction:
         self.s1 = s
         self.turn = max(self.turn, abs(_wrap(th - self.th0)))
 
+    def _weights(self) -> list[float]:
+        """Each fit's weight in the mean: its fit and heading variance, inverted."""
+        return [1.0 / (f[1] + f[2]) for f in self.fits]
+
     def _mean(self) -> None:
-        w = [1.0 / (f[1] + f[2]) for f in self.fits]
+        w = self._weights()
         num = sum((f[0] * wi for f, wi in zip(self.fits, w, strict=True)), 0.0)
         self.beta = num / sum(w, 0.0)
 
@@ -281,7 +285,7 @@ class _Direction:
         self.shared = min(f[2] for f in self.fits)
         if systematic is not None:
             vk, vd, vkd = systematic
-            w = [1.0 / (f[1] + f[2]) for f in self.fits]
+            w = self._weights()
             tw = sum(w, 0.0)
             mt = sum((wi * f[3] for wi, f in zip(w, self.fits, strict=True)), 0.0) / tw
             ms = sum((wi * f[4] for wi, f in zip(w, self.fits, strict=True)), 0.0) / tw
