@@ -1,5 +1,8 @@
 """Acceptance (real processes): two robots in one emulator (`-r` twice, ports P and P+1), one
-daemon on each; both take a goal 3 m ahead and both reach it (true poses from the emulator)."""
+daemon on each; both take a goal 3 m ahead and both reach it (true poses from the emulator).
+The goals ask for 0.35 m: this hall's walls are 2.5-3.5 m off the path, and after 3 m the
+estimate's honest error bound is 0.18-0.27 m (paced by real processes, it varies by run), which
+the default 0.25 m does not always hold."""
 
 from __future__ import annotations
 
@@ -15,6 +18,7 @@ from .conftest import free_port
 from .procs import Proc, start_daemon, watcher
 
 K = 4.0
+TOLERANCE = 0.35  # m (module docstring)
 MAP = """2D-Map
 NumLines: 2
 Cairn: RobotHome 0 0 0 "" ICON "home"
@@ -43,7 +47,8 @@ def test_two_daemons_two_robots_both_reach_their_goals(tmp_path: Path, map_file:
         with watcher(eps[0], "pioneer/r1") as w1, watcher(eps[1], "pioneer/r2") as w2:
             for w in (w1, w2):
                 w.wait_for(lambda w: w.status.link == "connected" and "odom" in w.latest, 20)
-            reps = [w1.goal(3.0, 0.0), w2.goal(3.0, 0.0)]  # each in its own odometry frame
+            # each in its own odometry frame
+            reps = [w1.goal(3.0, 0.0, TOLERANCE), w2.goal(3.0, 0.0, TOLERANCE)]
             assert all(r.accepted for r in reps)
             for w, r in zip((w1, w2), reps, strict=True):
                 w.wait_for(
