@@ -3,6 +3,7 @@ it is active (a lab diagnostic; control/README, eighteenth round)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import pytest
@@ -33,19 +34,14 @@ def _first_reference_error(world_seed: int, snapped: bool) -> float:
     turned off the walls, realistic odometry, 10 s)."""
     world = _world("rotated", 17000 + world_seed)
     nav = navigators("cone", None)["fused"](world)
-    run = lambda: run_episode(  # noqa: E731
-        world, nav, seed=world_seed, noise=True, record_diagnostics=False,
-        sonar_model="cone", odometry=ODOMETRY["realistic"], max_time=10.0,
-    )  # fmt: skip
-    if snapped:
-        with snapped_references("first"):
-            run()
-    else:
-        run()
-    refs = [d for d in nav.localizer.dirs if d.established]
-    assert refs, "no reference within 10 s"
+    with snapped_references("first") if snapped else contextlib.nullcontext():
+        run_episode(
+            world, nav, seed=world_seed, noise=True, record_diagnostics=False,
+            sonar_model="cone", odometry=ODOMETRY["realistic"], max_time=10.0,
+        )  # fmt: skip
+    (first,) = [d for d in nav.localizer.dirs if d.established]  # one reference in 10 s
     walls = wall_directions(world.segments)
-    return min(abs(math.degrees(localization._wrap_grid(refs[0].beta - w, GRID))) for w in walls)
+    return min(abs(math.degrees(localization._wrap_grid(first.beta - w, GRID))) for w in walls)
 
 
 def test_the_first_reference_is_set_on_a_true_wall_only_while_active() -> None:
