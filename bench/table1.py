@@ -8,7 +8,7 @@ python -m bench.table1 [--seeds 20] [--office-models cone,polaroid]
                        [--no-baselines]
                        [--dev 17] [--held 59] [--held-out] [--jobs 2] [--max-time 120]
                        [--odometry realistic|perfect|heading-perfect|no-rotation]
-                       [--calibrate] [--json FILE] [--plots DIR]
+                       [--calibrate [spin|truth]] [--json FILE] [--plots DIR]
 
 Office world (sonar + odometry noise on, one run per seed): for each office sonar model, the
 Table I indexes (median [min-max] over the truly successful runs) beside the paper's, success,
@@ -54,6 +54,7 @@ from sim_firmware.lab.harness import (
     run_episode,
     sonar_model_available,
     spin_calibration,
+    true_rotation_factor,
 )
 from sim_firmware.lab.metrics import HIGHER_IS_BETTER, PAPER_TABLE_I, RunMetrics
 from sim_firmware.lab.plots import format_table_i
@@ -271,6 +272,8 @@ def _world(family: str, seed: int) -> Any:
     return generate_world(seed, None, None, family=family)
 
 
+_CALIBRATED = {"spin": " (spin-calibrated turns)", "truth": " (turns calibrated to the truth)"}
+
 # The suites' odometry error (``--odometry``): which parts of the realistic model stay on. The
 # emulator draws its systematic factors and walk samples the same way in every mode, so a
 # world's run differs between modes only by the parts turned off (paired comparisons).
@@ -282,15 +285,19 @@ ODOMETRY: dict[str, OdometryNoise] = {
     "no-rotation": replace(_REAL, rotation_scale=0.0, rotation_walk=0.0),
 }
 
-# part, family, model, nav, suite, i, max_time, odometry mode, spin calibration first
-Job = tuple[str, str, str, str, int, int, float, str, bool]
+# part, family, model, nav, suite, i, max_time, odometry mode, calibration ("", spin, truth)
+Job = tuple[str, str, str, str, int, int, float, str, str]
 
 
 def _suite_run(job: Job) -> Record:
     part, family, model, nav, suite, i, max_time, odometry, calibrate = job
     world = _world(family, suite * 1000 + i)
     factor = None
-    if calibrate:  # the run's own robot, spun in place at its start (a user's calibration)
+    if calibrate == "truth":  # the emulator's own factor: a perfect calibration (a ceiling)
+        factor = true_rotation_factor(
+            world, seed=i, noise=True, sonar_model=model, odometry=ODOMETRY[odometry]
+        )
+    elif calibrate:  # the run's own robot, spun in place at its start (a user's calibration)
         with contextlib.suppress(CalibrationError):  # failed: uncalibrated, as its user
             factor = spin_calibration(
                 world, seed=i, noise=True, sonar_model=model, odometry=ODOMETRY[odometry]
@@ -330,7 +337,7 @@ def suites(
     jobs: int,
     out: dict[str, Any],
     odometry: str = "realistic",
-    calibrate: bool = False,
+    calibrate: str = "",
 ) -> None:
     work: list[Job] = []
     for part, seeds in parts.items():
@@ -353,7 +360,7 @@ def suites(
     seeds_txt = "; ".join(f"{p} suites {','.join(map(str, s))}" for p, s in parts.items())
     print(
         f"\n== Generated suites: {n} worlds per suite and family ({seeds_txt}), sonar noise on, "
-        f"odometry {odometry}{' (spin-calibrated turns)' if calibrate else ''}, "
+        f"odometry {odometry}{_CALIBRATED.get(calibrate, '')}, "
         f"time limit {max_time:g} s, judged by the true pose; {len(rows)} runs, "
         f"{wall:.1f} s wall =="
     )
@@ -457,9 +464,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     ap.add_argument(
         "--calibrate",
-        action="store_true",
+        nargs="?",
+        const="spin",
+        default="",
+        choices=("spin", "truth"),
         help="suites: spin each run's robot in place at its start first and give the navigators "
-        "the measured rotation factor (nav.rotation_factor; control/calibration.py)",
+        "the measured rotation factor (nav.rotation_factor; control/calibration.py); 'truth': "
+        "the emulator's own factor instead (a perfect calibration, for comparison)",
     )
     ap.add_argument("--json", default=None, help="write every figure (and every run) here")
     ap.add_argument("--plots", default=None, help="directory for Figs. 8-10 (needs matplotlib)")

@@ -151,6 +151,21 @@ def spin_calibration(
     return spin_rotation_factor(headings, ranges)
 
 
+def true_rotation_factor(
+    world: Any,
+    *,
+    seed: int,
+    noise: bool,
+    robot: str = "p2dx",
+    sonar_model: str = "cone",
+    odometry: OdometryNoise | None = None,
+) -> float:
+    """The rotation factor (odometric / true turn) of the robot of ``run_episode(...,
+    seed=seed)``: what a perfect calibration would measure (the lab's ceiling for one)."""
+    sim = _sim_robot(world, seed, noise, robot, sonar_model, odometry)
+    return float(sim.odometry.rotation_factor)
+
+
 def run_episode(
     world: Any,
     navigator: Navigator,

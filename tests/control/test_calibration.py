@@ -11,7 +11,7 @@ import pytest
 from control.calibration import CalibrationError, spin_rotation_factor
 from control.localization import HeadingCorrector, HeadingFixConfig
 from protocol import params_for
-from sim_firmware.lab.harness import _sim_robot, spin_calibration
+from sim_firmware.lab.harness import spin_calibration, true_rotation_factor
 from sim_firmware.lab.worldgen import FAMILIES, generate_world
 
 # an L-shaped room with a pillar, as segments (x0, y0, x1, y1), the robot at (0.3, -0.2)
@@ -65,7 +65,7 @@ def test_the_emulated_robot_is_calibrated_to_its_own_wheelbase_error() -> None:
         for family in FAMILIES[::2]:
             world = generate_world(17002, family=family)
             c = spin_calibration(world, seed=2, noise=True, sonar_model=model)
-            true = _sim_robot(world, 2, True, "p2dx", model, None).odometry.rotation_factor
+            true = true_rotation_factor(world, seed=2, noise=True, sonar_model=model)
             errors.append(abs(c.factor - true))
             truths.append(abs(true - 1.0))
     assert max(errors) < 0.004

@@ -79,3 +79,24 @@ def test_heading_perfect_odometry_keeps_only_the_distance_errors(tmp_path: Path)
         (r,) = _one_suite_run(tmp_path, odo, "fused-raw")
         assert r["odom_error"] > 1e-3
         assert (r["odom_heading_error"] < 1e-9) is heading_exact
+
+
+def test_calibrated_to_the_truth_gets_the_emulators_own_factor(tmp_path: Path) -> None:
+    """``--calibrate truth`` hands the navigators the emulated robot's own rotation factor (a
+    perfect calibration); ``--calibrate`` (a spin) measures it within 0.4 %."""
+    from bench.table1 import ODOMETRY, _world
+    from sim_firmware.lab.harness import true_rotation_factor
+
+    true = true_rotation_factor(
+        _world("classic", 0), seed=0, noise=True, odometry=ODOMETRY["realistic"]
+    )
+    assert abs(true - 1.0) > 1e-3  # a wheelbase error to calibrate
+    for how in ("truth", "spin"):
+        out = tmp_path / f"{how}.json"
+        main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
+              "--navs", "fused", "--no-baselines", "--jobs", "1", "--max-time", "5",
+              "--calibrate", how, "--json", str(out)])  # fmt: skip
+        data = json.loads(out.read_text())
+        assert data["suites"]["calibrate"] == how
+        (r,) = data["suites"]["runs"]
+        assert r["rotation_factor"] == pytest.approx(true, abs=0 if how == "truth" else 0.004)
