@@ -294,9 +294,7 @@ def _suite_run(job: Job) -> Record:
     world = _world(family, suite * 1000 + i)
     factor = None
     if calibrate == "truth":  # the emulator's own factor: a perfect calibration (a ceiling)
-        factor = true_rotation_factor(
-            world, seed=i, noise=True, sonar_model=model, odometry=ODOMETRY[odometry]
-        )
+        factor = true_rotation_factor(world, seed=i, odometry=ODOMETRY[odometry])
     elif calibrate:  # the run's own robot, spun in place at its start (a user's calibration)
         with contextlib.suppress(CalibrationError):  # failed: uncalibrated, as its user
             factor = spin_calibration(

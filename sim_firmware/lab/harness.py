@@ -152,17 +152,13 @@ def spin_calibration(
 
 
 def true_rotation_factor(
-    world: Any,
-    *,
-    seed: int,
-    noise: bool,
-    robot: str = "p2dx",
-    sonar_model: str = "cone",
-    odometry: OdometryNoise | None = None,
+    world: Any, *, seed: int, odometry: OdometryNoise | None = None, robot: str = "p2dx"
 ) -> float:
     """The rotation factor (odometric / true turn) of the robot of ``run_episode(...,
-    seed=seed)``: what a perfect calibration would measure (the lab's ceiling for one)."""
-    sim = _sim_robot(world, seed, noise, robot, sonar_model, odometry)
+    seed=seed, noise=True, odometry=odometry)``: what a perfect calibration would measure (the
+    lab's ceiling for one). The odometry's errors have their own seeded stream, so the sonar
+    model plays no part."""
+    sim = _sim_robot(world, seed, True, robot, "cone", odometry)
     return float(sim.odometry.rotation_factor)
 
 

@@ -65,7 +65,7 @@ def test_the_emulated_robot_is_calibrated_to_its_own_wheelbase_error() -> None:
         for family in FAMILIES[::2]:
             world = generate_world(17002, family=family)
             c = spin_calibration(world, seed=2, noise=True, sonar_model=model)
-            true = true_rotation_factor(world, seed=2, noise=True, sonar_model=model)
+            true = true_rotation_factor(world, seed=2)
             errors.append(abs(c.factor - true))
             truths.append(abs(true - 1.0))
     assert max(errors) < 0.004

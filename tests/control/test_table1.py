@@ -87,9 +87,7 @@ def test_calibrated_to_the_truth_gets_the_emulators_own_factor(tmp_path: Path) -
     from bench.table1 import ODOMETRY, _world
     from sim_firmware.lab.harness import true_rotation_factor
 
-    true = true_rotation_factor(
-        _world("classic", 0), seed=0, noise=True, odometry=ODOMETRY["realistic"]
-    )
+    true = true_rotation_factor(_world("classic", 0), seed=0, odometry=ODOMETRY["realistic"])
     assert abs(true - 1.0) > 1e-3  # a wheelbase error to calibrate
     for how in ("truth", "spin"):
         out = tmp_path / f"{how}.json"
