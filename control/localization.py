@@ -156,6 +156,8 @@ class HeadingFixConfig:
 _Disc = tuple[int, float, float, float, tuple[float, float], tuple[float, float]]
 _Fit = tuple[float, float, float, float]  # WallFit.fit: phi, variance, the wall's foot (x, y)
 _Line = tuple[float, float, float]  # a fit's wall: direction mod pi, offset, travel at the fit
+# a candidate's fit: direction, fit variance, heading variance, odometric turn and travel at it
+_DirFit = tuple[float, float, float, float, float]
 # Per sonar model, for the HeadingFixConfig fields left None (docs/localization.md): a
 # straight wall at 0-40 deg, noise on, measured the fit's sd at cone 0.7-2 deg, ray 0.02 deg;
 # on polaroid only the two 90 deg discs echo from a wall near the heading (sd 5.2 deg, unbiased
@@ -210,21 +212,12 @@ class _Direction:
         "beta", "established", "fits", "lines", "s0", "s1", "shared", "th0", "turn", "var"
     )  # fmt: skip
 
-    def __init__(
-        self,
-        psi: float,
-        r: float,
-        hh: float,
-        s: float,
-        th: float,
-        line: _Line | None = None,
-        oth: float = 0.0,
-    ) -> None:
+    def __init__(self, fit: _DirFit, th: float, line: _Line | None = None) -> None:
+        psi, r, hh, _, s = fit
         self.lines: deque[_Line] = deque(maxlen=_MAX_LINES)  # the fits' walls (the newest)
         if line is not None:
             self.lines.append(line)
-        # (direction, fit variance, heading variance, odometric turn and travel at the fit)
-        self.fits: list[tuple[float, float, float, float, float]] = [(psi, r, hh, oth, s)]
+        self.fits: list[_DirFit] = [fit]
         self.beta = psi
         self.var = r + hh
         self.shared = hh  # heading variance the reference inherits (a floor for the heading's)
@@ -233,23 +226,13 @@ class _Direction:
         self.turn = 0.0  # rad, largest heading change since the first fit
         self.established = False
 
-    def add(
-        self,
-        psi: float,
-        r: float,
-        hh: float,
-        s: float,
-        th: float,
-        grid: float,
-        line: _Line | None = None,
-        oth: float = 0.0,
-    ) -> None:
+    def add(self, fit: _DirFit, th: float, grid: float, line: _Line | None = None) -> None:
         if line is not None:
             self.lines.append(line)
         # unwrap next to the current mean, then the inverse-variance weighted mean
-        self.fits.append((self.beta + _wrap_grid(psi - self.beta, grid), r, hh, oth, s))
+        self.fits.append((self.beta + _wrap_grid(fit[0] - self.beta, grid), *fit[1:]))
         self._mean()
-        self.s1 = s
+        self.s1 = fit[4]
         self.turn = max(self.turn, abs(_wrap(th - self.th0)))
 
     def _weights(self) -> list[float]:
@@ -893,10 +876,10 @@ class HeadingCorrector:
         if any(d.established for d in near):
             return  # a reference's own wall, too far off to be a fix: nothing to learn
         if not near:
-            self.dirs.append(_Direction(psi, r, hh, s, th, line, self.odom_th))
+            self.dirs.append(_Direction((psi, r, hh, self.odom_th, s), th, line))
             return
         d = near[0]
-        d.add(psi, r, hh, s, th, grid, line, self.odom_th)
+        d.add((psi, r, hh, self.odom_th, s), th, grid, line)
         if len(d.fits) < cfg.dir_fits or (d.s1 - d.s0 < cfg.dir_travel and d.turn < cfg.dir_turn):
             return
         if d.prune(tol, cfg.dir_clip):
