@@ -84,6 +84,14 @@ class HeadingFixConfig:
     # calibration's residual, prior sd rot_sigma_calibrated (measured: within 0.3 %)
     rotation_factor: float | None = None
     rot_sigma_calibrated: float = 0.004
+    # the odometry's other systematic errors, measured on this robot: the heading drift per
+    # metre (rad/m, removed from every step) and the wheel-scale factor (odometric / true
+    # distance, dividing every step); the filter's drift and scale states then hold only the
+    # residuals (prior sd drift_sigma_calibrated, scale_sigma_calibrated)
+    drift_rate: float | None = None
+    drift_sigma_calibrated: float = math.radians(0.05)
+    distance_factor: float | None = None
+    scale_sigma_calibrated: float = 0.003
     rot_bounds: float = 0.08
     drift_bounds: float = math.radians(3.0)  # rad/m
     grid: float = 0.5 * math.pi
@@ -194,6 +202,35 @@ _MODEL_FIT: dict[str, dict[str, Any]] = {
     },
 }
 
+
+@dataclass(frozen=True, slots=True)
+class OdometryCalibration:
+    """A robot's systematic odometry errors (``HeadingFixConfig``: rotation_factor,
+    drift_rate, distance_factor) with their sds (the ``*_sigma_calibrated`` fields)."""
+
+    rotation_factor: float  # odometric / true turn
+    drift_rate: float  # rad of heading drift per metre
+    distance_factor: float  # odometric / true distance
+    rot_sigma: float
+    drift_sigma: float  # rad/m
+    scale_sigma: float
+
+    def config(self, cfg: HeadingFixConfig) -> HeadingFixConfig:
+        """``cfg`` calibrated with these."""
+        return replace(
+            cfg,
+            rotation_factor=self.rotation_factor,
+            drift_rate=self.drift_rate,
+            distance_factor=self.distance_factor,
+            rot_sigma_calibrated=self.rot_sigma,
+            drift_sigma_calibrated=self.drift_sigma,
+            scale_sigma_calibrated=self.scale_sigma,
+        )
+
+
+# floors on a learned calibration's sds (rotation scale, drift rad/m): the filter's
+# posterior after one run is over-confident (correlated fits)
+_CAL_FLOOR = (0.004, math.radians(0.05))
 
 _MAX_LINES = 64  # walls a candidate remembers (line_support: one pass per fit)
 _MAX_RECENT = 128  # fits the building evidence remembers (dir_share: dir_expire m at 10 Hz)
@@ -563,6 +600,18 @@ class HeadingCorrector:
         self.reset()
 
     @property
+    def _drift_sigma(self) -> float:
+        """Prior sd of the heading drift (calibrated or not)."""
+        cfg = self.cfg
+        return cfg.drift_sigma if cfg.drift_rate is None else cfg.drift_sigma_calibrated
+
+    @property
+    def _scale_sigma(self) -> float:
+        """Prior sd of the wheel-scale error (calibrated or not)."""
+        cfg = self.cfg
+        return cfg.scale_sigma if cfg.distance_factor is None else cfg.scale_sigma_calibrated
+
+    @property
     def _rot_sigma(self) -> float:
         """Prior sd of the rotation-scale error (calibrated or not)."""
         cfg = self.cfg
@@ -583,8 +632,11 @@ class HeadingCorrector:
         self.scale = 1.0
         self.drift = 0.0  # estimated heading drift, rad per metre (removed from each step)
         # heading filter (h: heading error, d: drift per metre, k: rotation scale error)
-        cfg = self.cfg
-        self._P = [[1e-6, 0.0, 0.0], [0.0, cfg.drift_sigma**2, 0.0], [0.0, 0.0, self._rot_sigma**2]]
+        self._P = [
+            [1e-6, 0.0, 0.0],
+            [0.0, self._drift_sigma**2, 0.0],
+            [0.0, 0.0, self._rot_sigma**2],
+        ]
         self.rot = 0.0  # estimated rotation scale error (removed from each turn)
         self._held: _Direction | None = None  # the reference the last fix was against
         # building evidence: every fit's direction and travel (dir_share), and the running
@@ -617,7 +669,7 @@ class HeadingCorrector:
         x0, y0 = self.start
         dx, dy = self.pose[0] - x0, self.pose[1] - y0
         p = self.cfg.scale_prior
-        vs = self.cfg.scale_sigma**2 * (p / (self._den + p) if self.cfg.scale_fix else 1.0)
+        vs = self._scale_sigma**2 * (p / (self._den + p) if self.cfg.scale_fix else 1.0)
         vs = max(vs, self.cfg.scale_floor**2)
         # the held reference's whole error (inherited + its fits'): the path turned about the start
         vr = 0.0 if self._held is None else self._held.var
@@ -625,6 +677,28 @@ class HeadingCorrector:
             (c[0][0] + vs * dx * dx + vr * dy * dy, c[0][1] + (vs - vr) * dx * dy, c[0][2]),
             (c[1][0] + (vs - vr) * dx * dy, c[1][1] + vs * dy * dy + vr * dx * dx, c[1][2]),
             (c[2][0], c[2][1], c[2][2]),
+        )
+
+    def learned(self) -> OdometryCalibration:
+        """The robot's systematic odometry errors as learned so far: the configured factors
+        with the filter's residual states folded in, each with its sd (the filter's posterior,
+        never below the calibrated priors' floors). A later run configured with them starts
+        calibrated (docs/localization.md, "Learned odometry")."""
+        cfg = self.cfg
+        rf = cfg.rotation_factor or 1.0
+        rf_new = rf / (1.0 - self.rot)  # the filter removed rot of every calibrated turn
+        dr = (cfg.drift_rate or 0.0) + self.drift * rf_new
+        df = (cfg.distance_factor or 1.0) / self.scale
+        p = cfg.scale_prior
+        vs = self._scale_sigma**2 * p / (self._den + p)
+        P = self._P
+        return OdometryCalibration(
+            rotation_factor=rf_new,
+            drift_rate=dr,
+            distance_factor=df,
+            rot_sigma=max(math.sqrt(P[2][2]), _CAL_FLOOR[0]),
+            drift_sigma=max(math.sqrt(P[1][1]), _CAL_FLOOR[1]),
+            scale_sigma=max(math.sqrt(vs), cfg.scale_floor),
         )
 
     @property
@@ -661,7 +735,7 @@ class HeadingCorrector:
             # the guard for the scale: a run whose slope is implausible for the wheel-scale
             # prior (scale_sigma) and its own range noise is another surface, not evidence
             slope = run.sign * run.gain * sxy / sxx
-            var = cfg.scale_sigma**2 + (cfg.range_sigma[0] + cfg.range_sigma[1] * r) ** 2 / sxx
+            var = self._scale_sigma**2 + (cfg.range_sigma[0] + cfg.range_sigma[1] * r) ** 2 / sxx
             if (slope - self.scale) ** 2 > cfg.innovation_gate**2 * var:
                 self.rejected += 1
                 return
@@ -692,6 +766,10 @@ class HeadingCorrector:
         c, s = math.cos(pth), math.sin(pth)
         fwd, lat = c * dx + s * dy, -s * dx + c * dy  # increment in the odometry robot frame
         dth = _wrap(odom[2] - pth)
+        if self.cfg.distance_factor is not None:
+            fwd, lat = fwd / self.cfg.distance_factor, lat / self.cfg.distance_factor
+        if self.cfg.drift_rate is not None:
+            dth -= self.cfg.drift_rate * fwd
         if self.cfg.rotation_factor is not None:
             dth /= self.cfg.rotation_factor  # the calibrated turn
         self.last_fwd, self.last_dth = fwd, dth
@@ -856,7 +934,7 @@ class HeadingCorrector:
             cfg.heading_q * self.travel
             + cfg.turn_q * self._turned
             + (self._rot_sigma * self.odom_th) ** 2
-            + (cfg.drift_sigma * self.travel) ** 2
+            + (self._drift_sigma * self.travel) ** 2
             + 1e-6
         )
 

@@ -30,7 +30,7 @@ from .controllers import (
 from .diag import ControllerDiag, HeadingFixState
 from .dif import InformationFilter
 from .fuzzy import PAPER_RULES, FuzzyCovariance, RuleBase
-from .localization import HeadingCorrector, HeadingFixConfig
+from .localization import HeadingCorrector, HeadingFixConfig, OdometryCalibration
 from .memory import DeadEndMemory, MemoryConfig
 from .perception import Features, Perception, PerceptionConfig, SonarPoseLike
 from .safety import GovernorConfig, SafetyGovernor
@@ -329,6 +329,11 @@ class FusedNavigator:
         """Between goals (idle, teleop, stopped): keep the pose estimate and its covariance
         current, so the next goal starts from them. Returns the corrected pose."""
         return self._localize(ranges, odom, dt)[0]
+
+    def learned_odometry(self) -> OdometryCalibration:
+        """The robot's systematic odometry errors as the pose estimate has learned them
+        (``HeadingCorrector.learned``): a daemon keeps them for its next start."""
+        return self.localizer.learned()
 
     def _escape(
         self, odom: Pose, pose: Pose, rho: float, f: Features, w: float, dt: float

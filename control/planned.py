@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from protocol.angles import wrap_angle
 
 from .controllers import Point, Pose
+from .localization import OdometryCalibration
 from .mcl import LikelihoodField, MclConfig, SonarMCL
 from .navigator import FusedNavigator, NavigatorConfig, StepDiagnostics
 from .occupancy import GridConfig, OccupancyGrid
@@ -152,6 +153,10 @@ class PlannedNavigator:
         MCL and the pose estimate carry on."""
         self.inner.new_goal()
         self.replanner.reset()
+
+    def learned_odometry(self) -> OdometryCalibration:
+        """The odometry errors the fused navigator's pose estimate has learned."""
+        return self.inner.learned_odometry()
 
     def track(self, ranges: Sequence[float], pose: Pose, dt: float) -> Pose:
         """Between goals: keep the pose estimate, MCL and the grid current (no command)."""

@@ -477,3 +477,27 @@ def test_in_an_obstacle_field_the_estimate_is_no_worse_than_odometry(seed: int, 
     assert est is not None and odo is not None
     assert est.position <= odo.position + 0.05, (est, odo)
     assert est.heading <= odo.heading + math.radians(0.5), (est, odo)
+
+
+def test_a_calibrated_robots_drift_and_wheel_scale_leave_its_odometry() -> None:
+    """``drift_rate`` and ``distance_factor`` (a robot's learned odometry errors) come out
+    of every increment: 10 m straight on, reported 2 % long with 0.5 deg/m of heading drift
+    (the emulator's model, sim_firmware/odometry.py), ends 10 m straight on."""
+    drift, k = math.radians(0.5), 1.02
+    cal = HeadingCorrector(HeadingFixConfig(drift_rate=drift, distance_factor=k))
+    raw = HeadingCorrector()
+    x = y = th = 0.0
+    cal.update((x, y, th))
+    raw.update((x, y, th))
+    for _ in range(200):  # 5 cm true steps, the odometry's report of them
+        ds, dth = 0.05 * k, drift * 0.05
+        x, y = x + ds * math.cos(th + 0.5 * dth), y + ds * math.sin(th + 0.5 * dth)
+        th += dth
+        end = cal.update((x, y, th))
+        raw.update((x, y, th))
+    # (to the increments' half-step frame: 2 mm across over 10 m)
+    assert end[0] == pytest.approx(10.0, abs=1e-4) and abs(end[1]) < 3e-3 and abs(end[2]) < 1e-6
+    assert raw.pose[1] > 0.4  # uncalibrated: the drift's arc
+    # the filter's priors are the residuals' now: the drift's and the scale's sds
+    assert cal.learned().drift_sigma == pytest.approx(math.radians(0.05))
+    assert cal.learned().distance_factor == pytest.approx(k)
