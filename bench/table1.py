@@ -8,7 +8,8 @@ python -m bench.table1 [--seeds 20] [--office-models cone,polaroid]
                        [--no-baselines]
                        [--dev 17] [--held 59] [--held-out] [--jobs 2] [--max-time 120]
                        [--odometry realistic|perfect|heading-perfect|no-rotation]
-                       [--calibrate [spin|truth]] [--json FILE] [--plots DIR]
+                       [--calibrate [spin|truth|learned]] [--warmups N] [--json FILE]
+                       [--plots DIR]
 
 Office world (sonar + odometry noise on, one run per seed): for each office sonar model, the
 Table I indexes (median [min-max] over the truly successful runs) beside the paper's, success,
@@ -45,6 +46,7 @@ from functools import lru_cache
 from typing import Any
 
 from control.calibration import CalibrationError
+from control.localization import OdometryCalibration
 from control.navigator import FusedNavigator, NavigatorConfig
 from control.planned import PlannedNavigator
 from protocol import params_for
@@ -69,16 +71,21 @@ Record = dict[str, Any]
 
 
 def navigators(
-    sonar_model: str = "cone", rotation_factor: float | None = None
+    sonar_model: str = "cone",
+    rotation_factor: float | None = None,
+    calibration: OdometryCalibration | None = None,
 ) -> dict[str, Factory]:
     """The navigators, each told the ring's physics as a user tells the daemon
     (``nav.sonar_model``): the sonar model of the run is a property of the robot, and so is
-    ``rotation_factor`` (``nav.rotation_factor``: a spin calibration's result, or None).
+    ``rotation_factor`` (``nav.rotation_factor``: a spin calibration's result, or None) and
+    ``calibration`` (every systematic error with its sd, as an earlier run learned them).
     ``planned-map`` is given the world as its map and its start as the initial pose, as
     ``pioneer-bridge run --map`` gives them (MCL against the map; issue 11)."""
     poses = params_for("p2dx").sonars
     cfg = NavigatorConfig(sonar_model=sonar_model)
     cfg = replace(cfg, heading_fix=replace(cfg.heading_fix, rotation_factor=rotation_factor))
+    if calibration is not None:  # every systematic error, as a robot driven before learned it
+        cfg = replace(cfg, heading_fix=calibration.config(cfg.heading_fix))
     raw = replace(cfg, heading_fix=replace(cfg.heading_fix, enabled=False, scale_fix=False))
     paper = replace(NavigatorConfig.paper(), sonar_model=sonar_model)
     return {
@@ -272,7 +279,40 @@ def _world(family: str, seed: int) -> Any:
     return generate_world(seed, None, None, family=family)
 
 
-_CALIBRATED = {"spin": " (spin-calibrated turns)", "truth": " (turns calibrated to the truth)"}
+_CALIBRATED = {
+    "spin": " (spin-calibrated turns)",
+    "truth": " (turns calibrated to the truth)",
+    "learned": " (calibrated by warm-up goals)",
+}
+WARMUP_WORLD = 900  # the warm-up's world: this index of the suite's classic family
+
+
+def learned_calibration(
+    model: str, suite: int, i: int, odometry: str, max_time: float, goals: int = 1
+) -> OdometryCalibration:
+    """What the robot of run ``i`` learns about its odometry on ``goals`` earlier goals: it
+    drives the fused navigator, uncalibrated at first, to the goal of a classic world of the
+    same suite (index ``WARMUP_WORLD + 30 k + i`` for goal k: no run's world), each goal
+    starting from what the last one learned (``FusedNavigator.learned_odometry``), as the
+    daemon keeps it (bridge/odometry_state.py); the last one's calibrates the run."""
+    cal = None
+    for k in range(goals):
+        world = _world("classic", suite * 1000 + WARMUP_WORLD + 30 * k + i)
+        nav = navigators(model, None, cal)["fused"](world)
+        run_episode(
+            world,
+            nav,
+            seed=i,
+            noise=True,
+            max_time=max_time,
+            record_diagnostics=False,
+            sonar_model=model,
+            odometry=ODOMETRY[odometry],
+        )
+        cal = nav.learned_odometry()
+    assert cal is not None, goals
+    return cal
+
 
 # The suites' odometry error (``--odometry``): which parts of the realistic model stay on. The
 # emulator draws its systematic factors and walk samples the same way in every mode, so a
@@ -292,8 +332,11 @@ Job = tuple[str, str, str, str, int, int, float, str, str]
 def _suite_run(job: Job) -> Record:
     part, family, model, nav, suite, i, max_time, odometry, calibrate = job
     world = _world(family, suite * 1000 + i)
-    factor = None
-    if calibrate == "truth":  # the emulator's own factor: a perfect calibration (a ceiling)
+    factor, cal = None, None
+    if calibrate.startswith("learned"):  # "learned" or "learned:<goals>"
+        goals = int(calibrate.partition(":")[2] or 1)
+        cal = learned_calibration(model, suite, i, odometry, max_time, goals)
+    elif calibrate == "truth":  # the emulator's own factor: a perfect calibration (a ceiling)
         factor = true_rotation_factor(world, seed=i, odometry=ODOMETRY[odometry])
     elif calibrate:  # the run's own robot, spun in place at its start (a user's calibration)
         with contextlib.suppress(CalibrationError):  # failed: uncalibrated, as its user
@@ -302,7 +345,7 @@ def _suite_run(job: Job) -> Record:
             ).factor
     ep = run_episode(
         world,
-        navigators(model, factor)[nav](world),
+        navigators(model, factor, cal)[nav](world),
         seed=i,
         noise=True,
         max_time=max_time,
@@ -320,7 +363,7 @@ def _suite_run(job: Job) -> Record:
         world=i,
         world_seed=suite * 1000 + i,
         shortest_path=world.shortest_path,
-        rotation_factor=factor,
+        rotation_factor=factor if cal is None else cal.rotation_factor,
     )
 
 
@@ -358,7 +401,7 @@ def suites(
     seeds_txt = "; ".join(f"{p} suites {','.join(map(str, s))}" for p, s in parts.items())
     print(
         f"\n== Generated suites: {n} worlds per suite and family ({seeds_txt}), sonar noise on, "
-        f"odometry {odometry}{_CALIBRATED.get(calibrate, '')}, "
+        f"odometry {odometry}{_CALIBRATED.get(calibrate.partition(':')[0], '')}, "
         f"time limit {max_time:g} s, judged by the true pose; {len(rows)} runs, "
         f"{wall:.1f} s wall =="
     )
@@ -465,14 +508,24 @@ def main(argv: Sequence[str] | None = None) -> None:
         nargs="?",
         const="spin",
         default="",
-        choices=("spin", "truth"),
+        choices=("spin", "truth", "learned"),
         help="suites: spin each run's robot in place at its start first and give the navigators "
         "the measured rotation factor (nav.rotation_factor; control/calibration.py); 'truth': "
-        "the emulator's own factor instead (a perfect calibration, for comparison)",
+        "the emulator's own factor instead (a perfect calibration, for comparison); 'learned': "
+        "every systematic odometry error as the robot learned it on one earlier goal in a "
+        "classic world (learned_calibration)",
+    )
+    ap.add_argument(
+        "--warmups",
+        type=int,
+        default=1,
+        help="--calibrate learned: earlier goals the robot drove (each starting from the last)",
     )
     ap.add_argument("--json", default=None, help="write every figure (and every run) here")
     ap.add_argument("--plots", default=None, help="directory for Figs. 8-10 (needs matplotlib)")
     a = ap.parse_args(argv)
+    if a.warmups < 1:
+        ap.error("--warmups must be at least 1")
     out: dict[str, Any] = {"argv": list(sys.argv[1:] if argv is None else argv)}
     notes: list[str] = []
 
@@ -514,7 +567,9 @@ def main(argv: Sequence[str] | None = None) -> None:
             a.jobs,
             out,
             odometry=a.odometry,
-            calibrate=a.calibrate,
+            calibrate=f"learned:{a.warmups}"
+            if a.calibrate == "learned" and a.warmups > 1
+            else a.calibrate,
         )
     out["notes"] = notes
     out["wall_s"] = time.perf_counter() - t0

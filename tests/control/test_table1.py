@@ -98,3 +98,31 @@ def test_calibrated_to_the_truth_gets_the_emulators_own_factor(tmp_path: Path) -
         assert data["suites"]["calibrate"] == how
         (r,) = data["suites"]["runs"]
         assert r["rotation_factor"] == pytest.approx(true, abs=0 if how == "truth" else 0.004)
+
+
+def test_a_warm_up_goal_teaches_the_robot_its_odometry_errors(tmp_path: Path) -> None:
+    """``--calibrate learned``: what the robot of run 0 learns on one goal in another classic
+    world (``learned_calibration``) is within a third of each uncalibrated error of its true
+    one, and within three of its own sds (an honest claim)."""
+    import math
+
+    from bench.table1 import ODOMETRY, WARMUP_WORLD, _world, learned_calibration
+    from sim_firmware.lab.harness import _sim_robot
+
+    cal = learned_calibration("cone", 17, 0, "realistic", 120.0)
+    world = _world("classic", 17 * 1000 + WARMUP_WORLD)
+    true = _sim_robot(world, 0, True, "p2dx", "cone", ODOMETRY["realistic"]).odometry
+    for got, truth, none, sd in (
+        (cal.rotation_factor, true.rotation_factor, 1.0, cal.rot_sigma),
+        (cal.drift_rate, true.drift_per_m, 0.0, cal.drift_sigma),
+        (cal.distance_factor, true.distance_factor, 1.0, cal.scale_sigma),
+    ):
+        assert abs(got - truth) <= abs(none - truth) / 3.0, (got, truth)
+        assert abs(got - truth) <= 3.0 * sd, (got, truth, sd)
+    assert abs(true.drift_per_m) > math.radians(0.1)  # errors worth learning
+    out = tmp_path / "learned.json"
+    main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
+          "--navs", "fused", "--no-baselines", "--jobs", "1", "--max-time", "5",
+          "--calibrate", "learned", "--json", str(out)])  # fmt: skip
+    data = json.loads(out.read_text())
+    assert data["suites"]["calibrate"] == "learned"
