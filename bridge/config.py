@@ -231,6 +231,27 @@ class NavSection(_Section):
         "in place; docs/localization.md); unset: uncalibrated",
         json_schema_extra={"heading_fix": "rotation_factor"},
     )
+    drift_rate: float | None = Field(
+        default=None,
+        ge=-0.1,
+        le=0.1,
+        description="heading drift of straight travel, rad per m (the learned odometry file "
+        "keeps the daemon's own estimate; docs/localization.md); unset: uncalibrated",
+        json_schema_extra={"heading_fix": "drift_rate"},
+    )
+    distance_factor: float | None = Field(
+        default=None,
+        ge=0.9,
+        le=1.1,
+        description="odometric / true distance (wheel scale); unset: uncalibrated",
+        json_schema_extra={"heading_fix": "distance_factor"},
+    )
+    learn_odometry: bool = Field(
+        default=True,
+        description="keep the odometry errors the pose estimate learns (rotation, drift, wheel "
+        "scale) in <state dir>/odometry.json after every goal, and start from them "
+        "(bridge/odometry_state.py)",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -291,8 +312,9 @@ class ZenohSection(_Section):
 class StateSection(_Section):
     dir: Path | None = Field(
         default=None,
-        description="e-stop state file directory (unset: $STATE_DIRECTORY from systemd "
-        "StateDirectory=, else not persisted; bridge/estop_state.py)",
+        description="state file directory: the e-stop and the learned odometry (unset: "
+        "$STATE_DIRECTORY from systemd StateDirectory=, else not persisted; "
+        "bridge/estop_state.py, bridge/odometry_state.py)",
     )
 
 

@@ -15,8 +15,9 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from control.clock import ScaledClock
-from control.navigator import NavigatorConfig
+from control.navigator import FusedNavigator, NavigatorConfig
 from control.outcome import ArrivalConfig
+from control.planned import PlannedNavigator
 from protocol import RobotState
 from protocol.session import LinkDown, LinkUp, Scanned, Sensed
 
@@ -37,6 +38,7 @@ from .maptelemetry import MapTelemetry, fill_localisation
 from .messages import GoalReply, Info, LoopStats, Nav, Status
 from .modes import Decision, ModeMachine, Output
 from .navmap import MapContext, load_nav_map
+from .odometry_state import OdometryStore
 from .schedule import Schedule
 from .sdnotify import Notifier
 from .telemetry import info_msg, laser_msg, nav_msg, odom_msg, sonar_msg, status_msg
@@ -108,7 +110,13 @@ class Daemon:
             on_link_loss=cfg.nav.on_link_loss,
             resume_within=cfg.nav.resume_within,
         )
-        self.nav_config = navigator_config(cfg.nav)
+        # the robot's learned odometry errors, kept across restarts (bridge/odometry_state.py)
+        self.nav_base = navigator_config(cfg.nav)
+        learned_dir = state_dir(cfg.state.dir) if cfg.nav.learn_odometry else None
+        self.odometry_store = OdometryStore(learned_dir)
+        hf = self.odometry_store.load(self.nav_base.heading_fix)
+        self.nav_config = replace(self.nav_base, heading_fix=hf)
+        self._kept: object = None  # the goal result the learned odometry was last kept after
         # the given map (nav.map; a malformed one raises MapError here: no start), its goals and
         # initial pose; map/path telemetry (bridge/maptelemetry.py)
         self.mapctx = MapContext(load_nav_map(cfg.nav.map) if cfg.nav.map else None, cfg.nav.mode)
@@ -370,7 +378,16 @@ class Daemon:
         for gap, period in self._new_gaps:
             self._check_time_scale(gap, period)
         self._new_gaps.clear()
+        if m.last_result is not self._kept:
+            self._keep_learned(m.last_result)
         self._publish(now)
+
+    def _keep_learned(self, result: object) -> None:
+        """After a goal's end: write what the pose estimate has learned of the odometry."""
+        self._kept = result
+        nav = self.machine.navigator
+        if isinstance(nav, (FusedNavigator, PlannedNavigator)):
+            self.odometry_store.save(self.nav_base.heading_fix, nav.learned_odometry())
 
     def _publish(self, now: float) -> None:
         api, scans, replies = self.api, self._scans, self._replies
