@@ -287,6 +287,20 @@ _CALIBRATED = {
 WARMUP_WORLD = 900  # the warm-up's world: this index of the suite's classic family
 
 
+def _episode(world: Any, nav: Any, i: int, model: str, odometry: str, max_time: float) -> Episode:
+    """A suite run of robot ``i`` (sonar and odometry noise on, the harness's rule)."""
+    return run_episode(
+        world,
+        nav,
+        seed=i,
+        noise=True,
+        max_time=max_time,
+        record_diagnostics=False,
+        sonar_model=model,
+        odometry=ODOMETRY[odometry],
+    )
+
+
 def learned_calibration(
     model: str, suite: int, i: int, odometry: str, max_time: float, goals: int = 1
 ) -> OdometryCalibration:
@@ -299,16 +313,7 @@ def learned_calibration(
     for k in range(goals):
         world = _world("classic", suite * 1000 + WARMUP_WORLD + 30 * k + i)
         nav = navigators(model, None, cal)["fused"](world)
-        run_episode(
-            world,
-            nav,
-            seed=i,
-            noise=True,
-            max_time=max_time,
-            record_diagnostics=False,
-            sonar_model=model,
-            odometry=ODOMETRY[odometry],
-        )
+        _episode(world, nav, i, model, odometry, max_time)
         cal = nav.learned_odometry()
     assert cal is not None, goals
     return cal
@@ -325,7 +330,8 @@ ODOMETRY: dict[str, OdometryNoise] = {
     "no-rotation": replace(_REAL, rotation_scale=0.0, rotation_walk=0.0),
 }
 
-# part, family, model, nav, suite, i, max_time, odometry mode, calibration ("", spin, truth)
+# part, family, model, nav, suite, i, max_time, odometry mode, calibration ("", spin, truth,
+# learned, learned:<goals>)
 Job = tuple[str, str, str, str, int, int, float, str, str]
 
 
@@ -343,16 +349,7 @@ def _suite_run(job: Job) -> Record:
             factor = spin_calibration(
                 world, seed=i, noise=True, sonar_model=model, odometry=ODOMETRY[odometry]
             ).factor
-    ep = run_episode(
-        world,
-        navigators(model, factor, cal)[nav](world),
-        seed=i,
-        noise=True,
-        max_time=max_time,
-        record_diagnostics=False,
-        sonar_model=model,
-        odometry=ODOMETRY[odometry],
-    )
+    ep = _episode(world, navigators(model, factor, cal)[nav](world), i, model, odometry, max_time)
     return record(
         ep,
         part=part,
