@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -56,6 +57,10 @@ class OdometryFile(BaseModel):
     learned: _Learned
 
 
+def _first_line(e: Exception) -> str:
+    return (str(e).splitlines() or [type(e).__name__])[0]
+
+
 def _base(cfg: HeadingFixConfig) -> _Base:
     return _Base(
         rotation_factor=cfg.rotation_factor,
@@ -80,7 +85,7 @@ class OdometryStore:
         try:
             data = OdometryFile.model_validate(json.loads(path.read_text(encoding="utf-8")))
         except (OSError, ValueError, ValidationError) as e:
-            log.warning("%s ignored (unreadable or invalid: %s)", path, str(e).splitlines()[0])
+            log.warning("%s ignored (unreadable or invalid: %s)", path, _first_line(e))
             return cfg
         if data.base != _base(cfg):
             log.info("%s ignored: learned from another [nav] calibration", path)
@@ -90,7 +95,7 @@ class OdometryStore:
             "odometry calibration from %s: rotation %.4f, drift %.3f deg/m, distance %.4f",
             path,
             cal.rotation_factor,
-            cal.drift_rate * 57.29577951308232,
+            math.degrees(cal.drift_rate),
             cal.distance_factor,
         )
         return cal.config(cfg)
@@ -107,7 +112,7 @@ class OdometryStore:
                 learned=_Learned.model_validate(learned, from_attributes=True),
             )
         except ValidationError as e:  # far outside any real robot: keep the old file
-            log.warning("learned odometry not kept (implausible: %s)", str(e).splitlines()[0])
+            log.warning("learned odometry not kept (implausible: %s)", _first_line(e))
             return
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
