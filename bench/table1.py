@@ -8,8 +8,8 @@ python -m bench.table1 [--seeds 20] [--office-models cone,polaroid]
                        [--no-baselines]
                        [--dev 17] [--held 59] [--held-out] [--jobs 2] [--max-time 120]
                        [--odometry realistic|perfect|heading-perfect|no-rotation]
-                       [--calibrate [spin|truth|learned]] [--warmups N] [--json FILE]
-                       [--plots DIR]
+                       [--calibrate [spin|truth|learned|spin-learned]] [--warmups N]
+                       [--json FILE] [--plots DIR]
 
 Office world (sonar + odometry noise on, one run per seed): for each office sonar model, the
 Table I indexes (median [min-max] over the truly successful runs) beside the paper's, success,
@@ -283,6 +283,7 @@ _CALIBRATED = {
     "spin": " (spin-calibrated turns)",
     "truth": " (turns calibrated to the truth)",
     "learned": " (calibrated by warm-up goals)",
+    "spin-learned": " (turns spin-calibrated, then warm-up goals)",
 }
 WARMUP_WORLD = 900  # the warm-up's world: this index of the suite's classic family
 
@@ -302,17 +303,30 @@ def _episode(world: Any, nav: Any, i: int, model: str, odometry: str, max_time: 
 
 
 def learned_calibration(
-    model: str, suite: int, i: int, odometry: str, max_time: float, goals: int = 1
+    model: str,
+    suite: int,
+    i: int,
+    odometry: str,
+    max_time: float,
+    goals: int = 1,
+    spin: bool = False,
 ) -> OdometryCalibration:
     """What the robot of run ``i`` learns about its odometry on ``goals`` earlier goals: it
-    drives the fused navigator, uncalibrated at first, to the goal of a classic world of the
-    same suite (index ``WARMUP_WORLD + 30 k + i`` for goal k: no run's world), each goal
+    drives the fused navigator, uncalibrated at first (``spin``: its turns calibrated by a
+    spin in place first, as the README's set-up does it), to the goal of a classic world of
+    the same suite (index ``WARMUP_WORLD + 30 k + i`` for goal k: no run's world), each goal
     starting from what the last one learned (``FusedNavigator.learned_odometry``), as the
     daemon keeps it (bridge/odometry_state.py); the last one's calibrates the run."""
-    cal = None
+    cal, factor = None, None
+    if spin:
+        with contextlib.suppress(CalibrationError):  # refused: uncalibrated turns
+            world = _world("classic", suite * 1000 + WARMUP_WORLD + i)
+            factor = spin_calibration(
+                world, seed=i, noise=True, sonar_model=model, odometry=ODOMETRY[odometry]
+            ).factor
     for k in range(goals):
         world = _world("classic", suite * 1000 + WARMUP_WORLD + 30 * k + i)
-        nav = navigators(model, None, cal)["fused"](world)
+        nav = navigators(model, factor, cal)["fused"](world)
         _episode(world, nav, i, model, odometry, max_time)
         cal = nav.learned_odometry()
     assert cal is not None, goals
@@ -331,7 +345,7 @@ ODOMETRY: dict[str, OdometryNoise] = {
 }
 
 # part, family, model, nav, suite, i, max_time, odometry mode, calibration ("", spin, truth,
-# learned, learned:<goals>)
+# [spin-]learned[:<goals>])
 Job = tuple[str, str, str, str, int, int, float, str, str]
 
 
@@ -339,9 +353,10 @@ def _suite_run(job: Job) -> Record:
     part, family, model, nav, suite, i, max_time, odometry, calibrate = job
     world = _world(family, suite * 1000 + i)
     factor, cal = None, None
-    if calibrate.startswith("learned"):  # "learned" or "learned:<goals>"
-        goals = int(calibrate.partition(":")[2] or 1)
-        cal = learned_calibration(model, suite, i, odometry, max_time, goals)
+    how, _, goals = calibrate.partition(":")  # [spin-]learned[:<goals>]
+    if how in ("learned", "spin-learned"):
+        spin = how == "spin-learned"
+        cal = learned_calibration(model, suite, i, odometry, max_time, int(goals or 1), spin)
     elif calibrate == "truth":  # the emulator's own factor: a perfect calibration (a ceiling)
         factor = true_rotation_factor(world, seed=i, odometry=ODOMETRY[odometry])
     elif calibrate:  # the run's own robot, spun in place at its start (a user's calibration)
@@ -505,12 +520,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         nargs="?",
         const="spin",
         default="",
-        choices=("spin", "truth", "learned"),
+        choices=("spin", "truth", "learned", "spin-learned"),
         help="suites: spin each run's robot in place at its start first and give the navigators "
         "the measured rotation factor (nav.rotation_factor; control/calibration.py); 'truth': "
         "the emulator's own factor instead (a perfect calibration, for comparison); 'learned': "
         "every systematic odometry error as the robot learned it on one earlier goal in a "
-        "classic world (learned_calibration)",
+        "classic world (learned_calibration); 'spin-learned': the turns spun first, then that",
     )
     ap.add_argument(
         "--warmups",
@@ -564,8 +579,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             a.jobs,
             out,
             odometry=a.odometry,
-            calibrate=f"learned:{a.warmups}"
-            if a.calibrate == "learned" and a.warmups > 1
+            calibrate=f"{a.calibrate}:{a.warmups}"
+            if a.calibrate.endswith("learned") and a.warmups > 1
             else a.calibrate,
         )
     out["notes"] = notes

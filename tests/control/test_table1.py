@@ -120,9 +120,13 @@ def test_a_warm_up_goal_teaches_the_robot_its_odometry_errors(tmp_path: Path) ->
         assert abs(got - truth) <= abs(none - truth) / 3.0, (got, truth)
         assert abs(got - truth) <= 3.0 * sd, (got, truth, sd)
     assert abs(true.drift_per_m) > math.radians(0.1)  # errors worth learning
-    out = tmp_path / "learned.json"
-    main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
-          "--navs", "fused", "--no-baselines", "--jobs", "1", "--max-time", "5",
-          "--calibrate", "learned", "--json", str(out)])  # fmt: skip
-    data = json.loads(out.read_text())
-    assert data["suites"]["calibrate"] == "learned"
+    for how in ("learned", "spin-learned"):  # the turns spun first, then the warm-up
+        out = tmp_path / f"{how}.json"
+        main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
+              "--navs", "fused", "--no-baselines", "--jobs", "1", "--max-time", "5",
+              "--calibrate", how, "--json", str(out)])  # fmt: skip
+        data = json.loads(out.read_text())
+        assert data["suites"]["calibrate"] == how
+        (r,) = data["suites"]["runs"]
+        if how == "spin-learned":  # 5 s of warm-up learn little: the spin's factor stays
+            assert r["rotation_factor"] == pytest.approx(true.rotation_factor, abs=0.004)
