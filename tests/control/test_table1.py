@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -81,6 +82,19 @@ def test_heading_perfect_odometry_keeps_only_the_distance_errors(tmp_path: Path)
         assert (r["odom_heading_error"] < 1e-9) is heading_exact
 
 
+def _calibrated_run(tmp_path: Path, how: str) -> dict[str, Any]:
+    """One 5 s classic-world run of robot 0 (cone, fused) with ``--calibrate how``: its row."""
+    out = tmp_path / f"{how}.json"
+    main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
+          "--navs", "fused", "--no-baselines", "--jobs", "1", "--max-time", "5",
+          "--calibrate", how, "--json", str(out)])  # fmt: skip
+    data = json.loads(out.read_text())
+    assert data["suites"]["calibrate"] == how
+    (r,) = data["suites"]["runs"]
+    row: dict[str, Any] = r
+    return row
+
+
 def test_calibrated_to_the_truth_gets_the_emulators_own_factor(tmp_path: Path) -> None:
     """``--calibrate truth`` hands the navigators the emulated robot's own rotation factor (a
     perfect calibration); ``--calibrate`` (a spin) measures it within 0.4 %."""
@@ -90,13 +104,7 @@ def test_calibrated_to_the_truth_gets_the_emulators_own_factor(tmp_path: Path) -
     true = true_rotation_factor(_world("classic", 0), seed=0, odometry=ODOMETRY["realistic"])
     assert abs(true - 1.0) > 1e-3  # a wheelbase error to calibrate
     for how in ("truth", "spin"):
-        out = tmp_path / f"{how}.json"
-        main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
-              "--navs", "fused", "--no-baselines", "--jobs", "1", "--max-time", "5",
-              "--calibrate", how, "--json", str(out)])  # fmt: skip
-        data = json.loads(out.read_text())
-        assert data["suites"]["calibrate"] == how
-        (r,) = data["suites"]["runs"]
+        r = _calibrated_run(tmp_path, how)
         assert r["rotation_factor"] == pytest.approx(true, abs=0 if how == "truth" else 0.004)
 
 
@@ -121,12 +129,6 @@ def test_a_warm_up_goal_teaches_the_robot_its_odometry_errors(tmp_path: Path) ->
         assert abs(got - truth) <= 3.0 * sd, (got, truth, sd)
     assert abs(true.drift_per_m) > math.radians(0.1)  # errors worth learning
     for how in ("learned", "spin-learned"):  # the turns spun first, then the warm-up
-        out = tmp_path / f"{how}.json"
-        main(["--seeds", "0", "--suite", "1", "--families", "classic", "--models", "cone",
-              "--navs", "fused", "--no-baselines", "--jobs", "1", "--max-time", "5",
-              "--calibrate", how, "--json", str(out)])  # fmt: skip
-        data = json.loads(out.read_text())
-        assert data["suites"]["calibrate"] == how
-        (r,) = data["suites"]["runs"]
+        r = _calibrated_run(tmp_path, how)
         if how == "spin-learned":  # 5 s of warm-up learn little: the spin's factor stays
             assert r["rotation_factor"] == pytest.approx(true.rotation_factor, abs=0.004)
