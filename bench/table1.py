@@ -33,7 +33,6 @@ wheelbase error: they split what the heading and the turns cost (control/README,
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import statistics
@@ -302,6 +301,17 @@ def _episode(world: Any, nav: Any, i: int, model: str, odometry: str, max_time: 
     )
 
 
+def _spun(world: Any, i: int, model: str, odometry: str) -> float | None:
+    """Robot ``i`` spun in place at ``world``'s start, as ``pioneer-bridge calibrate`` does
+    it: its rotation factor, or None if the spin was refused (uncalibrated, as its user)."""
+    try:
+        return spin_calibration(
+            world, seed=i, noise=True, sonar_model=model, odometry=ODOMETRY[odometry]
+        ).factor
+    except CalibrationError:
+        return None
+
+
 def learned_calibration(
     model: str,
     suite: int,
@@ -317,13 +327,12 @@ def learned_calibration(
     the same suite (index ``WARMUP_WORLD + 30 k + i`` for goal k: no run's world), each goal
     starting from what the last one learned (``FusedNavigator.learned_odometry``), as the
     daemon keeps it (bridge/odometry_state.py); the last one's calibrates the run."""
-    cal, factor = None, None
-    if spin:
-        with contextlib.suppress(CalibrationError):  # refused: uncalibrated turns
-            world = _world("classic", suite * 1000 + WARMUP_WORLD + i)
-            factor = spin_calibration(
-                world, seed=i, noise=True, sonar_model=model, odometry=ODOMETRY[odometry]
-            ).factor
+    cal = None
+    factor = (
+        _spun(_world("classic", suite * 1000 + WARMUP_WORLD + i), i, model, odometry)
+        if spin
+        else None
+    )
     for k in range(goals):
         world = _world("classic", suite * 1000 + WARMUP_WORLD + 30 * k + i)
         nav = navigators(model, factor, cal)["fused"](world)
@@ -360,10 +369,7 @@ def _suite_run(job: Job) -> Record:
     elif calibrate == "truth":  # the emulator's own factor: a perfect calibration (a ceiling)
         factor = true_rotation_factor(world, seed=i, odometry=ODOMETRY[odometry])
     elif calibrate:  # the run's own robot, spun in place at its start (a user's calibration)
-        with contextlib.suppress(CalibrationError):  # failed: uncalibrated, as its user
-            factor = spin_calibration(
-                world, seed=i, noise=True, sonar_model=model, odometry=ODOMETRY[odometry]
-            ).factor
+        factor = _spun(world, i, model, odometry)
     ep = _episode(world, navigators(model, factor, cal)[nav](world), i, model, odometry, max_time)
     return record(
         ep,

@@ -612,6 +612,14 @@ class HeadingCorrector:
         return cfg.scale_sigma if cfg.distance_factor is None else cfg.scale_sigma_calibrated
 
     @property
+    def _scale_var(self) -> float:
+        """Variance of the wheel-scale estimate: the prior shrunk by the scale runs' evidence
+        (pseudo-data ``scale_prior``), never below ``scale_floor``."""
+        p = self.cfg.scale_prior
+        vs = self._scale_sigma**2 * (p / (self._den + p) if self.cfg.scale_fix else 1.0)
+        return max(vs, self.cfg.scale_floor**2)
+
+    @property
     def _rot_sigma(self) -> float:
         """Prior sd of the rotation-scale error (calibrated or not)."""
         cfg = self.cfg
@@ -668,9 +676,7 @@ class HeadingCorrector:
         c = self._cov
         x0, y0 = self.start
         dx, dy = self.pose[0] - x0, self.pose[1] - y0
-        p = self.cfg.scale_prior
-        vs = self._scale_sigma**2 * (p / (self._den + p) if self.cfg.scale_fix else 1.0)
-        vs = max(vs, self.cfg.scale_floor**2)
+        vs = self._scale_var
         # the held reference's whole error (inherited + its fits'): the path turned about the start
         vr = 0.0 if self._held is None else self._held.var
         return (
@@ -689,8 +695,6 @@ class HeadingCorrector:
         rf_new = rf / (1.0 - self.rot)  # the filter removed rot of every calibrated turn
         dr = (cfg.drift_rate or 0.0) + self.drift * rf_new
         df = (cfg.distance_factor or 1.0) / self.scale
-        p = cfg.scale_prior
-        vs = self._scale_sigma**2 * p / (self._den + p)
         P = self._P
         return OdometryCalibration(
             rotation_factor=rf_new,
@@ -698,7 +702,7 @@ class HeadingCorrector:
             distance_factor=df,
             rot_sigma=max(math.sqrt(P[2][2]), _CAL_FLOOR[0]),
             drift_sigma=max(math.sqrt(P[1][1]), _CAL_FLOOR[1]),
-            scale_sigma=max(math.sqrt(vs), cfg.scale_floor),
+            scale_sigma=math.sqrt(self._scale_var),
         )
 
     @property
