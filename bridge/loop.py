@@ -437,7 +437,13 @@ class Daemon:
         return fill_localisation(msg, self.machine.navigator, out.nav_diag)
 
     def info(self) -> Info:
-        return info_msg(self.cfg, self.prefix, self.link.identity, self.link.params)
+        msg = info_msg(self.cfg, self.prefix, self.link.identity, self.link.params)
+        nav = self.machine.navigator
+        learned = (
+            nav.learned_odometry() if isinstance(nav, (FusedNavigator, PlannedNavigator)) else None
+        )
+        odo = self.odometry_store.info(self.nav_config.heading_fix, learned)
+        return msg.model_copy(update={"odometry": odo})
 
     # --- run ----------------------------------------------------------------------------------
 

@@ -21,7 +21,8 @@ from control.diag import ControllerDiag, HeadingFixState
 # 1.3: a given map (nav.map): <p>/map (occupancy grid), <p>/path (planned path),
 #      cmd/initial_pose + initial_pose query; goals by a map goal's name (GoalCmd.name);
 #      GoalReply x/y/name; Nav localizer
-SCHEMA_VERSION = "1.3"
+# 1.4: Info odometry (the odometry calibration in force and learned)
+SCHEMA_VERSION = "1.4"
 
 LinkState = Literal["disconnected", "connecting", "connected", "refused"]
 Mode = Literal["idle", "navigating", "paused", "teleop", "stopped", "estop"]
@@ -341,6 +342,33 @@ class Versions(_Msg):
     python: str
 
 
+class OdometryCalibrationMsg(_Msg):
+    """A robot's systematic odometry errors, each with its sd (docs/localization.md,
+    "Learned odometry")."""
+
+    rotation_factor: float  # odometric / true rotation (the wheelbase error)
+    drift_rate: float  # rad of heading drift per m of straight travel
+    distance_factor: float  # odometric / true distance (the wheel scale)
+    rot_sigma: float
+    drift_sigma: float  # rad/m
+    scale_sigma: float
+
+
+class OdometryInfo(_Msg):
+    """The navigator's odometry calibration: what it started with and what it has learned."""
+
+    # where the calibration the navigator started with came from: none set, the [nav] config
+    # (rotation_factor, drift_rate, distance_factor), or the learned-odometry file
+    source: Literal["none", "config", "learned"]
+    file: str | None  # the learned-odometry file (None: nav.learn_odometry off)
+    rotation_factor: float | None  # in force since the start (None: not calibrated)
+    drift_rate: float | None
+    distance_factor: float | None
+    # what the pose estimate has learned so far (written to `file` after every goal); None
+    # before the robot connects and in paper mode
+    learned: OdometryCalibrationMsg | None = None
+
+
 class Info(_Msg):
     name: str
     key_prefix: str
@@ -350,6 +378,7 @@ class Info(_Msg):
     schema_version: str = SCHEMA_VERSION
     config: dict[str, object]
     keys: dict[str, str]
+    odometry: OdometryInfo | None = None
 
 
 # key suffix -> (model, role); role: pub (published every cycle), put (subscriber), query

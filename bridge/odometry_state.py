@@ -19,12 +19,14 @@ import json
 import logging
 import math
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from control.localization import HeadingFixConfig, OdometryCalibration
 
 from .estop_state import write_atomic
+from .messages import OdometryCalibrationMsg, OdometryInfo
 
 log = logging.getLogger(__name__)
 
@@ -38,7 +40,9 @@ class _Base(BaseModel):
     distance_factor: float | None
 
 
-class _Learned(BaseModel):
+class _Learned(OdometryCalibrationMsg):
+    """The message's fields, bounded: a value outside them is no real robot's."""
+
     model_config = ConfigDict(extra="forbid", frozen=True)
     rotation_factor: float = Field(ge=0.9, le=1.1)
     drift_rate: float = Field(ge=-0.1, le=0.1)  # rad/m
@@ -75,6 +79,27 @@ class OdometryStore:
     def __init__(self, directory: Path | None) -> None:
         self.path = directory / STATE_FILE if directory is not None else None
         self.loaded: OdometryCalibration | None = None
+
+    def info(self, cfg: HeadingFixConfig, learned: OdometryCalibration | None) -> OdometryInfo:
+        """The calibration ``cfg`` (what ``load`` returned) carries, where it came from, and
+        ``learned`` (the navigator's, None without one), for ``<p>/info``."""
+        source: Literal["none", "config", "learned"] = (
+            "learned"
+            if self.loaded is not None
+            else "none"
+            if _base(cfg) == _Base(rotation_factor=None, drift_rate=None, distance_factor=None)
+            else "config"
+        )
+        return OdometryInfo(
+            source=source,
+            file=str(self.path) if self.path is not None else None,
+            rotation_factor=cfg.rotation_factor,
+            drift_rate=cfg.drift_rate,
+            distance_factor=cfg.distance_factor,
+            learned=None
+            if learned is None
+            else OdometryCalibrationMsg.model_validate(learned, from_attributes=True),
+        )
 
     def load(self, cfg: HeadingFixConfig) -> HeadingFixConfig:
         """``cfg`` with the learned calibration of the file, if it holds one learned from

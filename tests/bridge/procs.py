@@ -16,7 +16,7 @@ from typing import Any
 import zenoh
 from pydantic import BaseModel
 
-from bridge.messages import GoalReply, Nav, Odom, Sonar, Status
+from bridge.messages import GoalReply, Info, Nav, Odom, Sonar, Status
 from bridge.zconf import client_config
 from sim_firmware.launch import Launched, daemon_argv, emulator_argv, launch
 
@@ -158,6 +158,12 @@ class Watcher:
             assert r.ok is not None
             return GoalReply.model_validate_json(r.ok.payload.to_bytes())
         raise AssertionError("no reply from the goal queryable")
+
+    def info(self) -> Info:
+        for r in self.session.get(f"{self.prefix}/info", timeout=5.0):
+            assert r.ok is not None
+            return Info.model_validate_json(r.ok.payload.to_bytes())
+        raise AssertionError("no reply from the info queryable")
 
     def close(self) -> None:
         for s in self._subs:

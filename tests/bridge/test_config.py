@@ -109,7 +109,7 @@ def test_schema_command_lists_every_message() -> None:
     )
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
-    assert doc["schema_version"] == "1.3"
+    assert doc["schema_version"] == "1.4"
     models = set(doc["models"])
     assert {
         "Odom",
@@ -133,6 +133,10 @@ def test_schema_command_lists_every_message() -> None:
     assert {"radius_growth", "k_sigma"} <= set(defs["GoalMsg"]["properties"])
     reply = doc["models"]["GoalReply"]["properties"]
     assert {"tolerance", "radius", "radius_growth", "k_sigma"} <= set(reply)
+    # 1.4: the odometry calibration in force and learned
+    info = doc["models"]["Info"]
+    assert "odometry" in info["properties"]
+    assert {"source", "file", "learned"} <= set(info["$defs"]["OdometryInfo"]["properties"])
 
 
 def test_journald_logging_has_no_timestamps(monkeypatch: pytest.MonkeyPatch) -> None:

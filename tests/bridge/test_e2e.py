@@ -131,8 +131,9 @@ def test_telemetry_rate_info_and_sd_notify(rig_factory, tmp_path: Path) -> None:
 
     replies = list(w.session.get("pioneer/t1/info", timeout=5.0))
     info = Info.model_validate_json(replies[0].ok.payload.to_bytes())
-    assert info.schema_version == "1.3" and info.robot_params == "p3dx-sh"
+    assert info.schema_version == "1.4" and info.robot_params == "p3dx-sh"
     assert info.keys["goal"] == "pioneer/t1/goal"
+    assert info.odometry is not None and info.odometry.learned is not None  # connected: fused
     alive = [r.ok for r in w.session.liveliness().get("pioneer/t1/alive", timeout=2.0) if r.ok]
     assert len(alive) == 1
 

@@ -65,10 +65,15 @@ def test_the_daemon_keeps_what_it_learned_after_a_goal(tmp_path: Path) -> None:
     with run_inproc(url, scale=K, cli=state) as ip:
         path = tmp_path / STATE_FILE
         assert not path.exists()
+        odo = ip.w.info().odometry
+        assert odo is not None and (odo.source, odo.file) == ("none", str(path))
         rep = ip.w.goal(3.0, 0.0)
         assert rep.accepted
         _ended(ip.w, rep.id)
         ip.w.wait_for(lambda w: path.exists(), 5.0, "odometry.json written")
+        odo = ip.w.info().odometry  # <p>/info states what the robot has learned so far
+        assert odo is not None and odo.learned is not None and odo.rotation_factor is None
+        assert 0.9 < odo.learned.rotation_factor < 1.1 and odo.learned.rot_sigma > 0.0
     kept = OdometryFile.model_validate_json(path.read_text())
     assert kept.base.rotation_factor is None  # learned from the uncalibrated config
     # the next start begins from it
@@ -77,6 +82,14 @@ def test_the_daemon_keeps_what_it_learned_after_a_goal(tmp_path: Path) -> None:
     assert d.odometry_store.loaded is not None
     assert hf.rotation_factor == kept.learned.rotation_factor
     assert hf.distance_factor == kept.learned.distance_factor
+    info = d.odometry_store.info(hf, None)
+    assert (info.source, info.rotation_factor) == ("learned", kept.learned.rotation_factor)
     # ... unless the user turns it off
     off = {"robot": {"port": url}, "nav": {"learn_odometry": False}, **state}
-    assert Daemon(load_config(environ={}, cli=off)).nav_config.heading_fix.rotation_factor is None
+    d = Daemon(load_config(environ={}, cli=off))
+    assert d.nav_config.heading_fix.rotation_factor is None
+    assert d.odometry_store.info(d.nav_config.heading_fix, None).file is None
+    spun = {"robot": {"port": url}, "nav": {"rotation_factor": 1.01}, **state}
+    d = Daemon(load_config(environ={}, cli=spun))  # calibrated by hand since: the config's
+    info = d.odometry_store.info(d.nav_config.heading_fix, None)
+    assert (info.source, info.rotation_factor) == ("config", 1.01)
