@@ -38,6 +38,7 @@ from .navigator import FusedNavigator, NavigatorConfig, StepDiagnostics
 from .occupancy import GridConfig, OccupancyGrid
 from .perception import SonarPoseLike
 from .planner import PlannerConfig, Replanner
+from .sonar_beam import beam_model
 
 NavMode = Literal["paper", "planned"]
 NAV_MODES: tuple[str, ...] = ("paper", "planned")
@@ -63,6 +64,12 @@ class PlannedConfig:
     # close the last centimetres (k_rho 5) took the robot into corners in 5 of 360 runs
     # (control/README.md, round 8), so here GS keeps the gain of round 1.
     waypoint_k_rho: float | None = 3.0
+    # A single-ray ring (``ray``) places each echo on the surface itself, where a lobe's arc
+    # smears a wall towards the robot (docs/planning.md, "Planner"): the planner's lethal
+    # margin (PlannerConfig.lethal, below the robot radius to pass doors narrowed by the
+    # smear) is raised to this for such a ring, so its paths keep the body off the walls
+    # (None: PlannerConfig.lethal for every model; control/README, twentieth round)
+    sharp_lethal: float | None = 0.3
 
 
 @dataclass(slots=True)
@@ -112,7 +119,11 @@ class PlannedNavigator:
             inner_cfg = replace(inner_cfg, goal=gs)
         self.inner = FusedNavigator(inner_cfg, sonar_poses=sonar_poses)
         self._poses = tuple(sonar_poses)
-        self.replanner = Replanner(self.cfg.planner)
+        planner = self.cfg.planner
+        sharp = self.cfg.sharp_lethal
+        if sharp is not None and beam_model(self.nav_cfg.sonar_model).half_angle == 0.0:
+            planner = replace(planner, lethal=max(planner.lethal, sharp))
+        self.replanner = Replanner(planner)
         self.timer = timer
         self.mcl: SonarMCL | None = None
         self._map_seg: NDArray[np.float64] | None = None

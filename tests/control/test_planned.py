@@ -144,3 +144,25 @@ def test_a_short_goal_passed_a_few_cm_off_is_turned_into_not_overshot(mode: str)
         assert ep.outcome in ("reached", "reached_uncertain"), (mode, seed, ep.outcome)
         assert ep.metrics.success, (mode, seed, ep.metrics.final_goal_distance)
         assert ep.trace.t[-1] < 10.0  # about 6 s: no detour down the corridor
+
+
+def test_a_single_ray_ring_plans_with_the_wider_margin_its_sharp_walls_allow() -> None:
+    """A wall across the way with a 0.6 m gap: a lobe ring's planner (its walls smeared
+    towards the robot) takes the gap, 0.3 m from each jamb; a single-ray ring's, whose walls
+    lie where the echoes are, keeps the body 0.3 m off them and goes round the wall's end."""
+    import numpy as np
+
+    from control.occupancy import GridConfig, OccupancyGrid
+
+    wall = np.array([[-3.0, 0.0, -0.3, 0.0], [0.3, 0.0, 3.0, 0.0]])
+    grid = OccupancyGrid([], "ray", GridConfig(size=20.0))
+    grid.add_segments(wall)
+    poses = params_for("p2dx").sonars
+    widest = {}
+    for model in ("cone", "ray"):
+        nav = PlannedNavigator(NavigatorConfig(sonar_model=model), sonar_poses=poses)
+        nav.replanner.plan([grid], (0.0, -1.5), (0.0, 1.5))
+        assert nav.replanner.found
+        widest[model] = max(abs(x) for x, _ in nav.replanner.path)
+    assert widest["cone"] < 0.3  # through the gap
+    assert widest["ray"] > 3.0  # round the end
