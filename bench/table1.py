@@ -191,25 +191,36 @@ CELL_HEAD = " succ  prec  R/unc  est p50/p90 odo p50/p90 cont "
 
 
 def office(
-    seeds: int, models: Sequence[str], max_time: float, plots: str | None, out: dict[str, Any]
+    seeds: int,
+    models: Sequence[str],
+    max_time: float,
+    plots: str | None,
+    out: dict[str, Any],
+    calibrate: str = "",
+    suite: int = 17,
 ) -> bool:
-    """Table I on the office world per sonar model (fused); True if every model met it."""
+    """Table I on the office world per sonar model (fused); True if every model met it.
+    ``calibrate``: seed s's robot calibrated as a suite's run i = s is (warm-up goals in
+    ``suite``'s classic worlds)."""
     world = load_world("office")
     all_met = True
     out["office"] = {}
     for model in models:
-        nav = navigators(model)["fused"](world)
         eps: list[Episode] = []
+        factors: list[float | None] = []  # each seed's calibrated rotation factor
         t0 = time.perf_counter()
         for s in range(seeds):
+            factor, cal = _calibrated(calibrate, world, model, suite, s, "realistic", max_time)
+            factors.append(factor if cal is None else cal.rotation_factor)
+            nav = navigators(model, factor, cal)["fused"](world)
             eps.append(
                 run_episode(world, nav, seed=s, noise=True, max_time=max_time, sonar_model=model)
             )
         wall = time.perf_counter() - t0
         ms = [e.metrics for e in eps]
         print(
-            f"\n== Office world, sonar model {model}, {seeds} seeds, sonar+odometry noise on, "
-            f"fused ({wall:.1f} s wall) =="
+            f"\n== Office world, sonar model {model}, {seeds} seeds, sonar+odometry noise on"
+            f"{_CALIBRATED.get(calibrate.partition(':')[0], '')}, fused ({wall:.1f} s wall) =="
         )
         print(
             " seed  ok  outcome            coll  safety_mm  speed_mm/s  smooth_deg  dist_m"
@@ -227,7 +238,7 @@ def office(
         succ = sum(m.success for m in ms)
         coll = sum(m.collisions for m in ms)
         med, spread = summarize(ms)
-        rows = [record(e, seed=s) for s, e in enumerate(eps)]
+        rows = [record(e, seed=s, rotation_factor=factors[s]) for s, e in enumerate(eps)]
         sm = summary(rows)
         print(
             f"\nTable I ({model}), median [min-max] over the truly successful runs; success "
@@ -358,18 +369,26 @@ ODOMETRY: dict[str, OdometryNoise] = {
 Job = tuple[str, str, str, str, int, int, float, str, str]
 
 
-def _suite_run(job: Job) -> Record:
-    part, family, model, nav, suite, i, max_time, odometry, calibrate = job
-    world = _world(family, suite * 1000 + i)
-    factor, cal = None, None
+def _calibrated(
+    calibrate: str, world: Any, model: str, suite: int, i: int, odometry: str, max_time: float
+) -> tuple[float | None, OdometryCalibration | None]:
+    """(rotation factor, calibration) robot ``i`` starts the run in ``world`` with
+    (``--calibrate``; its warm-up goals, if any, in suite ``suite``'s classic worlds)."""
     how, _, goals = calibrate.partition(":")  # [spin-]learned[:<goals>]
     if how in ("learned", "spin-learned"):
         spin = how == "spin-learned"
-        cal = learned_calibration(model, suite, i, odometry, max_time, int(goals or 1), spin)
-    elif calibrate == "truth":  # the emulator's own factor: a perfect calibration (a ceiling)
-        factor = true_rotation_factor(world, seed=i, odometry=ODOMETRY[odometry])
-    elif calibrate:  # the run's own robot, spun in place at its start (a user's calibration)
-        factor = _spun(world, i, model, odometry)
+        return None, learned_calibration(model, suite, i, odometry, max_time, int(goals or 1), spin)
+    if calibrate == "truth":  # the emulator's own factor: a perfect calibration (a ceiling)
+        return true_rotation_factor(world, seed=i, odometry=ODOMETRY[odometry]), None
+    if calibrate:  # the run's own robot, spun in place at its start (a user's calibration)
+        return _spun(world, i, model, odometry), None
+    return None, None
+
+
+def _suite_run(job: Job) -> Record:
+    part, family, model, nav, suite, i, max_time, odometry, calibrate = job
+    world = _world(family, suite * 1000 + i)
+    factor, cal = _calibrated(calibrate, world, model, suite, i, odometry, max_time)
     ep = _episode(world, navigators(model, factor, cal)[nav](world), i, model, odometry, max_time)
     return record(
         ep,
@@ -527,11 +546,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         const="spin",
         default="",
         choices=("spin", "truth", "learned", "spin-learned"),
-        help="suites: spin each run's robot in place at its start first and give the navigators "
-        "the measured rotation factor (nav.rotation_factor; control/calibration.py); 'truth': "
-        "the emulator's own factor instead (a perfect calibration, for comparison); 'learned': "
-        "every systematic odometry error as the robot learned it on one earlier goal in a "
-        "classic world (learned_calibration); 'spin-learned': the turns spun first, then that",
+        help="suites and office: spin each run's robot in place at its start first and give "
+        "the navigators the measured rotation factor (nav.rotation_factor; "
+        "control/calibration.py); 'truth': the emulator's own factor instead (a perfect "
+        "calibration, for comparison); 'learned': every systematic odometry error as the robot "
+        "learned it on one earlier goal in a classic world (learned_calibration); "
+        "'spin-learned': the turns spun first, then that",
     )
     ap.add_argument(
         "--warmups",
@@ -568,8 +588,21 @@ def main(argv: Sequence[str] | None = None) -> None:
             ap.error(f"unknown navigator {nv!r} (expected {', '.join(navigators())})")
         navs.append(nv)
     t0 = time.perf_counter()
+    calibrate = (
+        f"{a.calibrate}:{a.warmups}"
+        if a.calibrate.endswith("learned") and a.warmups > 1
+        else a.calibrate
+    )
     if a.seeds > 0:
-        office(a.seeds, usable(_csv(a.office_models)), a.max_time, a.plots, out)
+        office(
+            a.seeds,
+            usable(_csv(a.office_models)),
+            a.max_time,
+            a.plots,
+            out,
+            calibrate,
+            int(_csv(a.dev)[0]),
+        )
     if a.suite > 0:
         parts: dict[str, Sequence[int]] = {"development": [int(v) for v in _csv(a.dev)]}
         if a.held_out:
@@ -585,9 +618,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             a.jobs,
             out,
             odometry=a.odometry,
-            calibrate=f"{a.calibrate}:{a.warmups}"
-            if a.calibrate.endswith("learned") and a.warmups > 1
-            else a.calibrate,
+            calibrate=calibrate,
         )
     out["notes"] = notes
     out["wall_s"] = time.perf_counter() - t0

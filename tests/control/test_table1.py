@@ -108,6 +108,21 @@ def test_calibrated_to_the_truth_gets_the_emulators_own_factor(tmp_path: Path) -
         assert r["rotation_factor"] == pytest.approx(true, abs=0 if how == "truth" else 0.004)
 
 
+def test_the_office_robots_are_calibrated_as_the_suites_are(tmp_path: Path) -> None:
+    """``--calibrate`` applies to the office world's runs too: seed 0's robot gets its own
+    factor there (``truth``: the emulator's, in the office)."""
+    from bench.table1 import ODOMETRY
+    from sim_firmware.lab.harness import true_rotation_factor
+    from sim_firmware.world import load_world
+
+    out = tmp_path / "office.json"
+    main(["--seeds", "1", "--suite", "0", "--office-models", "cone", "--max-time", "5",
+          "--calibrate", "truth", "--json", str(out)])  # fmt: skip
+    (r,) = json.loads(out.read_text())["office"]["cone"]["runs"]
+    true = true_rotation_factor(load_world("office"), seed=0, odometry=ODOMETRY["realistic"])
+    assert r["rotation_factor"] == true and abs(true - 1.0) > 1e-3
+
+
 def test_a_warm_up_goal_teaches_the_robot_its_odometry_errors(tmp_path: Path) -> None:
     """``--calibrate learned``: what the robot of run 0 learns on one goal in another classic
     world (``learned_calibration``) is within a third of each uncalibrated error of its true
