@@ -200,8 +200,9 @@ def office(
     suite: int = 17,
 ) -> bool:
     """Table I on the office world per sonar model (fused); True if every model met it.
-    ``calibrate``: seed s's robot calibrated as a suite's run i = s is (warm-up goals in
-    ``suite``'s classic worlds)."""
+    ``calibrate``: seed s's robot calibrated as the suites' run i = s is (warm-up goals in
+    ``suite``'s classic worlds, with the suites' time limit, 2 x ``max_time``): the same
+    calibration."""
     world = load_world("office")
     all_met = True
     out["office"] = {}
@@ -210,7 +211,7 @@ def office(
         factors: list[float | None] = []  # each seed's calibrated rotation factor
         t0 = time.perf_counter()
         for s in range(seeds):
-            factor, cal = _calibrated(calibrate, world, model, suite, s, "realistic", max_time)
+            factor, cal = _calibrated(calibrate, world, model, suite, s, "realistic", 2 * max_time)
             factors.append(factor if cal is None else cal.rotation_factor)
             nav = navigators(model, factor, cal)["fused"](world)
             eps.append(
