@@ -83,11 +83,12 @@ class OdometryStore:
     def info(self, cfg: HeadingFixConfig, learned: OdometryCalibration | None) -> OdometryInfo:
         """The calibration ``cfg`` (what ``load`` returned) carries, where it came from, and
         ``learned`` (the navigator's, None without one), for ``<p>/info``."""
+        factors = (cfg.rotation_factor, cfg.drift_rate, cfg.distance_factor)
         source: Literal["none", "config", "learned"] = (
             "learned"
             if self.loaded is not None
             else "none"
-            if _base(cfg) == _Base(rotation_factor=None, drift_rate=None, distance_factor=None)
+            if factors == (None, None, None)
             else "config"
         )
         return OdometryInfo(
