@@ -46,7 +46,7 @@ QUICK_ARGS = {"bench_control": ["--steps", "2000"]}  # used when a script has no
 
 
 def _control_figures(text: str) -> list[Figure]:
-    """bench_control prints prose; turn its two lines into table rows."""
+    """bench_control prints prose; turn its lines into table rows."""
     out: list[Figure] = []
     m = re.search(r"FusedNavigator\.step: median ([\d.]+) us, p99 ([\d.]+) us", text)
     if m:
@@ -76,6 +76,22 @@ def _control_figures(text: str) -> list[Figure]:
                 target=">= 100x",
                 met=ratio >= 100.0,
                 note=f"{m.group(1)} simulated s in {m.group(2)} s wall (bench_control)",
+            )
+        )
+    m = re.search(
+        r"observe, robot standing, see-through test on : min / median / max "
+        r"([\d.]+) / ([\d.]+) / ([\d.]+) us",
+        text,
+    )
+    if m:
+        lo, med, hi = (float(v) for v in m.groups())
+        out.append(
+            Figure(
+                "control.governor_standing",
+                "safety governor memory, robot standing (see-through test)",
+                "us",
+                Stats(0, lo, med, math.nan, hi),
+                note="SafetyGovernor.observe beside the office box (bench_control)",
             )
         )
     return out

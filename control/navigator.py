@@ -196,7 +196,7 @@ class FusedNavigator:
         offsets = (off(self._front, 0.0), off(self._rear, math.pi))
         self.localizer = HeadingCorrector(cfg.heading_fix, sonar_poses, cfg.sonar_model, offsets)
         self.memory = DeadEndMemory(cfg.memory)
-        self.safety = SafetyGovernor(self.perception, cfg.governor)
+        self.safety = SafetyGovernor(self.perception, cfg.governor, cfg.sonar_model)
         self.dif_u = InformationFilter(len(self.names), cfg.q_u)
         self.dif_w = InformationFilter(len(self.names), cfg.q_w)
         self._track: deque[tuple[float, float, float]] = deque()  # (t, x, y) odometry

@@ -6,13 +6,14 @@ of latency tau, the stop distance u tau + u^2 / 2a must not exceed the free arc 
 i.e. u <= a (sqrt(tau^2 + 2 s / a) - tau). w is left alone (the robot is a disc, so turning in
 place never makes contact) except while the robot rolls to a stop: then its path bends ever
 tighter, and a turn into a surface waits until it has stopped (``steer``). Echo points of
-the last ``keep`` s (a robot turning in place ages them slowly) are remembered in the
-odometry frame, so a box corner that leaves the
+the last ``keep`` s are remembered in the odometry frame, so a box corner that leaves the
 front discs and falls into the sonar gaps between the 50 and 90 deg discs (or a surface
-lost to specular reflection) still bounds the speed. A surface seen only abeam is
-extrapolated into the 50-90 deg gap (its end is invisible there), and once the free arc is
-nearly used up the robot only turns until it opens up again (no creeping on echo points
-that lie a few cm off the real surface). An echo point the disc already touches blocks only
+lost to specular reflection) still bounds the speed. A robot that is not translating ages
+them slowly and forgets at once only those a disc of the current sweep sees past: what it
+stands or turns beside in a gap stays (control/README, twenty-first round). A surface seen
+only abeam is extrapolated into the 50-90 deg gap (its end is invisible there), and once the
+free arc is nearly used up the robot only turns until it opens up again (no creeping on echo
+points that lie a few cm off the real surface). An echo point the disc already touches blocks only
 a motion towards it: a robot that ended up against a wall may always drive away from it.
 """
 
@@ -23,9 +24,10 @@ from array import array
 from collections import deque
 from dataclasses import dataclass
 
-from protocol.angles import wrap_angle
+import numpy as np
 
 from .perception import Perception
+from .sonar_beam import beam_model
 
 Pose = tuple[float, float, float]
 
@@ -38,12 +40,24 @@ class GovernorConfig:
     decel: float = 0.3  # m/s^2, trans_decel (protocol geometry, MobileSim default)
     latency: float = 0.1  # s, one control period before the command takes effect
     keep: float = 1.5  # s, echo-point memory
-    # turning in place (below still_speed, turning faster than still_turn) the memory ages at
-    # still_rate only: a box corner turned slowly into the 57-83 deg gap is still there when
-    # the robot drives on; a passer-by is forgotten in keep / still_rate s of turning
+    # not translating (below still_speed: stopped, or turning in place) the memory ages at
+    # still_rate only: a box corner turned slowly into the 57-83 deg gap, or one the robot was
+    # stopped beside, is still there when the robot drives on
     still_speed: float = 0.05  # m/s
-    still_turn: float = 0.05  # rad/s
     still_rate: float = 0.25  # (1 = plain time)
+    # ... and an echo point a disc of this sweep sees through (a reading beyond it, the point
+    # within the disc's lobe: see_angle x the model's half-angle, or see_tol aside) is
+    # forgotten at once: what stays is what the ring cannot see (the 50-90 deg gaps), not a
+    # passer-by that has left. A Polaroid disc's silence may be a specular wall: only its
+    # echoes clear (docs/sonar-models.md)
+    see_through: bool = True
+    see_margin: float = 0.10  # m, a point this much short of the reading is seen through
+    see_angle: float = 0.75
+    see_tol: float = 0.01  # m (a single ray's lobe)
+    # ... within this distance of the centre (beyond the stop horizon, radius + 0.22 m at full
+    # speed, the memory bounds nothing yet; it ages as before), which keeps the test cheap
+    see_reach: float = 0.6  # m
+    see_repeat: float = 0.02  # m, cells: a new point in a stored one's cell is not stored again
     reach: float = 0.9  # m, echoes stored (0.45 m travel in keep + stop horizon)
     # wall end in the 50-90 deg gap (PROPOSAL, README): while the 90 deg disc sees a surface
     # and the 50 deg ray passes it without an echo, the surface may still run on (its end is
@@ -62,10 +76,26 @@ class GovernorConfig:
 
 
 class SafetyGovernor:
-    def __init__(self, perception: Perception, config: GovernorConfig | None = None) -> None:
+    def __init__(
+        self,
+        perception: Perception,
+        config: GovernorConfig | None = None,
+        sonar_model: str = "cone",
+    ) -> None:
         self.cfg = config or GovernorConfig()
         ring = self.ring = perception.ring
         n = len(ring.idx)
+        beam = beam_model(sonar_model)
+        self._tan_see = math.tan(self.cfg.see_angle * beam.half_angle)
+        self._echo_only = beam.critical_angle is not None  # silence may be specular loss
+        self._r_max = perception.cfg.r_max
+        # a point (px, py) in the robot frame, seen from disc k: along = (px, py) . (c, s) - a_k
+        # and aside = (px, py) . (-s, c) - b_k, both from one product with this 2 x 2n matrix
+        c, s = np.array(ring.c), np.array(ring.s)
+        x, y = np.array(ring.x), np.array(ring.y)
+        self._disc_axes = np.vstack([np.concatenate([c, -s]), np.concatenate([s, c])])
+        self._disc_off = np.concatenate([x * c + y * s, y * c - x * s])
+        self._n = n
         # gap pairs: the front 50 deg and 90 deg discs on each side (no disc sees 57-83 deg)
         deg = [math.degrees(h) for h in ring.h]
         front = [k for k in range(n) if ring.x[k] > 0.0]
@@ -95,13 +125,11 @@ class SafetyGovernor:
         """Store this sweep's echo points (used sonars, clipped ranges) in the odometry frame."""
         cfg, ring = self.cfg, self.ring
         x, y, th = pose
-        turning = False
         if self._prev is not None and dt > 0.0:
             self.v = math.hypot(x - self._prev[0], y - self._prev[1]) / dt
-            turning = abs(wrap_angle(th - self._prev[2])) > cfg.still_turn * dt
         self._prev = pose
-        in_place = turning and self.v < cfg.still_speed
-        self.t += dt * cfg.still_rate if in_place else dt
+        still = self.v < cfg.still_speed
+        self.t += dt * cfg.still_rate if still else dt
         pt = self._pt
         n = 0
         while n < len(pt) and self.t - pt[n] > cfg.keep:
@@ -109,8 +137,11 @@ class SafetyGovernor:
         if n:
             del pt[:n], self._px[:n], self._py[:n]
         c, s = math.cos(th), math.sin(th)
+        if still and cfg.see_through and pt:
+            self._forget_seen_through(r, x, y, c, s)
         t = self.t
         reach = cfg.reach
+        old = len(pt)
         add_t, add_x, add_y = pt.append, self._px.append, self._py.append  # _add, inlined
         loc: dict[int, tuple[float, float]] = {}
         for k, (d, (sx, sy, sc, ss)) in enumerate(zip(r, ring.rays, strict=True)):
@@ -138,6 +169,51 @@ class SafetyGovernor:
             side.append((t, px, py))
             if cfg.edge_ext > 0.0 and a not in loc:
                 self._extrapolate(side, pose, c, s, a)
+        if still and cfg.see_through and old:
+            self._drop_repeats(old)
+
+    def _forget_seen_through(self, r: list[float], x: float, y: float, c: float, s: float) -> None:
+        """Drop the stored points within see_reach that a disc of this sweep sees past. Plain
+        Python: a few dozen points, where numpy's per-call cost would dominate."""
+        cfg = self.cfg
+        reach2 = cfg.see_reach * cfg.see_reach
+        tan, tol, margin = self._tan_see, cfg.see_tol, cfg.see_margin
+        r_max = self._r_max if self._echo_only else math.inf
+        discs = [
+            (sx, sy, sc, ss, d - margin)
+            for d, (sx, sy, sc, ss) in zip(r, self.ring.rays, strict=True)
+            if d < r_max
+        ]
+        gone: list[int] = []
+        for i, (qx, qy) in enumerate(zip(self._px, self._py, strict=True)):
+            dx, dy = qx - x, qy - y
+            if dx * dx + dy * dy >= reach2:
+                continue
+            lx, ly = c * dx + s * dy, c * dy - s * dx  # robot frame
+            for sx, sy, sc, ss, lim in discs:
+                ax, ay = lx - sx, ly - sy
+                along = ax * sc + ay * ss
+                if 0.0 < along < lim and abs(ay * sc - ax * ss) <= max(along * tan, tol):
+                    gone.append(i)
+                    break
+        if gone:
+            self._remove(gone)
+
+    def _drop_repeats(self, old: int) -> None:
+        """Drop this step's points (from index ``old`` on) that fall in a see_repeat cell
+        holding a stored one (a standing robot's gap points, derived again every sweep)."""
+        px, py = self._px, self._py
+        k = 1.0 / self.cfg.see_repeat
+        cells = {(round(px[i] * k), round(py[i] * k)) for i in range(old)}
+        gone = [i for i in range(old, len(px)) if (round(px[i] * k), round(py[i] * k)) in cells]
+        if gone:
+            self._remove(gone)
+
+    def _remove(self, gone: list[int]) -> None:
+        """Delete the stored points at the (ascending) indexes ``gone``."""
+        for a in (self._pt, self._px, self._py):
+            for i in reversed(gone):
+                del a[i]
 
     def _add(self, t: float, x: float, y: float) -> None:
         self._pt.append(t)

@@ -150,7 +150,10 @@ def test_a_corner_left_in_the_sonar_gap_is_not_forgotten_while_turning(poses) ->
         r[6] = 0.12  # corner at bearing -48 deg, 0.285 m from the centre
         g.observe(p.features(r).r, (0.0, 0.0, 0.0), 0.1)
         for k in range(1, 31):  # 3 s turning left to 15 deg: the corner at -63 deg, unseen
-            g.observe(p.features([3.0] * 16).r, (0.0, 0.0, math.radians(0.5 * k)), 0.1)
+            seen = 0.5 * k <= 7.0  # ... once it has left the -50 deg disc's 7.5 deg cone
+            g.observe(
+                p.features(r if seen else [3.0] * 16).r, (0.0, 0.0, math.radians(0.5 * k)), 0.1
+            )
     pose = (0.0, 0.0, math.radians(15.0))
     assert on.free_arc(pose, 0.3, -0.6) < 0.2
     assert off.free_arc(pose, 0.3, -0.6) == math.inf
@@ -182,3 +185,55 @@ def test_no_curling_into_a_surface_while_rolling_to_a_stop(poses) -> None:  # ty
     assert still.steer((0.0, 0.0, 0.0), 0.0, 0.6) == 0.6  # stopped: turning in place is free
     off = rolling(GovernorConfig(curl=False))
     assert off.steer(pose, 0.0, 0.6) == 0.6
+
+
+def test_a_stopped_robot_keeps_what_it_cannot_see_and_forgets_what_it_sees_through(poses) -> None:  # type: ignore[no-untyped-def]
+    """Stopped (not translating), the memory ages slowly, so an echo left in the 50-90 deg
+    gap outlasts keep (clutter17-2, ray: held beside a corner for 2 s, its echo expired, then
+    drove into it); an echo that a disc of this sweep now sees past (a passer-by gone) is
+    forgotten at once, under every sonar model; a Polaroid disc's silence (maybe a specular
+    wall) forgets nothing, only its echoes do."""
+    for model in ("cone", "ray", "polaroid"):
+        p = Perception(poses, PerceptionConfig())
+        g = SafetyGovernor(p, sonar_model=model)
+        pose = (0.0, 0.0, 0.0)
+        r = [3.0] * 16
+        r[3] = r[4] = 0.3  # a surface 0.3 m ahead of the +-10 deg discs
+        g.observe(p.features(r).r, pose, 0.1)
+        blocked = g.free_arc(pose, 0.3, 0.0)
+        assert blocked < 0.3
+        for _ in range(20):  # 2 s stopped, nothing new seen: past keep (1.5 s) ...
+            g.observe(p.features([3.0] * 16 if model != "polaroid" else r).r, pose, 0.1)
+        if model == "polaroid":  # (the polaroid robot still hears it, then only silence)
+            for _ in range(20):
+                g.observe(p.features([3.0] * 16).r, pose, 0.1)
+            assert g.free_arc(pose, 0.3, 0.0) == blocked, model  # silence clears nothing
+            far = [3.0] * 16
+            far[3] = far[4] = 1.5  # an echo beyond it: seen through
+            g.observe(p.features(far).r, pose, 0.1)
+        assert g.free_arc(pose, 0.3, 0.0) == math.inf, model  # seen past: forgotten
+    p = Perception(poses, PerceptionConfig())
+    g = SafetyGovernor(p, sonar_model="ray")
+    r = [3.0] * 16
+    r[0] = 0.2  # an echo abeam left, 0.34 m from the centre
+    g.observe(p.features(r).r, (0.0, 0.0, 0.0), 0.1)
+    for _ in range(30):  # 3 s stopped, turned 20 deg left: the echo falls into the gap
+        g.observe(p.features([3.0] * 16).r, (0.0, 0.0, math.radians(20.0)), 0.1)
+    assert g.free_arc((0.0, 0.0, math.radians(20.0)), 0.3, 1.0) < 0.5  # still bounds the way
+
+
+def test_a_standing_robot_does_not_store_the_same_gap_points_again(poses) -> None:  # type: ignore[no-untyped-def]
+    """Standing beside a wall seen by the 50 and 90 deg discs, the points drawn through the
+    gap between them come out in the same places every sweep: they are stored once, so the
+    memory (which free_arc scans every step) stays the size of one sweep's, not 60 sweeps'."""
+    p = Perception(poses, PerceptionConfig())
+    r = [3.0] * 16
+    r[0], r[1] = 0.25, 0.45  # a wall on the left, seen abeam and by the 50 deg disc
+    sizes = {}
+    for cfg in (GovernorConfig(), GovernorConfig(see_through=False)):
+        g = SafetyGovernor(p, cfg)
+        for _ in range(60):  # 6 s standing (still_rate: 1.5 s of memory age)
+            g.observe(p.features(r).r, (0.0, 0.0, 0.0), 0.1)
+        sizes[cfg.see_through] = len(g._px)
+        assert g.free_arc((0.0, 0.0, 0.0), 0.3, 1.0) < 0.5  # the wall still bounds a left turn
+    assert sizes[True] <= 10 < sizes[False]
