@@ -13,8 +13,8 @@ them slowly and forgets at once only those a disc of the current sweep sees past
 stands or turns beside in a gap stays (control/README, twenty-first round). A surface seen
 only abeam is extrapolated into the 50-90 deg gap (its end is invisible there), and once the
 free arc is nearly used up the robot only turns until it opens up again (no creeping on echo
-points that lie a few cm off the real surface). An echo point the disc already touches blocks only
-a motion towards it: a robot that ended up against a wall may always drive away from it.
+points that lie a few cm off the real surface). An echo point the disc already touches blocks
+only a motion towards it: a robot that ended up against a wall may always drive away from it.
 """
 
 from __future__ import annotations
@@ -23,8 +23,6 @@ import math
 from array import array
 from collections import deque
 from dataclasses import dataclass
-
-import numpy as np
 
 from .perception import Perception
 from .sonar_beam import beam_model
@@ -89,13 +87,6 @@ class SafetyGovernor:
         self._tan_see = math.tan(self.cfg.see_angle * beam.half_angle)
         self._echo_only = beam.critical_angle is not None  # silence may be specular loss
         self._r_max = perception.cfg.r_max
-        # a point (px, py) in the robot frame, seen from disc k: along = (px, py) . (c, s) - a_k
-        # and aside = (px, py) . (-s, c) - b_k, both from one product with this 2 x 2n matrix
-        c, s = np.array(ring.c), np.array(ring.s)
-        x, y = np.array(ring.x), np.array(ring.y)
-        self._disc_axes = np.vstack([np.concatenate([c, -s]), np.concatenate([s, c])])
-        self._disc_off = np.concatenate([x * c + y * s, y * c - x * s])
-        self._n = n
         # gap pairs: the front 50 deg and 90 deg discs on each side (no disc sees 57-83 deg)
         deg = [math.degrees(h) for h in ring.h]
         front = [k for k in range(n) if ring.x[k] > 0.0]
