@@ -202,7 +202,7 @@ def test_a_stopped_robot_keeps_what_it_cannot_see_and_forgets_what_it_sees_throu
         g.observe(p.features(r).r, pose, 0.1)
         blocked = g.free_arc(pose, 0.3, 0.0)
         assert blocked < 0.3
-        for _ in range(20):  # 2 s stopped, nothing new seen: past keep (1.5 s) ...
+        for _ in range(20):  # 2 s stopped (cone, ray: silence, seen past at once; polaroid: heard)
             g.observe(p.features([3.0] * 16 if model != "polaroid" else r).r, pose, 0.1)
         if model == "polaroid":  # (the polaroid robot still hears it, then only silence)
             for _ in range(20):
